@@ -1,0 +1,1 @@
+"""Controllers built from the shared model (SDRE, NMPC, two-stage, baselines)."""

@@ -1,0 +1,1 @@
+"""Shared CasADi model of the car: tyre, vehicle, motor, battery, parameters."""

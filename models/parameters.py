@@ -1,0 +1,373 @@
+"""Typed, validated, frozen parameter sets loaded from the YAML files in ``models/params``.
+
+Every number the models use comes from here. A wrong or missing value raises
+:class:`ParameterError`, whose message names the file, the key, the value and what is allowed.
+An override file (``load_params(path)``) holds any subset of the sections ``vehicle``, ``tyre``,
+``motor``, ``battery`` and replaces only the keys it names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PARAMS_PACKAGE = "models.params"
+
+
+class ParameterError(ValueError):
+    """A parameter file is missing, unreadable, or holds a value outside its allowed range."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+
+
+def _range(lo: float, hi: float, *, strict_lo: bool = True) -> Any:
+    return Field(gt=lo, lt=hi) if strict_lo else Field(ge=lo, lt=hi)
+
+
+class VehicleParams(_Frozen):
+    """Chassis of the 8-DOF model (paper Table 1), SI units; see ``params/vehicle.yaml``."""
+
+    m: Annotated[float, _range(100.0, 1e4)]
+    h_roll: Annotated[float, _range(0.0, 2.0, strict_lo=False)]
+    a: Annotated[float, _range(0.1, 5.0)]
+    b: Annotated[float, _range(0.1, 5.0)]
+    theta_r: Annotated[float, _range(-0.5, 0.5)]
+    I_z: Annotated[float, _range(10.0, 1e5)]
+    I_y: Annotated[float, _range(10.0, 1e5)]
+    I_x: Annotated[float, _range(10.0, 1e5)]
+    I_xz: Annotated[float, _range(-1e4, 1e4)]
+    k_phi1: Annotated[float, _range(0.0, 1e6, strict_lo=False)]
+    k_phi2: Annotated[float, _range(0.0, 1e6, strict_lo=False)]
+    c_phi1: Annotated[float, _range(0.0, 1e7, strict_lo=False)]
+    c_phi2: Annotated[float, _range(0.0, 1e7, strict_lo=False)]
+    l: Annotated[float, _range(0.2, 2.0)]
+    h_rc: Annotated[float, _range(0.0, 2.0, strict_lo=False)]
+    I_w: Annotated[float, _range(0.01, 100.0)]
+    R: Annotated[float, _range(0.1, 1.0)]
+    g: Annotated[float, _range(9.0, 10.0)]
+    longitudinal_load_transfer: bool
+    v_eps: Annotated[float, _range(1e-4, 5.0)]
+    omega_eps: Annotated[float, _range(1e-4, 10.0)]
+    Fz_eps: Annotated[float, _range(1e-3, 500.0)]
+
+    @model_validator(mode="after")
+    def _roll_stable(self) -> VehicleParams:
+        if self.c_phi1 + self.c_phi2 <= self.m * self.g * self.h_roll:
+            raise ValueError(
+                f"c_phi1 + c_phi2 = {self.c_phi1 + self.c_phi2} must exceed m g h_roll = "
+                f"{self.m * self.g * self.h_roll:.1f} N m/rad, or the body rolls over statically"
+            )
+        return self
+
+    @property
+    def L(self) -> float:
+        """Wheelbase a + b [m]."""
+        return self.a + self.b
+
+    @property
+    def h_cg(self) -> float:
+        """CG height above ground, h + h' [m]."""
+        return self.h_rc + self.h_roll
+
+
+class MagicFormulaCurve(_Frozen):
+    """Shape C, curvature E and slip stiffness per unit load of one pure-slip curve."""
+
+    C: Annotated[float, _range(1.0, 2.0)]
+    E: Annotated[float, _range(-10.0, 1.0)]
+    K_per_Fz: Annotated[float, _range(0.1, 200.0)]
+
+
+class ReferenceCurve(_Frozen):
+    """B, C, E of the book tyre whose peak slip normalises the combined-slip arguments."""
+
+    B: Annotated[float, _range(0.1, 100.0)]
+    C: Annotated[float, _range(1.0, 2.0)]
+    E: Annotated[float, _range(-10.0, 1.0)]
+
+
+class CombinedSlip(_Frozen):
+    """Cosine weighting-function coefficients (Pacejka 2006, 4.3.2, no shifts)."""
+
+    rBx1: Annotated[float, _range(0.0, 100.0)]
+    rBx2: Annotated[float, _range(-100.0, 100.0)]
+    rCx1: Annotated[float, _range(0.5, 2.0)]
+    rBy1: Annotated[float, _range(0.0, 100.0)]
+    rBy2: Annotated[float, _range(-100.0, 100.0)]
+    rCy1: Annotated[float, _range(0.5, 2.0)]
+
+
+class SimilarityReference(_Frozen):
+    lateral: ReferenceCurve
+    longitudinal: ReferenceCurve
+
+
+class TyreParams(_Frozen):
+    """Combined-slip Magic Formula, see ``params/tyre.yaml``."""
+
+    lateral: MagicFormulaCurve
+    longitudinal: MagicFormulaCurve
+    combined: CombinedSlip
+    similarity_reference: SimilarityReference
+
+
+def _ascending(name: str, values: np.ndarray) -> None:
+    if values.ndim != 1 or values.size < 4 or np.any(np.diff(values) <= 0):
+        raise ValueError(f"{name} must be a strictly ascending list of at least 4 numbers")
+
+
+class MotorParams(_Frozen):
+    """Motor/generator at the front axle: ADVISOR MC_PM49 maps plus gear and fade (SI, shaft side).
+
+    ``speed`` [rad/s] and ``gen_torque`` [N m, magnitudes >= 0, ascending] span the generating
+    half of the efficiency map ``efficiency[speed, gen_torque]`` (electrical out / mechanical in);
+    ``max_gen_torque`` [N m >= 0] is the limit at each ``speed``.
+    """
+
+    gear_ratio: Annotated[float, _range(1.0, 30.0)]
+    omega_fade: Annotated[float, _range(0.1, 500.0)]
+    corner_sharpness: Annotated[float, _range(1.0, 100.0)]
+    speed: np.ndarray
+    gen_torque: np.ndarray
+    efficiency: np.ndarray
+    max_gen_torque: np.ndarray
+
+    @model_validator(mode="after")
+    def _tables(self) -> MotorParams:
+        _ascending("speed", self.speed)
+        _ascending("gen_torque", self.gen_torque)
+        if self.efficiency.shape != (self.speed.size, self.gen_torque.size):
+            raise ValueError("efficiency must have one row per speed and one column per torque")
+        if np.any(self.efficiency <= 0) or np.any(self.efficiency >= 1):
+            raise ValueError("efficiency values must lie in (0, 1)")
+        if self.max_gen_torque.shape != self.speed.shape or np.any(self.max_gen_torque < 0):
+            raise ValueError("max_gen_torque must have one value >= 0 per speed")
+        return self
+
+
+class BatteryParams(_Frozen):
+    """Pack of ADVISOR ESS_LI7_temp modules at one temperature (Rint model), pack-level SI values.
+
+    ``soc`` grid [-]; ``voc`` [V], ``r_chg`` and ``r_dis`` [ohm] at each SoC; ``capacity_Ah``;
+    ``coulombic_eff`` applied to charging current; ``v_max`` pack voltage limit [V].
+    """
+
+    soc: np.ndarray
+    voc: np.ndarray
+    r_chg: np.ndarray
+    r_dis: np.ndarray
+    capacity_Ah: Annotated[float, _range(0.1, 1e4)]
+    coulombic_eff: Annotated[float, _range(0.5, 1.0, strict_lo=False)]
+    v_max: Annotated[float, _range(1.0, 2000.0)]
+    soc_initial: Annotated[float, _range(0.0, 1.0)]
+    P_eps: Annotated[float, _range(1e-3, 1e4)]
+    modules_in_series: int
+    capacity_scale: float
+
+    @model_validator(mode="after")
+    def _tables(self) -> BatteryParams:
+        _ascending("soc", self.soc)
+        for name in ("voc", "r_chg", "r_dis"):
+            values = getattr(self, name)
+            if values.shape != self.soc.shape or np.any(values <= 0):
+                raise ValueError(f"{name} must have one value > 0 per soc grid point")
+        return self
+
+    @property
+    def nominal_energy_kWh(self) -> float:
+        """Capacity times the open-circuit voltage at SoC 0.6 [kWh]."""
+        return self.capacity_Ah * float(np.interp(0.6, self.soc, self.voc)) / 1000.0
+
+
+class ModelParams(_Frozen):
+    """Everything the shared model is built from."""
+
+    vehicle: VehicleParams
+    tyre: TyreParams
+    motor: MotorParams
+    battery: BatteryParams
+
+
+def _read_yaml(path: Path | resources.abc.Traversable, label: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"{label}: file not found.") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{label}: not valid YAML ({exc}).") from None
+    if not isinstance(data, dict):
+        raise ParameterError(f"{label}: expected a mapping of keys to values, got {type(data).__name__}.")
+    return data
+
+
+def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def _lookup(data: Mapping[str, Any], loc: tuple[Any, ...]) -> tuple[bool, Any]:
+    node: Any = data
+    for key in loc:
+        if not isinstance(node, Mapping) or key not in node:
+            return False, None
+        node = node[key]
+    return True, node
+
+
+def _validate(model: type[_Frozen], data: dict[str, Any], sources: list[tuple[str, dict]]) -> Any:
+    """Validate ``data``; on failure name the file that supplied the offending key."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = tuple(err["loc"])
+        key = ".".join(str(k) for k in loc) or "(whole section)"
+        label = sources[-1][0]
+        for source_label, source_data in reversed(sources):
+            if _lookup(source_data, loc)[0]:
+                label = source_label
+                break
+        found, value = _lookup(data, loc)
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "missing":
+            detail = f"key '{key}' is missing; it is required."
+        elif err["type"] == "extra_forbidden":
+            detail = f"key '{key}' is not a known parameter; allowed keys: {sorted(model.model_fields)}."
+        else:
+            shown = f" = {value!r}" if found else ""
+            detail = f"'{key}'{shown} is not allowed: {msg}."
+        raise ParameterError(f"{label}: {detail}") from None
+
+
+def _motor_data(raw: dict[str, Any]) -> dict[str, Any]:
+    """Generating half of the ADVISOR map, torques as magnitudes in ascending order."""
+    torque = np.asarray(raw["map_trq"], dtype=float)
+    eff = np.asarray(raw["eff_map"], dtype=float)
+    gen = torque <= 0
+    order = np.argsort(-torque[gen])
+    return {
+        "speed": np.asarray(raw["map_spd_rad_s"], dtype=float),
+        "gen_torque": np.abs(torque[gen][order]),
+        "efficiency": eff[:, gen][:, order],
+        "max_gen_torque": -np.asarray(raw["max_gen_trq"], dtype=float),
+    }
+
+
+def _battery_data(raw: dict[str, Any], cfg: dict[str, Any], label: str) -> dict[str, Any]:
+    """Pack values from the per-module ADVISOR tables at ``cfg['temperature_C']``."""
+    allowed = {"temperature_C", "modules_in_series", "capacity_scale", "soc_initial", "P_eps"}
+    unknown = sorted(set(cfg) - allowed)
+    if unknown:
+        raise ParameterError(
+            f"{label}: key 'battery.{unknown[0]}' is not a known parameter; allowed keys: "
+            f"{sorted(allowed | {'data_file'})}."
+        )
+    temps = np.asarray(raw["tmp_C"], dtype=float)
+    t = cfg.get("temperature_C")
+    if not isinstance(t, int | float) or not temps[0] <= t <= temps[-1]:
+        raise ParameterError(
+            f"{label}: 'battery.temperature_C' = {t!r} is not allowed: must be a number within the "
+            f"data's temperatures {temps[0]}..{temps[-1]} C."
+        )
+    n = cfg.get("modules_in_series")
+    scale = cfg.get("capacity_scale")
+    if not isinstance(n, int) or n < 1:
+        raise ParameterError(
+            f"{label}: 'battery.modules_in_series' = {n!r} is not allowed: must be an integer >= 1."
+        )
+    if not isinstance(scale, int | float) or scale <= 0:
+        raise ParameterError(
+            f"{label}: 'battery.capacity_scale' = {scale!r} is not allowed: must be a number > 0."
+        )
+    module = raw["per_module"]
+
+    def at_t(table: list[list[float]]) -> np.ndarray:
+        arr = np.asarray(table, dtype=float)
+        return np.array([np.interp(t, temps, arr[:, j]) for j in range(arr.shape[1])])
+
+    return {
+        "soc": np.asarray(raw["soc"], dtype=float),
+        "voc": at_t(module["voc_V"]) * n,
+        "r_chg": at_t(module["r_chg_ohm"]) * n / scale,
+        "r_dis": at_t(module["r_dis_ohm"]) * n / scale,
+        "capacity_Ah": float(np.interp(t, temps, raw["max_ah_cap_Ah"])) * scale,
+        "coulombic_eff": float(np.interp(t, temps, raw["coulombic_eff"])),
+        "v_max": float(module["max_volts_V"]) * n,
+        "soc_initial": cfg.get("soc_initial"),
+        "P_eps": cfg.get("P_eps"),
+        "modules_in_series": n,
+        "capacity_scale": float(scale),
+    }
+
+
+def load_params(override: Path | str | None = None) -> ModelParams:
+    """Load the default parameter set, optionally overridden key by key from one YAML file.
+
+    The override file may hold the sections ``vehicle``, ``tyre``, ``motor`` and ``battery``
+    (the last two as in ``params/powertrain.yaml``). Raises :class:`ParameterError`.
+    """
+    root = resources.files(PARAMS_PACKAGE)
+    defaults = {
+        "vehicle": _read_yaml(root / "vehicle.yaml", "models/params/vehicle.yaml"),
+        "tyre": _read_yaml(root / "tyre.yaml", "models/params/tyre.yaml"),
+    }
+    defaults.update(_read_yaml(root / "powertrain.yaml", "models/params/powertrain.yaml"))
+    default_labels = {
+        "vehicle": "models/params/vehicle.yaml",
+        "tyre": "models/params/tyre.yaml",
+        "motor": "models/params/powertrain.yaml",
+        "battery": "models/params/powertrain.yaml",
+    }
+    over: dict[str, Any] = {}
+    over_label = ""
+    if override is not None:
+        over_label = str(override)
+        over = _read_yaml(Path(override), over_label)
+        unknown = sorted(set(over) - set(default_labels))
+        if unknown:
+            raise ParameterError(
+                f"{over_label}: section '{unknown[0]}' is not known; allowed sections: "
+                f"{sorted(default_labels)}."
+            )
+
+    def sources(section: str) -> list[tuple[str, dict]]:
+        srcs = [(default_labels[section], defaults[section])]
+        if section in over:
+            if not isinstance(over[section], Mapping):
+                raise ParameterError(f"{over_label}: section '{section}' must be a mapping.")
+            srcs.append((over_label, over[section]))
+        return srcs
+
+    def section(name: str) -> dict[str, Any]:
+        return _merge(defaults[name], over.get(name, {}))
+
+    vehicle = _validate(VehicleParams, section("vehicle"), sources("vehicle"))
+    tyre = _validate(TyreParams, section("tyre"), sources("tyre"))
+
+    motor_cfg = section("motor")
+    motor_label = sources("motor")[-1][0]
+    motor_raw = _read_yaml(root / str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})")
+    motor = _validate(MotorParams, {**motor_cfg, **_motor_data(motor_raw)}, sources("motor"))
+
+    battery_cfg = section("battery")
+    battery_label = sources("battery")[-1][0]
+    battery_raw = _read_yaml(
+        root / str(battery_cfg.pop("data_file", "")), f"battery data ({battery_label})"
+    )
+    battery = _validate(
+        BatteryParams, _battery_data(battery_raw, battery_cfg, battery_label), sources("battery")
+    )
+    return ModelParams(vehicle=vehicle, tyre=tyre, motor=motor, battery=battery)

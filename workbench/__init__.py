@@ -1,0 +1,1 @@
+"""Simulator, scenarios, metrics, study runner, reports, codegen and the CLI."""
