@@ -13,7 +13,9 @@ def rk4_step(dynamics: ca.Function, h: float, substeps: int = 1) -> ca.Function:
     unrolled in SX, so one Python call integrates the whole interval.
     """
     x = ca.SX.sym("x", dynamics.size1_in(0))
-    params = [ca.SX.sym(dynamics.name_in(i), dynamics.sparsity_in(i)) for i in range(1, dynamics.n_in())]
+    params = [
+        ca.SX.sym(dynamics.name_in(i), dynamics.sparsity_in(i)) for i in range(1, dynamics.n_in())
+    ]
     xk = x
     for _ in range(substeps):
         k1 = dynamics(xk, *params)

@@ -204,7 +204,9 @@ def _read_yaml(path: Path | resources.abc.Traversable, label: str) -> dict[str, 
     except yaml.YAMLError as exc:
         raise ParameterError(f"{label}: not valid YAML ({exc}).") from None
     if not isinstance(data, dict):
-        raise ParameterError(f"{label}: expected a mapping of keys to values, got {type(data).__name__}.")
+        raise ParameterError(
+            f"{label}: expected a mapping of keys to values, got {type(data).__name__}."
+        )
     return data
 
 
@@ -245,7 +247,9 @@ def _validate(model: type[_Frozen], data: dict[str, Any], sources: list[tuple[st
         if err["type"] == "missing":
             detail = f"key '{key}' is missing; it is required."
         elif err["type"] == "extra_forbidden":
-            detail = f"key '{key}' is not a known parameter; allowed keys: {sorted(model.model_fields)}."
+            detail = (
+                f"key '{key}' is not a known parameter; allowed keys: {sorted(model.model_fields)}."
+            )
         else:
             shown = f" = {value!r}" if found else ""
             detail = f"'{key}'{shown} is not allowed: {msg}."
@@ -359,7 +363,9 @@ def load_params(override: Path | str | None = None) -> ModelParams:
 
     motor_cfg = section("motor")
     motor_label = sources("motor")[-1][0]
-    motor_raw = _read_yaml(root / str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})")
+    motor_raw = _read_yaml(
+        root / str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})"
+    )
     motor = _validate(MotorParams, {**motor_cfg, **_motor_data(motor_raw)}, sources("motor"))
 
     battery_cfg = section("battery")

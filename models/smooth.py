@@ -22,7 +22,7 @@ def smooth_abs(x: Expr, eps: float) -> Expr:
 
 
 def smooth_positive(x: Expr, eps: float) -> Expr:
-    """(x + sqrt(x^2 + eps^2)) / 2: max(x, 0) with a rounded corner; error eps^2/(4x) for x >> eps."""
+    """(x + sqrt(x^2 + eps^2)) / 2: max(x, 0), rounded; error eps^2/(4x) for x >> eps."""
     return 0.5 * (x + ca.sqrt(x * x + eps * eps))
 
 
@@ -64,7 +64,7 @@ class CubicSplineBasis:
 
 
 def spline_1d(grid: Sequence[float], values: Sequence[float]) -> Callable[[Expr], Expr]:
-    """Interpolating C^2 cubic spline y(x) through (grid, values), as a CasADi expression builder."""
+    """Interpolating C^2 cubic spline y(x) through (grid, values), as an expression builder."""
     basis = CubicSplineBasis(grid)
     coef = np.linalg.solve(basis.collocation, np.asarray(values, dtype=float))
 
@@ -77,7 +77,7 @@ def spline_1d(grid: Sequence[float], values: Sequence[float]) -> Callable[[Expr]
 def spline_2d(
     grid_x: Sequence[float], grid_y: Sequence[float], values: np.ndarray
 ) -> Callable[[Expr, Expr], Expr]:
-    """Interpolating tensor-product C^2 cubic spline z(x, y), ``values[i, j]`` at (grid_x[i], grid_y[j])."""
+    """Interpolating tensor-product C^2 cubic spline z(x, y) through values[i, j] at the grids."""
     bx, by = CubicSplineBasis(grid_x), CubicSplineBasis(grid_y)
     values = np.asarray(values, dtype=float)
     if values.shape != (bx.size, by.size):
@@ -87,8 +87,6 @@ def spline_2d(
 
     def evaluate(x: Expr, y: Expr) -> Expr:
         px, py = bx(x), by(y)
-        return sum(
-            coef[i, j] * px[i] * py[j] for i in range(bx.size) for j in range(by.size)
-        )
+        return sum(coef[i, j] * px[i] * py[j] for i in range(bx.size) for j in range(by.size))
 
     return evaluate

@@ -138,7 +138,7 @@ class MagicFormulaTyre:
     def sdc_coefficients(
         self, kappa: Expr, alpha: Expr, Fz: Expr, mu: Expr
     ) -> tuple[Expr, Expr, Expr, Expr]:
-        """(C_x1, C_x2, C_y1, C_y2) with F_x = C_x1 kappa + C_x2 alpha, F_y = C_y1 kappa + C_y2 alpha.
+        """(C_x1, C_x2, C_y1, C_y2): F_x = C_x1 kappa + C_x2 alpha, F_y = C_y1 kappa + C_y2 alpha.
 
         The paper's numerical procedure: C_x1 = F_x(kappa, 0)/kappa (27), C_x2 from (28);
         C_y2 = F_y(0, alpha)/alpha (29), C_y1 from (30) with NOTES.md's F_y0 correction. At zero

@@ -94,7 +94,9 @@ class VehicleModel:
         axle = np.array([[1.0, 1, 0, 0], [0, 0, 1, 1]])
         long_gain = p.h_cg / (2.0 * p.L) if p.longitudinal_load_transfer else 0.0
         phi, dphi = z[Reduced.phi], z[Reduced.dphi]
-        roll_moment = ca.vertcat(-p.c_phi1 * phi - p.k_phi1 * dphi, -p.c_phi2 * phi - p.k_phi2 * dphi)
+        roll_moment = ca.vertcat(
+            -p.c_phi1 * phi - p.k_phi1 * dphi, -p.c_phi2 * phi - p.k_phi2 * dphi
+        )
         A = ca.SX(np.diag([2 * p.l, 2 * p.l, 1.0]))
         b = ca.SX.zeros(3)
         for i in range(2):

@@ -1,4 +1,4 @@
-"""Shared fixtures: the default parameter set and the model built from it (built once per session)."""
+"""Shared fixtures: the default parameter set and the model built from it, once per session."""
 
 from __future__ import annotations
 

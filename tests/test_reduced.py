@@ -39,7 +39,17 @@ def wheel_speed_for_slip(vehicle):
 )
 @settings(max_examples=60, deadline=None)
 def test_reduced_matches_full_model_at_quasi_static_slip(
-    vehicle, plant, reduced, wheel_speed_for_slip, speed, ay_frac, beta, phi, dphi, torques, M_rb,
+    vehicle,
+    plant,
+    reduced,
+    wheel_speed_for_slip,
+    speed,
+    ay_frac,
+    beta,
+    phi,
+    dphi,
+    torques,
+    M_rb,
     delta,
 ):
     mu = 0.3

@@ -107,7 +107,8 @@ def test_braking_sign_and_symmetry(fns):
 def test_braking_reduces_lateral_force_like_paper_figure_3(fns):
     """Fig. 3: F_y/F_y0 at alpha = 5 deg falls with braking slip."""
     ratios = [
-        forces(fns, k, np.radians(5.0), 4000.0, 0.8)[1] / forces(fns, 0.0, np.radians(5.0), 4000.0, 0.8)[1]
+        forces(fns, k, np.radians(5.0), 4000.0, 0.8)[1]
+        / forces(fns, 0.0, np.radians(5.0), 4000.0, 0.8)[1]
         for k in (0.0, -0.05, -0.1, -0.2, -0.4)
     ]
     assert ratios[0] == pytest.approx(1.0, abs=1e-15)

@@ -88,8 +88,9 @@ def _steady_state(vehicle, plant, speed, delta):
     residual = ca.vertcat(dx[State.u_f], dx[State.v], dx[State.r], dx[State.dphi], dx[WHEEL_SPEEDS])
     F = ca.Function("F", [w], [residual, ca.jacobian(residual, w)])
     w0 = np.r_[0, speed * delta / vehicle.p.L, 0, np.full(4, speed / vehicle.p.R), 0]
-    sol = root(lambda q: np.asarray(F(q)[0]).ravel(), w0, jac=lambda q: np.asarray(F(q)[1]),
-               tol=1e-13)
+    sol = root(
+        lambda q: np.asarray(F(q)[0]).ravel(), w0, jac=lambda q: np.asarray(F(q)[1]), tol=1e-13
+    )
     assert sol.success
     return sol.x
 
@@ -126,7 +127,11 @@ def test_constant_brake_torque_energy_balance(vehicle):
     f = ca.Function(
         "aug",
         [aug, u, delta, mu],
-        [ca.vertcat(ca.substitute(ca.vertcat(dx, brake_power, slip_power), x, aug[: State.size()]))],
+        [
+            ca.vertcat(
+                ca.substitute(ca.vertcat(dx, brake_power, slip_power), x, aug[: State.size()])
+            )
+        ],
     )
     z0 = np.r_[free_rolling_state(vehicle, V0), 0.0, 0.0]
     torques = Input.vector(M_fr1r=150, M_fr1l=150, M_fr2r=250, M_fr2l=250, M_rb=500)
