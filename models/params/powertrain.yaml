@@ -13,7 +13,7 @@ motor:
   # Smooth max-generating-torque curve: T_max / (1 + (omega / omega_base)^n)^(1/n), the smooth minimum
   # of the constant-torque and constant-power parts of the map's max_gen_trq; n chosen so that the
   # curve is within 1 % of every table point from 1000 rpm up (tests/test_powertrain.py).
-  corner_sharpness: 20.0
+  corner_sharpness: 50.0
 battery:
   data_file: ess_li.yaml
   temperature_C: 25.0         # NOTES.md: the 25 C row of ESS_LI7_temp

@@ -1,0 +1,92 @@
+"""Motor and battery maps: limits, smooth fits against the ADVISOR tables, Rint closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from models.powertrain import Battery, powertrain_functions
+
+
+@pytest.fixture(scope="module")
+def pt(params):
+    return powertrain_functions(params)
+
+
+def test_regen_limit_is_zero_at_standstill_and_fits_the_table(params, pt):
+    m = params.motor
+    assert float(pt.regen_limit(0.0)) == 0.0
+    wheel_speed = m.speed / m.gear_ratio
+    shaft = np.asarray(pt.regen_limit.map(m.speed.size)(wheel_speed)).ravel() / m.gear_ratio
+    above = m.speed >= 1000 * np.pi / 30  # the fade (paper Fig. 4 shading) acts below
+    np.testing.assert_allclose(shaft[above], m.max_gen_torque[above], rtol=0.01)
+    assert np.all(shaft <= m.max_gen_torque.max() * (1 + 1e-12))
+    # monotone fade-in, then a falling constant-power branch
+    dense = np.asarray(pt.regen_limit.map(2000)(np.linspace(0, 133, 2000))).ravel()
+    peak = dense.argmax()
+    assert np.all(np.diff(dense[:peak]) >= 0) and np.all(np.diff(dense[peak:]) <= 1e-9)
+
+
+def test_regen_force_at_100_kmh_is_about_1_6_kN(params, pt):
+    """NOTES.md: ~1.6 kN at the wheels at 100 km/h with the default gear."""
+    R = params.vehicle.R
+    force = float(pt.regen_limit(100 / 3.6 / R)) / R
+    assert force == pytest.approx(1600, rel=0.03)
+
+
+def test_efficiency_map_fits_the_table_and_stays_in_0_1(params, pt):
+    m = params.motor
+    w, t = np.meshgrid(m.speed, m.gen_torque, indexing="ij")
+    at_grid = np.asarray(pt.efficiency.map(w.size)(w.ravel(), t.ravel())).reshape(w.shape)
+    assert np.abs(at_grid - m.efficiency).max() < 0.01
+    wd, td = np.meshgrid(
+        np.linspace(0, m.speed[-1], 300), np.linspace(0, m.gen_torque[-1], 200), indexing="ij"
+    )
+    dense = np.asarray(pt.efficiency.map(wd.size)(wd.ravel(), td.ravel())).ravel()
+    assert dense.min() > 0.0 and dense.max() < 1.0
+    # no ringing outside the table's own range
+    assert dense.min() >= m.efficiency.min() - 0.01 and dense.max() <= m.efficiency.max() + 0.01
+
+
+def test_electrical_power_is_less_than_mechanical(params, pt):
+    omega = 100 / 3.6 / params.vehicle.R
+    for M in (50.0, 200.0, 500.0):
+        P = float(pt.motor_power(M, omega))
+        assert 0.5 * M * omega < P < M * omega
+
+
+@given(P=st.floats(-2e4, 1.2e5), soc=st.floats(0.05, 0.95))
+@settings(max_examples=100, deadline=None)
+def test_battery_current_solves_the_rint_equation(params, pt, P, soc):
+    battery = Battery(params.battery)
+    I, dsoc, P_stored, _ = (float(v) for v in pt.battery(P, soc))
+    voc = float(battery.voc(soc))
+    R = float(battery.resistance(P, soc))
+    assert (voc + R * I) * I == pytest.approx(P, rel=1e-10, abs=1e-6)
+    assert np.sign(I) == np.sign(P) or P == 0
+    assert P_stored == pytest.approx(voc * I, rel=1e-12)
+    assert P_stored <= P + 1e-9  # the resistance only takes
+    if abs(P) > 10 * params.battery.P_eps:  # outside the smooth charge/discharge blend
+        eta = params.battery.coulombic_eff if P > 0 else 1.0
+        assert dsoc == pytest.approx(eta * I / (3600 * params.battery.capacity_Ah), rel=1e-7)
+
+
+def test_charge_power_limit_reaches_the_voltage_limit(params, pt):
+    battery = Battery(params.battery)
+    for soc in (0.2, 0.6, 0.9):
+        P_max = float(pt.battery(0.0, soc)[3])
+        I = float(pt.battery(P_max, soc)[0])
+        terminal = P_max / I
+        assert terminal == pytest.approx(params.battery.v_max, rel=1e-9)
+        assert float(battery.voc(soc)) < terminal
+    limits = [float(pt.battery(0.0, s)[3]) for s in (0.2, 0.6, 0.9, 0.99)]
+    assert np.all(np.diff(limits) < 0)  # a fuller battery accepts less
+
+
+def test_battery_tables_are_interpolated_exactly(params):
+    battery = Battery(params.battery)
+    for s, voc, r in zip(params.battery.soc, params.battery.voc, params.battery.r_chg, strict=True):
+        assert float(battery.voc(s)) == pytest.approx(voc, rel=1e-12)
+        assert float(battery.r_chg(s)) == pytest.approx(r, rel=1e-10)
