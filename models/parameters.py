@@ -229,14 +229,16 @@ def _lookup(data: Mapping[str, Any], loc: tuple[Any, ...]) -> tuple[bool, Any]:
     return True, node
 
 
-def _validate(model: type[_Frozen], data: dict[str, Any], sources: list[tuple[str, dict]]) -> Any:
-    """Validate ``data``; on failure name the file that supplied the offending key."""
+def _validate(
+    model: type[_Frozen], section: str, data: dict[str, Any], sources: list[tuple[str, dict]]
+) -> Any:
+    """Validate section ``data``; on failure name the file that supplied the offending key."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = tuple(err["loc"])
-        key = ".".join(str(k) for k in loc) or "(whole section)"
+        key = ".".join([section, *(str(k) for k in loc)])
         label = sources[-1][0]
         for source_label, source_data in reversed(sources):
             if _lookup(source_data, loc)[0]:
@@ -251,7 +253,7 @@ def _validate(model: type[_Frozen], data: dict[str, Any], sources: list[tuple[st
                 f"key '{key}' is not a known parameter; allowed keys: {sorted(model.model_fields)}."
             )
         else:
-            shown = f" = {value!r}" if found else ""
+            shown = f" = {value!r}" if found and loc else ""
             detail = f"'{key}'{shown} is not allowed: {msg}."
         raise ParameterError(f"{label}: {detail}") from None
 
@@ -358,15 +360,17 @@ def load_params(override: Path | str | None = None) -> ModelParams:
     def section(name: str) -> dict[str, Any]:
         return _merge(defaults[name], over.get(name, {}))
 
-    vehicle = _validate(VehicleParams, section("vehicle"), sources("vehicle"))
-    tyre = _validate(TyreParams, section("tyre"), sources("tyre"))
+    vehicle = _validate(VehicleParams, "vehicle", section("vehicle"), sources("vehicle"))
+    tyre = _validate(TyreParams, "tyre", section("tyre"), sources("tyre"))
 
     motor_cfg = section("motor")
     motor_label = sources("motor")[-1][0]
     motor_raw = _read_yaml(
         root / str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})"
     )
-    motor = _validate(MotorParams, {**motor_cfg, **_motor_data(motor_raw)}, sources("motor"))
+    motor = _validate(
+        MotorParams, "motor", {**motor_cfg, **_motor_data(motor_raw)}, sources("motor")
+    )
 
     battery_cfg = section("battery")
     battery_label = sources("battery")[-1][0]
@@ -374,6 +378,9 @@ def load_params(override: Path | str | None = None) -> ModelParams:
         root / str(battery_cfg.pop("data_file", "")), f"battery data ({battery_label})"
     )
     battery = _validate(
-        BatteryParams, _battery_data(battery_raw, battery_cfg, battery_label), sources("battery")
+        BatteryParams,
+        "battery",
+        _battery_data(battery_raw, battery_cfg, battery_label),
+        sources("battery"),
     )
     return ModelParams(vehicle=vehicle, tyre=tyre, motor=motor, battery=battery)

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 from scipy.optimize import brentq
 
 from models.parameters import MagicFormulaCurve, ReferenceCurve, TyreParams
@@ -153,6 +154,25 @@ class MagicFormulaTyre:
         )
         C_y1 = self.pure_lateral(alpha, Fz, mu) * _cos_weight_minus_one_over_s(B_yk, c.rCy1, kappa)
         return C_x1, C_x2, C_y1, C_y2
+
+    # -- what is left for braking --------------------------------------------------------------
+    def braking_capacity(self, Fy_required: float, Fz: float, mu: float) -> float:
+        """Largest braking force |F_x| [N] while the tyre still carries ``Fy_required`` [N].
+
+        Scans the braking slip; at each slip the slip angle that holds ``Fy_required`` is solved
+        for (the lateral force rises monotonically up to its peak). 0 if it cannot be held.
+        """
+        k, a = ca.SX.sym("kappa"), ca.SX.sym("alpha")
+        Fx, Fy = self.forces(k, a, Fz, mu)
+        f = ca.Function("f", [k, a], [Fx, Fy])
+        alpha_max = float(self.lat.peak_slip(mu))
+        best = 0.0
+        for kappa in np.linspace(0.0, -3.0 * float(self.lon.peak_slip(mu)), 301):
+            if float(f(kappa, alpha_max)[1]) < abs(Fy_required):
+                break  # braking harder only takes more lateral force away
+            alpha = brentq(lambda s: float(f(kappa, s)[1]) - abs(Fy_required), 0.0, alpha_max)
+            best = max(best, -float(f(kappa, alpha)[0]))
+        return best
 
     # -- CasADi Functions --------------------------------------------------------------------
     def functions(self, n: int = 4) -> dict[str, ca.Function]:
