@@ -170,7 +170,7 @@ class MagicFormulaTyre:
         for kappa in np.linspace(0.0, -3.0 * float(self.lon.peak_slip(mu)), 301):
             if float(f(kappa, alpha_max)[1]) < abs(Fy_required):
                 break  # braking harder only takes more lateral force away
-            alpha = brentq(lambda s: float(f(kappa, s)[1]) - abs(Fy_required), 0.0, alpha_max)
+            alpha = brentq(lambda s, k=kappa: float(f(k, s)[1]) - abs(Fy_required), 0.0, alpha_max)
             best = max(best, -float(f(kappa, alpha)[0]))
         return best
 

@@ -1,4 +1,4 @@
-"""``workbench describe``: figures that agree with closed forms; bad input is one clean paragraph."""
+"""``workbench describe``: figures agree with closed forms; bad input is one clean paragraph."""
 
 from __future__ import annotations
 

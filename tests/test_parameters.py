@@ -19,7 +19,7 @@ def test_defaults_are_the_paper_table_1(params):
     v = params.vehicle
     assert (v.m, v.a, v.b, v.I_z, v.l, v.I_w) == (1737.0, 1.4591, 1.2429, 2877.0, 0.765, 1.1)
     assert params.tyre.lateral.C == 1.3 and params.tyre.lateral.E == -3.0
-    assert v.L == pytest.approx(2.702)
+    assert pytest.approx(2.702) == v.L
 
 
 def test_parameters_are_frozen(params):
