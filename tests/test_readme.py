@@ -1,0 +1,24 @@
+"""The README's Quick start is exactly two commands, and CI runs its test command verbatim."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def quick_start_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.S)
+    return [line for block in blocks for line in block.splitlines() if line.strip()]
+
+
+def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
+    commands = quick_start_commands()
+    assert len(commands) == 2
+    setup_and_run, setup_and_test = commands
+    assert "workbench" in setup_and_run and "pytest" in setup_and_test
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert setup_and_test in ci
