@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-PARAMS_PACKAGE = "models.params"
+PARAMS_PACKAGE = "models"
 
 
 class ParameterError(ValueError):
@@ -325,7 +325,7 @@ def load_params(override: Path | str | None = None) -> ModelParams:
     The override file may hold the sections ``vehicle``, ``tyre``, ``motor`` and ``battery``
     (the last two as in ``params/powertrain.yaml``). Raises :class:`ParameterError`.
     """
-    root = resources.files(PARAMS_PACKAGE)
+    root = resources.files(PARAMS_PACKAGE) / "params"
     defaults = {
         "vehicle": _read_yaml(root / "vehicle.yaml", "models/params/vehicle.yaml"),
         "tyre": _read_yaml(root / "tyre.yaml", "models/params/tyre.yaml"),
