@@ -33,15 +33,13 @@ def quasi_static_slips(
     p = model.p
     M_br = model.wheel_torques(u)
     kappa_peak, _ = model.tyre.peak_slips(mu)
-    alpha = model.slip_angles(z, delta)
     K_x = model.tyre.lon.K_per_Fz
     kappa = ca.fmax(ca.fmin(-M_br / (p.R * K_x * model.Fz_static), kappa_peak), -kappa_peak)
     for _ in range(steps):
         forces = model.tyre_forces(z, kappa, delta, mu)
         du = model.chassis_accelerations(z, forces)[0]
         target = -(M_br + p.I_w * du / p.R) / p.R
-        _, dfx = model.unit_force_slope(kappa, alpha, mu)
-        slope = ca.fmax(dfx * forces.Fz, 1e-3 * K_x * forces.Fz)
+        slope = ca.fmax(forces.dFx_dkappa, 1e-3 * K_x * forces.Fz)
         kappa = kappa + (target - forces.Fx) / slope
         kappa = ca.fmax(ca.fmin(kappa, kappa_peak), -kappa_peak)
     return kappa

@@ -35,6 +35,7 @@ class TyreForces:
     F_Y: ca.SX  # force along the vehicle y axis [N]
     kappa: ca.SX  # longitudinal slip [-]
     alpha: ca.SX  # slip angle [rad]
+    dFx_dkappa: ca.SX  # slope of Fx in kappa at fixed load and slip angle [N]
 
 
 class VehicleModel:
@@ -110,15 +111,10 @@ class VehicleModel:
     def tyre_forces(self, z: ca.SX, kappa: ca.SX, delta: Expr, mu: Expr) -> TyreForces:
         """Tyre forces at given slips, with the loads they imply."""
         alpha = self.slip_angles(z, delta)
-        fx, fy, _ = self._unit_forces(kappa, alpha, mu)
+        fx, fy, dfx = self._unit_forces(kappa, alpha, mu)
         e, g = self._to_vehicle_axes(fx, fy, delta)
         Fz = smooth_positive(self.wheel_loads(z, e, g), self.p.Fz_eps)
-        return TyreForces(fx * Fz, fy * Fz, Fz, e * Fz, g * Fz, kappa, alpha)
-
-    def unit_force_slope(self, kappa: ca.SX, alpha: ca.SX, mu: Expr) -> tuple[ca.SX, ca.SX]:
-        """Per-unit-load F_x and its derivative in kappa at fixed alpha (wheel axes)."""
-        fx, _, dfx = self._unit_forces(kappa, alpha, mu)
-        return fx, dfx
+        return TyreForces(fx * Fz, fy * Fz, Fz, e * Fz, g * Fz, kappa, alpha, dfx * Fz)
 
     # -- chassis ---------------------------------------------------------------------------
     def chassis_accelerations(self, z: ca.SX, forces: TyreForces) -> ca.SX:
