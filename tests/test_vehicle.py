@@ -5,10 +5,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from scipy.optimize import root
 
 from models.integration import rk4_step
 from models.layout import BODY, WHEEL_SPEEDS, Input, State
+from models.steady_state import SteadyStateSolver, linear_bicycle
 from models.vehicle import free_rolling_state
 
 V0 = 100 / 3.6
@@ -79,37 +79,21 @@ def test_braking_only_left_wheels_yaws_left(vehicle, step_10ms):
     assert traj[-1, State.r] < -0.01
 
 
-def _steady_state(vehicle, plant, speed, delta):
-    """Steady cornering at constant ``speed``: unknowns v, r, phi, wheel speeds, a drive torque."""
-    w = ca.SX.sym("w", 8)
-    x = ca.vertcat(speed, w[0], w[1], w[2], 0.0, w[3:7], 0.0, 0.0, 0.0)
-    u = ca.vertcat(0, 0, 0, 0, -w[7])  # negative motor braking torque = drive, to hold the speed
-    dx = plant.dynamics(x, u, delta, MU)
-    residual = ca.vertcat(dx[State.u_f], dx[State.v], dx[State.r], dx[State.dphi], dx[WHEEL_SPEEDS])
-    F = ca.Function("F", [w], [residual, ca.jacobian(residual, w)])
-    w0 = np.r_[0, speed * delta / vehicle.p.L, 0, np.full(4, speed / vehicle.p.R), 0]
-    sol = root(
-        lambda q: np.asarray(F(q)[0]).ravel(), w0, jac=lambda q: np.asarray(F(q)[1]), tol=1e-13
-    )
-    assert sol.success
-    return sol.x
-
-
-@pytest.mark.parametrize("speed", [15.0, V0])
-def test_small_steer_steady_yaw_rate_matches_linear_bicycle(vehicle, plant, speed):
+@pytest.mark.parametrize("speed", [10.0, 15.0, V0, 40.0])
+def test_small_steer_steady_yaw_rate_matches_linear_bicycle(vehicle, plant, params, speed):
     """Linear bicycle r = u delta / (L + K_us u^2) from the tyre's cornering stiffness."""
-    p = vehicle.p
-    k = ca.SX.sym("k")
-    a = ca.SX.sym("a")
-    Fy = vehicle.tyre.forces(k, a, 1.0, MU)[1]
-    K_per_Fz = float(ca.Function("K", [k, a], [ca.jacobian(Fy, a)])(0, 0))
-    C_f = 2 * K_per_Fz * vehicle.Fz_static[0]
-    C_r = 2 * K_per_Fz * vehicle.Fz_static[2]
-    K_us = p.m / p.L * (p.b / C_f - p.a / C_r)
+    bicycle = linear_bicycle(vehicle, MU)
+    # the bicycle itself: axle stiffness 2 K/Fz Fz_static, and K_us = 0 because the stiffness is
+    # proportional to the static axle loads (b / C_f = a / C_r)
+    K = params.tyre.lateral.K_per_Fz
+    assert bicycle.C_front == pytest.approx(2 * K * vehicle.Fz_static[0], rel=1e-12)
+    assert bicycle.C_rear == pytest.approx(2 * K * vehicle.Fz_static[2], rel=1e-12)
+    assert abs(bicycle.K_us) < 1e-15
     delta = 0.002
-    r_bicycle = speed * delta / (p.L + K_us * speed**2)
-    r_model = _steady_state(vehicle, plant, speed, delta)[1]
-    assert r_model == pytest.approx(r_bicycle, rel=0.03)
+    r_model = SteadyStateSolver(vehicle, plant).at_steer(speed, delta, MU).x[State.r]
+    # the issue asks for 3 %; the only systematic gap is the slip regulariser v_eps (0.13 % at
+    # 10 m/s), so hold it to 0.5 %
+    assert r_model == pytest.approx(bicycle.yaw_rate_gain(speed) * delta, rel=0.005)
 
 
 def test_constant_brake_torque_energy_balance(vehicle):
