@@ -21,7 +21,7 @@ from enum import IntEnum
 import numpy as np
 
 
-class _Layout(IntEnum):
+class Layout(IntEnum):
     """An IntEnum whose members name the entries of a vector, in order."""
 
     @classmethod
@@ -44,7 +44,7 @@ class _Layout(IntEnum):
         return out
 
 
-class State(_Layout):
+class State(Layout):
     """Full plant state: 8 DOF (9 first-order states) plus the path."""
 
     u_f = 0  # forward speed [m/s]
@@ -61,7 +61,7 @@ class State(_Layout):
     psi = 11  # heading [rad]
 
 
-class Reduced(_Layout):
+class Reduced(Layout):
     """The controllers' reduced state z (quasi-static wheels, Appendix 1)."""
 
     u_f = 0
@@ -71,7 +71,7 @@ class Reduced(_Layout):
     dphi = 4
 
 
-class Input(_Layout):
+class Input(Layout):
     """The five braking torques [N m], all >= 0."""
 
     M_fr1r = 0  # friction brake, front right
@@ -81,7 +81,7 @@ class Input(_Layout):
     M_rb = 4  # regenerative torque of the motor at the front axle (wheel side, both wheels)
 
 
-class Wheel(_Layout):
+class Wheel(Layout):
     """Wheel order of every per-wheel vector (forces, loads, slips)."""
 
     w1r = 0

@@ -2,9 +2,10 @@
 
 With T = m/2 [(u_f - h' r phi)^2 + (v + h' dphi)^2] + I_x/2 dphi^2 + I_z/2 r^2 + J r dphi
 + (I_y - I_z)/2 r^2 phi^2 + I_w/2 sum omega^2 and V = (c_phi1 + c_phi2 - m g h')/2 phi^2,
-eqs (1)-(8) give d(T + V)/dt = tyre-force power on the body + wheel-torque power - roll damping.
-The paper's small-roll equations drop terms of order phi^2, so the balance is exact where the
-body does not roll and holds to those terms (a part in 1e5 of the power scale) where it does.
+eqs (1)-(8) give d(T + V)/dt = tyre-force power on the body + wheel-torque power - roll damping,
+up to one term: the Lagrangian yaw equation has (m h'^2 + I_y - I_z)(phi^2 dr + 2 r phi dphi)
+that the paper's small-roll eq (3) drops. The test closes the balance with exactly that term's
+power, so any other error in the mass matrix or the forces shows.
 """
 
 from __future__ import annotations
@@ -44,6 +45,12 @@ def power_balance(p, x, u, delta, dx, Fx, Fy):
     return dT + dV - (tyres_on_body + wheels - damping)
 
 
+def dropped_yaw_term(p, x, dx):
+    """The yaw moment a Lagrangian derivation adds to eq (3) and the paper drops (O(phi^2))."""
+    r, phi, dphi, dr = x[2], x[3], x[4], dx[2]
+    return (p.m * p.h_roll**2 + p.I_y - p.I_z) * (phi**2 * dr + 2 * r * phi * dphi)
+
+
 @given(
     speed=st.floats(5.0, 40.0),
     v=st.floats(-1.0, 1.0),
@@ -66,8 +73,8 @@ def test_power_balance(plant, params, speed, v, r, phi, dphi, slips, torques, de
     dx = np.asarray(plant.dynamics(x, u, delta, 0.5)).ravel()
     Fx, Fy = (np.asarray(s).ravel() for s in plant.signals(x, u, delta, 0.5)[:2])
     residual = power_balance(p, x, u, delta, dx, Fx, Fy)
-    power_scale = p.m * p.g * speed
-    if rolling:
-        assert abs(residual) < 1e-5 * power_scale
-    else:
-        assert abs(residual) < 1e-11 * power_scale
+    # the balance closes to rounding once the power of the dropped yaw term is counted
+    expected = x[State.r] * dropped_yaw_term(p, x, dx)
+    assert abs(residual - expected) < 1e-11 * p.m * p.g * speed
+    if not rolling:
+        assert expected == 0.0

@@ -1,0 +1,82 @@
+"""The controller interface: what every braking controller receives and returns.
+
+A controller is a plain object built from (model, tuning). The simulator calls ``reset`` once per
+run and ``step`` at every sample; it knows nothing of how a controller works inside. Controllers
+see the true reduced state z = [u_f, v, r, phi, dphi] (the paper assumes a state estimator) and
+the reference; never the simulator's internals. Units SI; torques are magnitudes >= 0 in
+:class:`models.layout.Input` order.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from models.build import CarModel
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """What a controller may know about the run before it starts."""
+
+    sample_time: float  # controller period [s]
+    mu: float  # road friction, as the paper's vehicle state estimator provides it [-]
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The driver's demand and the reference model's targets at one sample."""
+
+    t: float  # time [s]
+    delta: float  # front wheel steer angle [rad]
+    decel_cmd: float  # demanded deceleration [m/s^2], >= 0
+    r_des: float  # desired yaw rate [rad/s]
+    beta_des: float = 0.0  # desired side slip [rad]
+
+
+@dataclass(frozen=True)
+class Command:
+    """Torques [N m] in Input order plus the solve statistics of the step that made them."""
+
+    torques: np.ndarray
+    wall_time_ns: int = 0
+    iterations: int = 0
+    status: str = "ok"  # "ok", or a short word for what happened (e.g. "fallback", "clipped")
+    stats: dict[str, float] = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """Every controller implements this."""
+
+    def reset(self, context: ControlContext) -> None:
+        """Prepare for a new run (clear warm starts, memories)."""
+
+    def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        """Torques for the next sample period from the reduced state ``z``."""
+
+
+def braking_force_demand(car: CarModel, decel: float) -> float:
+    """Total longitudinal tyre force [N] that decelerates the car at ``decel`` [m/s^2].
+
+    With the wheels decelerating along (quasi-static), the brakes also slow the wheels' inertia:
+    the torque at the wheels is (m + 4 I_w / R^2) decel R.
+    """
+    p = car.params.vehicle
+    return (p.m + 4.0 * p.I_w / p.R**2) * decel
+
+
+def timed(step_body):
+    """Wrap a step body ``(self, t, z, ref) -> (torques, iterations, status, stats)`` so the
+    returned :class:`Command` carries its wall time from ``perf_counter_ns``."""
+
+    def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        start = time.perf_counter_ns()
+        torques, iterations, status, stats = step_body(self, t, z, reference)
+        elapsed = time.perf_counter_ns() - start
+        return Command(np.asarray(torques, dtype=float), elapsed, iterations, status, stats)
+
+    step.__doc__ = step_body.__doc__
+    return step

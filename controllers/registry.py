@@ -1,0 +1,46 @@
+"""The controllers the workbench knows, by the name studies use, with their tuning schemas."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pydantic import BaseModel
+
+from controllers.base import Controller
+from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
+from models.build import CarModel
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """How to build one controller family from (model, tuning)."""
+
+    name: str
+    tuning: type[BaseModel]
+    build: Callable[[CarModel, BaseModel], Controller]
+    summary: str
+
+
+CONTROLLERS: dict[str, ControllerSpec] = {
+    spec.name: spec
+    for spec in (
+        ControllerSpec(
+            "friction_only",
+            FrictionOnlyTuning,
+            FrictionOnly,
+            "no regeneration; friction split front/rear by static axle load",
+        ),
+        ControllerSpec(
+            "phased_regen",
+            PhasedRegenTuning,
+            PhasedRegen,
+            "motor first to its limit, then front friction, then rear; no stability logic",
+        ),
+    )
+}
+
+
+def build_controller(car: CarModel, name: str, tuning: BaseModel) -> Controller:
+    """A controller of family ``name`` with validated ``tuning``."""
+    return CONTROLLERS[name].build(car, tuning)

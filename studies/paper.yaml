@@ -1,0 +1,33 @@
+# The paper's section 4: braking while cornering on mu = 0.3 at 100 km/h, three decelerations.
+# Steering (NOTES.md): from t = 3 s a 1 s ramp to the front wheel angle that gives a steady
+# lateral acceleration of 0.6 mu g, held. Braking: from t = 14 s a 0.5 s ramp, held; end 20 s.
+name: paper
+description: >
+  Jansen, Alirezaei, Kanarachos (TNO), section 4: scenarios 1-3 (0.58 / 1.18 / 1.72 m/s^2) with
+  the two baselines; the controller issues add SDRE (Q1, Q2), the two-stage controller and NMPC.
+simulation:
+  controller_rate_hz: 100
+  plant_step_s: 0.001
+  actuator_tau_s: 0.1
+scenarios:
+  - name: s1_decel_0.58
+    speed_kmh: 100
+    mu: 0.3
+    steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
+    braking: {t_start: 14.0, ramp_s: 0.5, decel: 0.58}
+    duration: 20
+  - name: s2_decel_1.18
+    speed_kmh: 100
+    mu: 0.3
+    steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
+    braking: {t_start: 14.0, ramp_s: 0.5, decel: 1.18}
+    duration: 20
+  - name: s3_decel_1.72
+    speed_kmh: 100
+    mu: 0.3
+    steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
+    braking: {t_start: 14.0, ramp_s: 0.5, decel: 1.72}
+    duration: 20
+controllers:
+  - name: friction_only
+  - name: phased_regen

@@ -1,0 +1,177 @@
+"""The simulated world between two controller samples, as one CasADi call.
+
+The simulation state augments the plant with everything that evolves continuously: the
+first-order actuator lags of the five torques, the driver's steer angle (piecewise linear, so
+it is integrated exactly from its rate), the battery SoC, the reference model's nominal path,
+and the energy integrals. One call integrates a whole sample period with fixed-step RK4 and
+returns the logged signals at its end.
+
+Reference model (NOTES.md): r_des = u_f delta / (L + K_us u_f^2), bounded by 0.85 mu g / u_f;
+the nominal path integrates psi_ref' = r_des and moves with the car's actual speed along the
+reference course psi_ref + beta_ref, beta_ref the linear bicycle's steady side slip at r_des.
+The simulator anchors the nominal path to the car until the driver brakes (see
+:mod:`workbench.simulator`). Energies (W integrated to J): braking = sum of wheel braking
+torque x wheel speed (friction and motor); recuperated = electrical power into the battery
+terminals; stored = power into the cells after the battery's resistance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from models.build import CarModel
+from models.integration import rk4_step
+from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, State
+from models.smooth import smooth_abs
+from models.steady_state import linear_bicycle
+from workbench.compiled import compiled
+
+R_DES_FRICTION_FRACTION = 0.85  # NOTES.md: |r_des| <= 0.85 mu g / u_f
+
+
+class Sim(Layout):
+    """Simulation state: the plant's State first, then the augmenting signals."""
+
+    u_f = 0
+    v = 1
+    r = 2
+    phi = 3
+    dphi = 4
+    omega_1r = 5
+    omega_1l = 6
+    omega_2r = 7
+    omega_2l = 8
+    x = 9
+    y = 10
+    psi = 11
+    M_fr1r = 12  # applied torques after the actuator lag [N m]
+    M_fr1l = 13
+    M_fr2r = 14
+    M_fr2l = 15
+    M_rb = 16
+    delta = 17  # front wheel steer angle [rad]
+    soc = 18
+    psi_ref = 19  # nominal path heading [rad] and position [m]
+    x_ref = 20
+    y_ref = 21
+    E_braking = 22  # [J] since t = 0
+    E_recuperated = 23
+    E_stored = 24
+
+
+PLANT = slice(0, State.size())
+APPLIED = slice(Sim.M_fr1r, Sim.M_rb + 1)
+
+OUTPUTS = [
+    f"{q}_{w}" for q in ("Fx", "Fy", "Fz", "kappa", "alpha", "util") for w in WHEEL_LABELS
+] + ["a_x", "a_y", "r_des", "beta_ref", "P_motor", "P_batt", "P_stored", "P_charge_max"]
+OUTPUTS += ["motor_limit"]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """CasADi Functions of the closed loop for one model and sample period."""
+
+    interval: ca.Function  # (s, M_cmd[5], delta_rate, mu, tau) -> (s_next, outputs at s_next)
+    outputs: ca.Function  # (s, mu) -> outputs
+    sample_time: float
+    substeps: int
+
+
+def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
+    p = car.params.vehicle
+    s = ca.SX.sym("s", Sim.size())
+    M_cmd = ca.SX.sym("M_cmd", Input.size())
+    delta_rate, mu, tau = ca.SX.sym("delta_rate"), ca.SX.sym("mu"), ca.SX.sym("tau")
+    x, M_app, delta = s[PLANT], s[APPLIED], s[Sim.delta]
+    dx, forces = car.vehicle.plant(x, M_app, delta, mu)
+    omega = x[WHEEL_SPEEDS]
+    omega_front = 0.5 * (omega[0] + omega[1])
+    P_motor = car.powertrain.motor_power(M_app[Input.M_rb], omega_front)
+    _, dsoc, P_stored, P_charge_max = car.powertrain.battery(P_motor, s[Sim.soc])
+    P_braking = ca.dot(car.vehicle.wheel_torques(M_app) * ca.tanh(omega / p.omega_eps), omega)
+
+    u_f, v = x[State.u_f], x[State.v]
+    bicycle = linear_bicycle(car.vehicle, 0.5)  # independent of mu (stiffness per load)
+    u_d = smooth_abs(u_f, p.v_eps)
+    r_bound = R_DES_FRICTION_FRACTION * mu * p.g / u_d
+    r_des = ca.fmin(ca.fmax(u_f * delta / (p.L + bicycle.K_us * u_f**2), -r_bound), r_bound)
+    # the reference moves along its own course psi_ref + beta_ref: the bicycle's steady side
+    # slip at r_des (rear axle force m a_y a / L), so a car that holds r_des holds the path
+    beta_ref = p.b * r_des / u_d - p.m * p.a * u_f * r_des / (p.L * bicycle.C_rear)
+    speed = ca.sqrt(u_f**2 + v**2)
+    course_ref = s[Sim.psi_ref] + beta_ref
+    ds = ca.vertcat(
+        dx,
+        (M_cmd - M_app) / tau,
+        delta_rate,
+        dsoc,
+        r_des,
+        speed * ca.cos(course_ref),
+        speed * ca.sin(course_ref),
+        P_braking,
+        P_motor,
+        P_stored,
+    )
+    dynamics = ca.Function(
+        "closed_loop",
+        [s, M_cmd, delta_rate, mu, tau],
+        [ds],
+        ["s", "M_cmd", "delta_rate", "mu", "tau"],
+        ["ds"],
+    )
+    util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu * forces.Fz)
+    outputs = ca.vertcat(
+        forces.Fx,
+        forces.Fy,
+        forces.Fz,
+        forces.kappa,
+        forces.alpha,
+        util,
+        dx[State.u_f] - x[State.r] * v,
+        dx[State.v] + x[State.r] * u_f,
+        r_des,
+        beta_ref,
+        P_motor,
+        P_motor,  # no auxiliary loads: the battery terminals see the motor's electrical power
+        P_stored,
+        P_charge_max,
+        # the motor's torque limit at the wheels: its speed-dependent map and, conservatively
+        # (efficiency < 1), mechanical power within the battery's charge-power limit
+        ca.fmin(
+            car.powertrain.regen_limit(omega_front),
+            P_charge_max / ca.fmax(omega_front, 1.0),
+        ),
+    )
+    if outputs.numel() != len(OUTPUTS):
+        raise AssertionError(f"{outputs.numel()} outputs for {len(OUTPUTS)} names")
+    out = ca.Function("closed_loop_outputs", [s, mu], [outputs], ["s", "mu"], ["outputs"])
+    return dynamics, out
+
+
+def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedLoop:
+    """Build the sample-period integrator: ``round(sample_time / plant_step)`` RK4 steps."""
+    substeps = round(sample_time / plant_step)
+    if substeps < 1 or abs(substeps * plant_step - sample_time) > 1e-9 * sample_time:
+        raise ValueError(
+            f"the controller period {sample_time} s must be a whole number of plant steps "
+            f"of {plant_step} s"
+        )
+    dynamics, outputs = _augmented(car)
+    step = rk4_step(dynamics, sample_time / substeps, substeps=1)
+    s = ca.MX.sym("s", Sim.size())
+    M_cmd = ca.MX.sym("M_cmd", Input.size())
+    delta_rate, mu, tau = ca.MX.sym("delta_rate"), ca.MX.sym("mu"), ca.MX.sym("tau")
+    sk = s
+    for _ in range(substeps):
+        sk = step(sk, M_cmd, delta_rate, mu, tau)
+    interval = ca.Function(
+        "closed_loop_interval",
+        [s, M_cmd, delta_rate, mu, tau],
+        [sk, outputs(sk, mu)],
+        ["s", "M_cmd", "delta_rate", "mu", "tau"],
+        ["s_next", "outputs"],
+    )
+    return ClosedLoop(compiled(interval), compiled(outputs), sample_time, substeps)

@@ -1,0 +1,123 @@
+"""Metrics of one run, from its time series: the contract of ``summary.csv``.
+
+Definitions (also printed in every report, :data:`DEFINITIONS`):
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+SATURATION_LEVEL = 0.95
+DEVIATION_TIME = 20.0
+DEVIATION_WINDOW_S = 3.0
+
+DEFINITIONS: dict[str, str] = {
+    "recuperated_energy_J": "electrical energy into the battery terminals (motor efficiency map "
+    "applied) over the braking phase, from the braking command's start to the end of the run",
+    "stored_energy_J": "energy into the cells after the battery's internal resistance "
+    "(U_oc I), over the braking phase",
+    "braking_energy_J": "sum over the four wheels of braking torque (friction and motor) times "
+    "wheel speed, integrated over the braking phase",
+    "regen_efficiency": "recuperated_energy_J / braking_energy_J",
+    "deviation_20s_m": "distance of the CG to the nominal path at t = 20 s (empty if the run "
+    "ended earlier). The nominal path is the car's own path until braking starts; from then on "
+    "the reference model continues it: heading rate r_des, course psi_ref + beta_ref (the "
+    "linear bicycle's steady side slip at r_des), moving with the car's actual speed",
+    "max_deviation_m": "largest distance of the CG to the nominal path over the run",
+    "max_sideslip_deg": "largest |atan(v / u_f)| over the run",
+    "yaw_rate_rms_error": "root mean square of r - r_des over the braking phase [rad/s]",
+    "max_tyre_utilisation": "largest sqrt(Fx^2 + Fy^2) / (mu Fz) over wheels and time",
+    "front_saturated_s": f"time either front tyre spends above {SATURATION_LEVEL} utilisation",
+    "solve_time_median_us": "median wall time of the controller's step (perf_counter_ns)",
+    "solve_time_p99_us": "99th percentile of the controller's step wall time",
+    "solve_time_max_us": "largest controller step wall time",
+    "wall_time_s": "wall time of the whole simulated run",
+}
+
+
+def path_deviation(
+    x: np.ndarray, y: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray, window: int
+) -> np.ndarray:
+    """Distance [m] of each point (x, y) to the polyline (x_ref, y_ref).
+
+    Each point is compared with the segments within ``window`` samples of its own time, which
+    keeps a path that comes back near itself from matching the wrong lap.
+    """
+    n = len(x)
+    if n == 1:
+        return np.hypot(x - x_ref, y - y_ref)
+    px, py = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ax, ay = np.asarray(x_ref[:-1], dtype=float), np.asarray(y_ref[:-1], dtype=float)
+    bx, by = np.asarray(x_ref[1:], dtype=float), np.asarray(y_ref[1:], dtype=float)
+    idx = np.arange(n)[:, None] + np.arange(-window, window + 1)[None, :]
+    idx = np.clip(idx, 0, n - 2)
+    sx, sy = bx[idx] - ax[idx], by[idx] - ay[idx]
+    qx, qy = px[:, None] - ax[idx], py[:, None] - ay[idx]
+    length2 = sx * sx + sy * sy
+    s = np.where(length2 > 0, (qx * sx + qy * sy) / np.where(length2 > 0, length2, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return np.hypot(qx - s * sx, qy - s * sy).min(axis=1)
+
+
+def _value_at(t: np.ndarray, values: np.ndarray, at: float) -> float:
+    if len(t) == 0 or at < t[0] - 1e-9 or at > t[-1] + 1e-9:
+        return math.nan
+    return float(np.interp(at, t, values))
+
+
+def _phase_integral(t: np.ndarray, cumulative: np.ndarray, start: float) -> float:
+    """Increase of a cumulative signal from ``start`` to the end of the trace."""
+    if t[-1] <= start:
+        return 0.0
+    return float(cumulative[-1] - np.interp(start, t, cumulative))
+
+
+def run_metrics(trace: pd.DataFrame, braking_start: float, sample_time: float) -> dict[str, float]:
+    """The summary metrics of a trace that has its ``deviation`` (see :func:`with_deviation`)."""
+    t = trace["t"].to_numpy()
+    deviation = trace["deviation"].to_numpy()
+    braking = _phase_integral(t, trace["E_braking"].to_numpy(), braking_start)
+    recuperated = _phase_integral(t, trace["E_recuperated"].to_numpy(), braking_start)
+    stored = _phase_integral(t, trace["E_stored"].to_numpy(), braking_start)
+    util = trace[[c for c in trace.columns if c.startswith("util_")]].to_numpy()
+    front = np.fmax(trace["util_1r"].to_numpy(), trace["util_1l"].to_numpy())
+    solve = trace["solve_time_us"].dropna().to_numpy()
+    sideslip = np.degrees(np.abs(np.arctan2(trace["v"].to_numpy(), trace["u_f"].to_numpy())))
+    phase = t >= braking_start - 1e-9
+    yaw_error = (trace["r"].to_numpy() - trace["r_des"].to_numpy())[phase]
+
+    def finite_max(a: np.ndarray) -> float:
+        a = a[np.isfinite(a)]
+        return float(a.max()) if a.size else math.nan
+
+    return {
+        "recuperated_energy_J": recuperated,
+        "stored_energy_J": stored,
+        "braking_energy_J": braking,
+        "regen_efficiency": recuperated / braking if braking > 0 else math.nan,
+        "deviation_20s_m": _value_at(t, deviation, DEVIATION_TIME),
+        "max_deviation_m": finite_max(deviation),
+        "max_sideslip_deg": finite_max(sideslip),
+        "yaw_rate_rms_error": float(np.sqrt(np.nanmean(yaw_error**2))) if yaw_error.size else 0.0,
+        "max_tyre_utilisation": finite_max(util.ravel()),
+        "front_saturated_s": float(np.count_nonzero(front > SATURATION_LEVEL) * sample_time),
+        "solve_time_median_us": float(np.median(solve)) if solve.size else math.nan,
+        "solve_time_p99_us": float(np.percentile(solve, 99)) if solve.size else math.nan,
+        "solve_time_max_us": float(solve.max()) if solve.size else math.nan,
+    }
+
+
+def with_deviation(trace: pd.DataFrame, sample_time: float) -> pd.DataFrame:
+    """The trace with its ``deviation`` column [m] added."""
+    window = max(1, round(DEVIATION_WINDOW_S / sample_time))
+    deviation = path_deviation(
+        trace["x"].to_numpy(),
+        trace["y"].to_numpy(),
+        trace["x_ref"].to_numpy(),
+        trace["y_ref"].to_numpy(),
+        window,
+    )
+    return trace.assign(deviation=deviation)

@@ -1,0 +1,102 @@
+"""Scenarios: initial speed, friction, the driver's steering and braking profiles, duration.
+
+The paper's manoeuvre (section 4, NOTES.md): at 100 km/h on mu = 0.3, from t = 3 s a 1 s ramp
+to a front wheel angle delta_0 that gives a steady lateral acceleration of 0.6 mu g, held; from
+t = 14 s a 0.5 s ramp to the demanded deceleration, held; the run ends at 20 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from models.build import CarModel
+from models.steady_state import SteadyStateSolver
+
+
+class Strict(BaseModel):
+    """Frozen, unknown keys forbidden."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class SteeringProfile(Strict):
+    """Ramp from 0 at ``t_start`` over ``ramp_s`` to the front wheel angle delta_0, then hold.
+
+    delta_0 is given directly [rad, > 0 left] or as the steady lateral acceleration it produces,
+    ``lateral_accel_fraction`` of mu g at the initial speed (solved on the 8-DOF model).
+    """
+
+    t_start: float = Field(default=3.0, ge=0.0)
+    ramp_s: float = Field(default=1.0, gt=0.0, le=60.0)
+    delta_0: float | None = Field(default=None, ge=-0.3, le=0.3)
+    lateral_accel_fraction: float | None = Field(default=None, gt=-0.95, lt=0.95)
+
+    @model_validator(mode="after")
+    def _one_of(self) -> SteeringProfile:
+        if (self.delta_0 is None) == (self.lateral_accel_fraction is None):
+            raise ValueError("give exactly one of delta_0 and lateral_accel_fraction")
+        return self
+
+
+class BrakingProfile(Strict):
+    """Ramp from 0 at ``t_start`` over ``ramp_s`` to the deceleration ``decel`` [m/s^2], hold."""
+
+    t_start: float = Field(default=14.0, ge=0.0)
+    ramp_s: float = Field(default=0.5, gt=0.0, le=60.0)
+    decel: float = Field(ge=0.0, le=10.0)
+
+
+class Scenario(Strict):
+    """One driving situation. ``speed_kmh`` initial speed, straight and free rolling."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
+    speed_kmh: float = Field(default=100.0, gt=5.0, le=250.0)
+    mu: float = Field(default=0.3, ge=0.05, le=1.5)
+    steering: SteeringProfile
+    braking: BrakingProfile
+    duration: float = Field(default=20.0, gt=0.0, le=600.0)
+
+
+def _ramp(t: float, t_start: float, ramp_s: float) -> float:
+    return min(max((t - t_start) / ramp_s, 0.0), 1.0)
+
+
+@dataclass(frozen=True)
+class Driver:
+    """The scenario with delta_0 resolved: steering and braking demand as functions of time."""
+
+    scenario: Scenario
+    delta_0: float  # [rad]
+
+    @property
+    def speed(self) -> float:
+        """Initial speed [m/s]."""
+        return self.scenario.speed_kmh / 3.6
+
+    def steer(self, t: float) -> float:
+        """Front wheel steer angle [rad] at time t [s]."""
+        s = self.scenario.steering
+        return self.delta_0 * _ramp(t, s.t_start, s.ramp_s)
+
+    def decel(self, t: float) -> float:
+        """Demanded deceleration [m/s^2] at time t [s]."""
+        b = self.scenario.braking
+        return b.decel * _ramp(t, b.t_start, b.ramp_s)
+
+    @property
+    def braking_start(self) -> float:
+        return self.scenario.braking.t_start
+
+
+def resolve_driver(car: CarModel, scenario: Scenario) -> Driver:
+    """Resolve delta_0 (solving the steady turn if it is given as a lateral acceleration)."""
+    s = scenario.steering
+    if s.delta_0 is not None:
+        return Driver(scenario, s.delta_0)
+    a_y = s.lateral_accel_fraction * scenario.mu * car.params.vehicle.g
+    steady = SteadyStateSolver(car.vehicle, car.plant).at_lateral_acceleration(
+        scenario.speed_kmh / 3.6, a_y, scenario.mu
+    )
+    return Driver(scenario, steady.delta)

@@ -1,0 +1,161 @@
+"""Closed-loop simulation of one scenario with one controller.
+
+The controller is sampled every ``sample_time`` with zero-order hold; its torques pass through
+the physical limits (torques >= 0, motor within its speed and battery-charge limit) and a
+first-order lag (NOTES.md: one time constant, the slowest actuator's) before they reach the
+plant.
+
+The nominal path is the car's own path until the driver starts braking (the simulator keeps
+the reference path states on the car, course matched: psi_ref + beta_ref = psi + beta); from
+then on the reference model continues it. The deviation so measures what braking does to the
+line the car was on. (NOTES.md integrates the reference from t = 0; then the car's yaw lag in
+the steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off that path by
+0.4 m/s before any braking, swamping the effect of the controllers.)
+
+A non-finite state, an exploding state or a spin-out ends the run as ``failed`` with the
+reason; what was logged until then is kept. A controller that raises, or returns non-finite
+torques, fails the run the same way.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from pydantic import Field
+
+from controllers.base import ControlContext, Controller, Reference
+from models.build import CarModel
+from models.layout import Input, Reduced, State
+from models.vehicle import free_rolling_state
+from workbench.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
+from workbench.scenarios import Driver, Strict
+
+COMMANDED = [f"{name}_cmd" for name in Input.names()]
+COLUMNS = ["t", *Sim.names(), *OUTPUTS, *COMMANDED, "decel_cmd", "solve_time_us", "iterations"]
+COL = {name: i for i, name in enumerate(COLUMNS)}
+_OUT = {name: i for i, name in enumerate(OUTPUTS)}
+
+
+class SimulationSettings(Strict):
+    """Sample rates, actuator lag, and the limits that end a run."""
+
+    controller_rate_hz: float = Field(default=100.0, ge=1.0, le=2000.0)
+    plant_step_s: float = Field(default=0.001, gt=0.0, le=0.001)
+    actuator_tau_s: float = Field(default=0.1, gt=0.0, le=2.0)
+    max_sideslip_deg: float = Field(default=20.0, gt=0.0, le=90.0)
+    max_heading_error_deg: float = Field(default=60.0, gt=0.0, le=180.0)
+    stop_speed: float = Field(default=1.0, ge=0.1, le=10.0)
+
+    @property
+    def sample_time(self) -> float:
+        return 1.0 / self.controller_rate_hz
+
+
+@dataclass
+class RunResult:
+    """One simulated run: status, reason, the time series and the controller's statuses."""
+
+    status: str  # "ok" or "failed"
+    reason: str
+    trace: pd.DataFrame
+    controller_status: list[str]
+    wall_time_s: float
+
+
+class Simulator:
+    """Builds the closed loop once; simulates any number of (driver, controller) runs."""
+
+    def __init__(self, car: CarModel, settings: SimulationSettings) -> None:
+        self.car = car
+        self.settings = settings
+        self.loop: ClosedLoop = closed_loop(car, settings.sample_time, settings.plant_step_s)
+
+    def initial_state(self, driver: Driver) -> np.ndarray:
+        s = np.zeros(Sim.size())
+        s[: State.size()] = free_rolling_state(self.car.vehicle, driver.speed)
+        s[Sim.delta] = driver.steer(0.0)
+        s[Sim.soc] = self.car.params.battery.soc_initial
+        return s
+
+    def _failure(self, s: np.ndarray) -> str | None:
+        cfg = self.settings
+        if not math.isfinite(s.sum()):
+            return "non-finite state"
+        u, v = s[Sim.u_f], s[Sim.v]
+        if u <= 0 or abs(s[Sim.r]) > 5.0 or s[Sim.omega_1r : Sim.omega_2l + 1].min() < -1.0:
+            return f"exploding state (u_f = {u:.3g} m/s, r = {s[Sim.r]:.3g} rad/s)"
+        beta = math.degrees(math.atan2(v, u))
+        if abs(beta) > cfg.max_sideslip_deg:
+            return f"spin-out: side slip {beta:.1f} deg beyond {cfg.max_sideslip_deg} deg"
+        heading = math.degrees(s[Sim.psi] - s[Sim.psi_ref])
+        if abs(heading) > cfg.max_heading_error_deg:
+            return f"spin-out: heading error {heading:.1f} deg beyond {cfg.max_heading_error_deg}"
+        return None
+
+    def run(self, driver: Driver, controller: Controller) -> RunResult:
+        """Simulate ``driver``'s scenario with ``controller``."""
+        start = time.perf_counter()
+        cfg, loop = self.settings, self.loop
+        mu, Ts = driver.scenario.mu, cfg.sample_time
+        n = round(driver.scenario.duration / Ts)
+        log = np.full((n + 1, len(COLUMNS)), np.nan)
+        statuses: list[str] = []
+        status, reason = "ok", ""
+
+        def record(k: int, s: np.ndarray, out: np.ndarray) -> None:
+            t = k * Ts
+            log[k, COL["t"]] = t
+            log[k, 1 : 1 + Sim.size()] = s
+            log[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
+            log[k, COL["decel_cmd"]] = driver.decel(t)
+
+        s = self.initial_state(driver)
+        out = np.asarray(loop.outputs(s, mu)).ravel()
+        controller.reset(ControlContext(sample_time=Ts, mu=mu))
+        last = n
+        for k in range(n):
+            t = k * Ts
+            record(k, s, out)
+            reference = Reference(
+                t=t, delta=s[Sim.delta], decel_cmd=driver.decel(t), r_des=out[_OUT["r_des"]]
+            )
+            try:
+                command = controller.step(t, s[: Reduced.size()].copy(), reference)
+                torques = np.asarray(command.torques, dtype=float).reshape(Input.size())
+            except Exception as exc:  # a controller's bug ends its run, not the study
+                reason = f"controller raised {type(exc).__name__} at t = {t:.2f} s: {exc}"
+            else:
+                if not math.isfinite(torques.sum()):
+                    reason = f"controller returned non-finite torques {torques} at t = {t:.2f} s"
+            if reason:  # the state at k is logged; there is no command for it
+                status, last = "failed", k
+                break
+            log[k, COL["M_fr1r_cmd"] : COL["M_rb_cmd"] + 1] = torques
+            log[k, COL["solve_time_us"]] = command.wall_time_ns / 1e3
+            log[k, COL["iterations"]] = command.iterations
+            statuses.append(command.status)
+            applied = np.maximum(torques, 0.0)
+            applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
+            delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
+            s_next, out_next = loop.interval(s, applied, delta_rate, mu, cfg.actuator_tau_s)
+            s, out = np.asarray(s_next).ravel(), np.asarray(out_next).ravel()
+            if t + Ts < driver.braking_start - 1e-9:
+                s[Sim.x_ref], s[Sim.y_ref] = s[Sim.x], s[Sim.y]
+                beta = math.atan2(s[Sim.v], s[Sim.u_f])
+                s[Sim.psi_ref] = s[Sim.psi] + beta - out[_OUT["beta_ref"]]
+            failure = self._failure(s)
+            if failure:
+                status, reason = "failed", f"{failure} at t = {t + Ts:.2f} s"
+            elif s[Sim.u_f] < cfg.stop_speed:
+                reason = f"stopped at t = {t + Ts:.2f} s"
+            if reason:
+                last = k + 1
+                break
+        if np.isnan(log[last, COL["t"]]):
+            record(last, s, out)
+        trace = pd.DataFrame(log[: last + 1], columns=COLUMNS)
+        return RunResult(status, reason, trace, statuses, time.perf_counter() - start)

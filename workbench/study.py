@@ -1,0 +1,266 @@
+"""Study files: scenarios x controllers x tunings (x sweep axes), parsed once into typed objects.
+
+A study YAML holds ``name``, optional ``description``, ``output`` (default
+``results/<name>``), ``params`` (a parameter override file, relative to the study file),
+``simulation`` (:class:`~workbench.simulator.SimulationSettings`), ``scenarios``
+(:class:`~workbench.scenarios.Scenario`), ``controllers`` (a name from the registry and named
+tunings) and an optional ``sweep``: ``axes`` mapping a field path (``scenario.mu``,
+``scenario.braking.decel``, ``tuning.<field>``) to a list of values or a
+``{linspace: [start, stop, n]}`` / ``{logspace: [start_exp, stop_exp, n]}`` spec; the runs are
+the cartesian product (``mode: product``) or the element-wise zip (``mode: zip``) of the axes.
+
+A bad file raises :class:`StudyError`: one paragraph naming the file, the key path, the value
+and what is allowed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from controllers.registry import CONTROLLERS
+from workbench.scenarios import Scenario, Strict
+from workbench.simulator import SimulationSettings
+
+
+class StudyError(ValueError):
+    """A study file cannot be read or does not describe a valid study."""
+
+
+class ControllerEntry(Strict):
+    """A controller family and its named tunings (each a mapping of tuning fields)."""
+
+    name: str
+    tunings: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"default": {}})
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, name: str) -> str:
+        if name not in CONTROLLERS:
+            raise ValueError(f"unknown controller; known: {sorted(CONTROLLERS)}")
+        return name
+
+    @field_validator("tunings")
+    @classmethod
+    def _named(cls, tunings: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        if not tunings:
+            raise ValueError("give at least one tuning (an empty mapping {} uses the defaults)")
+        return tunings
+
+
+class Space(Strict):
+    linspace: tuple[float, float, int] | None = None
+    logspace: tuple[float, float, int] | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> Space:
+        if (self.linspace is None) == (self.logspace is None):
+            raise ValueError("give exactly one of linspace and logspace")
+        n = (self.linspace or self.logspace)[2]
+        if n < 1:
+            raise ValueError("the number of points must be >= 1")
+        return self
+
+    def values(self) -> list[float]:
+        if self.linspace is not None:
+            return [float(v) for v in np.linspace(*self.linspace)]
+        return [float(v) for v in np.logspace(*self.logspace)]
+
+
+class Sweep(Strict):
+    axes: dict[str, list[float | int | str | bool] | Space] = Field(min_length=1)
+    mode: Literal["product", "zip"] = "product"
+
+    @field_validator("axes")
+    @classmethod
+    def _paths(cls, axes: dict[str, Any]) -> dict[str, Any]:
+        for path in axes:
+            head = path.split(".", 1)[0]
+            if head not in ("scenario", "tuning") or "." not in path:
+                raise ValueError(
+                    f"axis '{path}' must start with 'scenario.' or 'tuning.' and name a field"
+                )
+        return axes
+
+    def points(self) -> list[dict[str, Any]]:
+        """Every combination of axis values, as {path: value}."""
+        names = list(self.axes)
+        values = [a.values() if isinstance(a, Space) else list(a) for a in self.axes.values()]
+        if self.mode == "zip":
+            lengths = {len(v) for v in values}
+            if len(lengths) != 1:
+                raise StudyError(f"sweep mode zip needs axes of equal length, got {lengths}")
+            combos = zip(*values, strict=True)
+        else:
+            combos = itertools.product(*values)
+        return [dict(zip(names, c, strict=True)) for c in combos]
+
+
+class Study(Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
+    description: str = ""
+    output: str | None = None
+    params: str | None = None
+    simulation: SimulationSettings = Field(default_factory=SimulationSettings)
+    scenarios: list[Scenario] = Field(min_length=1)
+    controllers: list[ControllerEntry] = Field(min_length=1)
+    sweep: Sweep | None = None
+
+    @field_validator("scenarios")
+    @classmethod
+    def _unique(cls, scenarios: list[Scenario]) -> list[Scenario]:
+        names = [s.name for s in scenarios]
+        if len(set(names)) != len(names):
+            raise ValueError(f"scenario names must be unique, got {names}")
+        return scenarios
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One fully resolved run: everything a worker needs to rebuild and run it."""
+
+    study: str
+    scenario: Scenario
+    controller: str
+    tuning_name: str
+    tuning: dict[str, Any]
+    simulation: SimulationSettings
+    params_path: str | None
+
+    @property
+    def run_id(self) -> str:
+        """A hash of the run's resolved configuration (deterministic)."""
+        payload = json.dumps(
+            {
+                "scenario": self.scenario.model_dump(mode="json"),
+                "controller": self.controller,
+                "tuning": self.tuning,
+                "simulation": self.simulation.model_dump(mode="json"),
+                "params": self.params_path,
+            },
+            sort_keys=True,
+        )
+        return hashlib.sha256(payload.encode()).hexdigest()[:12]
+
+
+@dataclass(frozen=True)
+class LoadedStudy:
+    study: Study
+    path: Path
+    runs: list[RunSpec]
+
+    @property
+    def output(self) -> Path:
+        return Path(self.study.output) if self.study.output else Path("results") / self.study.name
+
+
+def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "") -> str:
+    """One paragraph: file, key path (after ``prefix``), value, and what is allowed."""
+    err = exc.errors()[0]
+    loc = [str(p) for p in err["loc"]]
+    node: Any = data
+    found = True
+    for part in err["loc"]:
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            found = False
+            break
+    key = ".".join([prefix, *loc] if prefix else loc) or "(top level)"
+    msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "missing":
+        return f"{label}: key '{key}' is missing; it is required."
+    if err["type"] == "extra_forbidden":
+        return f"{label}: key '{key}' is not allowed here ({msg.lower()})."
+    shown = f" = {node!r}" if found and loc and not isinstance(node, dict | list) else ""
+    return f"{label}: '{key}'{shown} is not allowed: {msg}."
+
+
+def _set_path(data: dict[str, Any], path: list[str], value: Any) -> dict[str, Any]:
+    out = dict(data)
+    head, *rest = path
+    out[head] = _set_path(dict(out.get(head) or {}), rest, value) if rest else value
+    return out
+
+
+def _expand(study: Study, label: str, params_path: str | None) -> list[RunSpec]:
+    points = study.sweep.points() if study.sweep else [{}]
+    runs: list[RunSpec] = []
+    for scenario in study.scenarios:
+        for entry in study.controllers:
+            spec = CONTROLLERS[entry.name]
+            for tuning_name, values in entry.tunings.items():
+                seen: set[str] = set()
+                for point in points:
+                    scen = scenario.model_dump(exclude_none=True)
+                    tun = dict(values)
+                    applied = {}
+                    for path, value in point.items():
+                        head, *rest = path.split(".")
+                        if head == "scenario":
+                            scen = _set_path(scen, rest, value)
+                        elif rest[0] in spec.tuning.model_fields:
+                            tun = _set_path(tun, rest, value)
+                            applied[rest[-1]] = value
+                    try:
+                        scenario_run = Scenario.model_validate(scen)
+                    except ValidationError as exc:
+                        where = f"scenarios[{scenario.name}] (sweep point {point})"
+                        raise StudyError(_describe_error(label, exc, scen, where)) from None
+                    try:
+                        tuning = spec.tuning.model_validate(tun)
+                    except ValidationError as exc:
+                        where = f"controllers[{entry.name}].tunings.{tuning_name}"
+                        raise StudyError(_describe_error(label, exc, tun, where)) from None
+                    suffix = ",".join(
+                        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in applied.items()
+                    )
+                    run = RunSpec(
+                        study=study.name,
+                        scenario=scenario_run,
+                        controller=entry.name,
+                        tuning_name=f"{tuning_name}[{suffix}]" if suffix else tuning_name,
+                        tuning=tuning.model_dump(mode="json"),
+                        simulation=study.simulation,
+                        params_path=params_path,
+                    )
+                    if run.run_id not in seen:  # an axis that does not apply adds no runs
+                        seen.add(run.run_id)
+                        runs.append(run)
+    return runs
+
+
+def load_study(path: Path | str) -> LoadedStudy:
+    """Read, validate and expand a study file. Raises :class:`StudyError`."""
+    path = Path(path)
+    label = str(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise StudyError(f"{label}: file not found.") from None
+    except IsADirectoryError:
+        raise StudyError(f"{label}: is a folder, not a study file.") from None
+    except yaml.YAMLError as exc:
+        raise StudyError(f"{label}: not valid YAML ({' '.join(str(exc).split())}).") from None
+    if not isinstance(data, dict):
+        raise StudyError(f"{label}: expected a mapping of study keys, got {type(data).__name__}.")
+    try:
+        study = Study.model_validate(data)
+    except ValidationError as exc:
+        raise StudyError(_describe_error(label, exc, data)) from None
+    params_path = None
+    if study.params:
+        resolved = (path.parent / study.params).resolve()
+        if not resolved.is_file():
+            raise StudyError(f"{label}: 'params' = {study.params!r}: no such file ({resolved}).")
+        params_path = str(resolved)
+    return LoadedStudy(study=study, path=path, runs=_expand(study, label, params_path))
