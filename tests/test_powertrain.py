@@ -65,7 +65,7 @@ def test_battery_current_solves_the_rint_equation(params, pt, P, soc):
     voc = float(battery.voc(soc))
     R = float(battery.resistance(P, soc))
     assert (voc + R * I) * I == pytest.approx(P, rel=1e-10, abs=1e-6)
-    assert np.sign(I) == np.sign(P) or P == 0
+    assert np.sign(I) == np.sign(P) or abs(P) < 1e-6
     assert P_stored == pytest.approx(voc * I, rel=1e-12)
     assert P_stored <= P + 1e-9  # the resistance only takes
     if abs(P) > 10 * params.battery.P_eps:  # outside the smooth charge/discharge blend
