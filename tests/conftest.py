@@ -32,3 +32,32 @@ def step_10ms(plant):
     from models.integration import rk4_step
 
     return rk4_step(plant.dynamics, 1e-3, substeps=10)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_cache(tmp_path_factory):
+    """Compiled closed-loop libraries go to a per-session folder, not the user's cache."""
+    import os
+
+    folder = tmp_path_factory.mktemp("compiled")
+    old = os.environ.get("REGEN_WORKBENCH_CACHE")
+    os.environ["REGEN_WORKBENCH_CACHE"] = str(folder)
+    yield
+    if old is None:
+        del os.environ["REGEN_WORKBENCH_CACHE"]
+    else:
+        os.environ["REGEN_WORKBENCH_CACHE"] = old
+
+
+@pytest.fixture(scope="session")
+def car(params):
+    from models.build import build_model
+
+    return build_model(params)
+
+
+@pytest.fixture(scope="session")
+def simulator(car):
+    from workbench.simulator import SimulationSettings, Simulator
+
+    return Simulator(car, SimulationSettings())

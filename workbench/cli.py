@@ -8,10 +8,12 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from models.parameters import ParameterError, load_params
 from models.steady_state import SteadyStateError
+from workbench.study import StudyError, load_study
 
 app = typer.Typer(
     add_completion=False,
@@ -26,7 +28,9 @@ def main() -> None:
 
 
 def _fail(message: str) -> None:
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False)
+    Console(stderr=True, soft_wrap=True).print(
+        f"[bold red]error:[/] {escape(message)}", highlight=False
+    )
     raise typer.Exit(code=2)
 
 
@@ -77,3 +81,114 @@ def describe(
             unit = f"{f.unit} ({' '.join(f.value)})" if isinstance(f.value, dict) else f.unit
             table.add_row(f.name, _format(f.value), unit, f.note)
         console.print(table)
+
+
+@app.command()
+def run(
+    study: Annotated[Path, typer.Argument(help="Study YAML file.")],
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder (default: the study's, results/<name>).")
+    ] = None,
+    jobs: Annotated[int, typer.Option(min=1, max=64, help="Parallel worker processes.")] = 2,
+) -> None:
+    """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from workbench.report import write_report
+    from workbench.runner import run_all
+
+    try:
+        loaded = load_study(study)
+        load_params(loaded.runs[0].params_path if loaded.runs else None)
+    except (StudyError, ParameterError) as exc:
+        _fail(str(exc))
+    out_dir = out or loaded.output
+    console = Console(stderr=True)
+    console.print(f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}")
+    columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=False) as progress:
+        task = progress.add_task("running", total=len(loaded.runs))
+
+        def done(row: dict) -> None:
+            progress.advance(task)
+
+        summary = run_all(loaded.runs, out_dir, jobs=jobs, on_done=done)
+    report = write_report(out_dir)
+    _print_summary(summary)
+    console.print(f"wrote {out_dir / 'summary.csv'}, {out_dir / 'runs'}/, {report}")
+    failed = summary[summary["status"] != "ok"]
+    if len(failed):
+        for _, row in failed.iterrows():
+            console.print(
+                f"[red]failed[/] {escape(f'{row.run_id} {row.scenario} {row.controller}/')}"
+                f"{escape(f'{row.tuning}: {row.reason}')}",
+                highlight=False,
+            )
+        raise typer.Exit(code=1)
+
+
+def _print_summary(summary) -> None:
+    table = Table(title="summary", title_justify="left")
+    for name in (
+        "scenario",
+        "controller",
+        "tuning",
+        "status",
+        "recup. kJ",
+        "eff. %",
+        "dev. 20 s m",
+    ):
+        table.add_column(name)
+    for _, row in summary.iterrows():
+        table.add_row(
+            row.scenario,
+            row.controller,
+            row.tuning,
+            row.status,
+            f"{row.recuperated_energy_J / 1e3:.1f}",
+            f"{100 * row.regen_efficiency:.1f}",
+            f"{row.max_deviation_m:.2f}",
+        )
+    Console(stderr=True).print(table)
+
+
+@app.command()
+def report(
+    folder: Annotated[Path, typer.Argument(help="A study's output folder.")],
+) -> None:
+    """Re-render report.md and its plots from a study's saved results."""
+    from workbench.report import write_report
+
+    if not (folder / "summary.csv").is_file():
+        _fail(f"{folder}: no summary.csv here; give the output folder of a study run.")
+    typer.echo(str(write_report(folder)))
+
+
+@app.command(name="list")
+def list_known(
+    studies: Annotated[Path, typer.Option(help="Folder of study files.")] = Path("studies"),
+) -> None:
+    """The studies, controllers and tunings the workbench knows."""
+    from controllers.registry import CONTROLLERS
+
+    console = Console()
+    table = Table(title="controllers", title_justify="left")
+    for name in ("name", "tuning fields (defaults)", "what it does"):
+        table.add_column(name, overflow="fold")
+    for spec in CONTROLLERS.values():
+        fields = ", ".join(f"{k}={v.default!r}" for k, v in spec.tuning.model_fields.items())
+        table.add_row(spec.name, fields or "-", spec.summary)
+    console.print(table)
+    table = Table(title=f"studies in {studies}/", title_justify="left")
+    for name in ("file", "runs", "scenarios", "controllers / tunings"):
+        table.add_column(name, overflow="fold")
+    for path in sorted(studies.glob("*.yaml")):
+        try:
+            loaded = load_study(path)
+        except StudyError as exc:
+            table.add_row(path.name, "-", "invalid", str(exc))
+            continue
+        tunings = ", ".join(f"{c.name}: {'/'.join(c.tunings)}" for c in loaded.study.controllers)
+        scenarios = ", ".join(s.name for s in loaded.study.scenarios)
+        table.add_row(path.name, str(len(loaded.runs)), scenarios, tunings)
+    console.print(table)

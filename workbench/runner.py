@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import os
-import tempfile
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -24,6 +21,7 @@ import pandas as pd
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
 from models.parameters import load_params
+from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS, run_metrics, with_deviation
 from workbench.scenarios import resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
@@ -36,20 +34,6 @@ SUMMARY_COLUMNS = [
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 
 _WORKER_CACHE: dict[tuple[str | None, str], tuple[CarModel, Simulator]] = {}
-
-
-@contextmanager
-def atomic_path(target: Path) -> Iterator[Path]:
-    """A temporary path beside ``target`` that replaces it only when the block succeeds."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".part")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _simulator(params_path: str | None, settings: SimulationSettings) -> tuple[CarModel, Simulator]:

@@ -1,0 +1,126 @@
+"""Closed-loop runs: energy bookkeeping, the baselines' ordering and limits, failure handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.base import Command
+from controllers.registry import CONTROLLERS
+from models.layout import Input
+from workbench.metrics import run_metrics, with_deviation
+from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+
+
+def short_scenario(decel=0.58, fraction=0.6, duration=6.0, mu=0.3):
+    """The paper's manoeuvre compressed: steer from 0.5 s, brake from 2.5 s."""
+    steering = (
+        SteeringProfile(t_start=0.5, lateral_accel_fraction=fraction)
+        if fraction
+        else SteeringProfile(delta_0=0.0)
+    )
+    return Scenario(
+        name="short",
+        mu=mu,
+        steering=steering,
+        braking=BrakingProfile(t_start=2.5, decel=decel),
+        duration=duration,
+    )
+
+
+def run(car, simulator, name, scenario):
+    spec = CONTROLLERS[name]
+    driver = resolve_driver(car, scenario)
+    result = simulator.run(driver, spec.build(car, spec.tuning()))
+    return driver, result
+
+
+@pytest.fixture(scope="module")
+def scenario_1_runs(car, simulator):
+    return {name: run(car, simulator, name, short_scenario()) for name in CONTROLLERS}
+
+
+def test_energy_bookkeeping(car, scenario_1_runs):
+    p = car.params
+    driver, result = scenario_1_runs["phased_regen"]
+    tr = result.trace
+    assert result.status == "ok"
+    m = run_metrics(with_deviation(tr, 0.01), driver.braking_start, 0.01)
+    assert m["recuperated_energy_J"] > 1e4
+    assert m["recuperated_energy_J"] <= m["braking_energy_J"] * p.motor.efficiency.max()
+    assert m["stored_energy_J"] < m["recuperated_energy_J"]
+    # braking energy <= the drop of kinetic energy (tyre slip takes the rest)
+    v = p.vehicle
+    kinetic = 0.5 * v.m * (tr.u_f**2 + tr.v**2) + 0.5 * v.I_z * tr.r**2
+    kinetic += 0.5 * v.I_w * (tr.omega_1r**2 + tr.omega_1l**2 + tr.omega_2r**2 + tr.omega_2l**2)
+    start = np.searchsorted(tr.t.to_numpy(), driver.braking_start)
+    drop = kinetic.iloc[start] - kinetic.iloc[-1]
+    assert m["braking_energy_J"] <= drop
+    assert m["braking_energy_J"] > 0.8 * drop  # and it is most of it on this mild stop
+    # SoC rises by the stored charge: eta_c x (U_oc I) dt / (U_oc x capacity)
+    voc = float(np.interp(tr.soc.mean(), p.battery.soc, p.battery.voc))
+    expected = p.battery.coulombic_eff * tr.E_stored.iloc[-1] / (voc * 3600 * p.battery.capacity_Ah)
+    assert tr.soc.iloc[-1] - tr.soc.iloc[0] == pytest.approx(expected, rel=0.01)
+
+
+def test_phased_regen_recovers_more_and_respects_the_motor_limit(scenario_1_runs):
+    energies = {}
+    for name, (driver, result) in scenario_1_runs.items():
+        tr = result.trace
+        assert result.status == "ok"
+        assert np.all(tr.M_rb <= tr.motor_limit * (1 + 1e-9) + 1e-9)
+        assert np.all(tr.M_rb_cmd.dropna() >= 0)
+        energies[name] = run_metrics(with_deviation(tr, 0.01), driver.braking_start, 0.01)[
+            "recuperated_energy_J"
+        ]
+    assert energies["friction_only"] == 0.0
+    assert energies["phased_regen"] > 1e4
+
+
+def test_no_braking_no_steering_keeps_its_line(car, simulator):
+    _, result = run(car, simulator, "phased_regen", short_scenario(decel=0.0, fraction=None))
+    tr = result.trace
+    assert result.status == "ok" and len(tr) == 601
+    assert np.abs(tr[["y", "psi", "v", "r", "phi"]].to_numpy()).max() < 1e-12
+    assert np.all(tr[[f"{n}" for n in Input.names()]].to_numpy() == 0.0)
+
+
+class _OneSidedBrake:
+    def reset(self, context):
+        pass
+
+    def step(self, t, z, reference):
+        return Command(Input.vector(M_fr1l=1500.0, M_fr2l=1500.0) * (t > 1.0))
+
+
+class _Raises:
+    def reset(self, context):
+        pass
+
+    def step(self, t, z, reference):
+        if t > 0.5:
+            raise RuntimeError("solver diverged")
+        return Command(np.zeros(5))
+
+
+class _NaN(_Raises):
+    def step(self, t, z, reference):
+        return Command(np.full(5, np.nan))
+
+
+def test_spin_out_ends_the_run_as_failed_keeping_the_log(car, simulator):
+    driver = resolve_driver(car, short_scenario(decel=0.0, fraction=None, duration=10.0))
+    result = simulator.run(driver, _OneSidedBrake())
+    assert result.status == "failed" and "spin-out" in result.reason
+    assert 100 < len(result.trace) < 1001
+    assert np.isfinite(result.trace.iloc[-1]["psi"])
+
+
+@pytest.mark.parametrize(
+    ("controller", "words"), [(_Raises(), "RuntimeError"), (_NaN(), "non-finite torques")]
+)
+def test_a_broken_controller_fails_its_run_with_the_reason(car, simulator, controller, words):
+    driver = resolve_driver(car, short_scenario())
+    result = simulator.run(driver, controller)
+    assert result.status == "failed" and words in result.reason
+    assert len(result.trace) >= 1 and result.trace["t"].notna().all()

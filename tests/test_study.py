@@ -1,0 +1,167 @@
+"""Study files and the runner: clear errors, determinism, failed runs recorded, sweeps."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from controllers.registry import CONTROLLERS, ControllerSpec
+from workbench.cli import app
+from workbench.runner import TIMING_COLUMNS, run_all
+from workbench.study import StudyError, load_study
+
+STUDY = """\
+name: tiny
+scenarios:
+  - name: s3_tiny
+    speed_kmh: 100
+    mu: 0.3
+    steering: {t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6}
+    braking: {t_start: 1.0, ramp_s: 0.3, decel: 1.72}
+    duration: 2.5
+controllers:
+  - name: friction_only
+  - name: phased_regen
+    tunings: {default: {}, early_rear: {front_capacity_fraction: 0.5}}
+"""
+
+runner = CliRunner()
+
+
+def write(tmp_path, text, name="study.yaml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("  - name: friction_only\n", "  - name: friction_only\n    gain: 3\n"),
+         ["controllers.0.gain", "not allowed"]),
+        (("mu: 0.3", "mu: slippery"), ["scenarios.0.mu", "'slippery'", "valid number"]),
+        (("mu: 0.3", "mu: 3.0"), ["scenarios.0.mu", "3.0", "less than or equal to 1.5"]),
+        (("decel: 1.72}", "decel: 1.72"), ["not valid YAML"]),
+        (("name: phased_regen", "name: sdre_magic"), ["controllers.1.name", "unknown controller"]),
+        (("front_capacity_fraction: 0.5", "front_capacity_fraction: 7"),
+         ["controllers[phased_regen].tunings.early_rear.front_capacity_fraction", "1.5"]),
+    ],
+)  # fmt: skip
+def test_bad_study_is_one_paragraph_exit_2_nothing_written(tmp_path, change, expected):
+    path = write(tmp_path, STUDY.replace(*change))
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    text = " ".join(result.output.split())
+    assert str(path.name) in text
+    for part in expected:
+        assert part in text, text
+    assert not out.exists()
+
+
+def test_missing_study_file(tmp_path):
+    result = runner.invoke(app, ["run", str(tmp_path / "nope.yaml")])
+    assert result.exit_code == 2 and "file not found" in result.output
+
+
+def test_sweep_expands_product_and_zip(tmp_path):
+    sweep = STUDY + textwrap.dedent("""\
+        sweep:
+          axes:
+            scenario.mu: [0.3, 0.5]
+            scenario.braking.decel: {linspace: [0.5, 1.5, 3]}
+        """)
+    loaded = load_study(write(tmp_path, sweep))
+    assert len(loaded.runs) == 3 * 2 * 3  # (friction + 2 phased tunings) x mu x decel
+    assert {r.scenario.mu for r in loaded.runs} == {0.3, 0.5}
+    assert {r.scenario.braking.decel for r in loaded.runs} == {0.5, 1.0, 1.5}
+    assert len({r.run_id for r in loaded.runs}) == len(loaded.runs)
+    tuned = STUDY + textwrap.dedent("""\
+        sweep:
+          mode: zip
+          axes:
+            tuning.front_capacity_fraction: [0.6, 0.9]
+            scenario.mu: [0.3, 0.4]
+        """)
+    runs = load_study(write(tmp_path, tuned)).runs
+    # friction_only has no such field: its runs follow mu alone
+    assert [r.tuning_name for r in runs if r.controller == "phased_regen"] == [
+        "default[front_capacity_fraction=0.6]", "default[front_capacity_fraction=0.9]",
+        "early_rear[front_capacity_fraction=0.6]", "early_rear[front_capacity_fraction=0.9]",
+    ]  # fmt: skip
+    with pytest.raises(StudyError, match="equal length"):
+        load_study(write(tmp_path, tuned.replace("[0.3, 0.4]", "[0.3]")))
+
+
+def test_same_study_twice_gives_identical_summary(tmp_path):
+    loaded = load_study(write(tmp_path, STUDY))
+    first = run_all(loaded.runs, tmp_path / "a", jobs=1)
+    second = run_all(loaded.runs, tmp_path / "b", jobs=2)
+    a = (tmp_path / "a" / "summary.csv").read_text()
+    assert len(first) == 3
+    drop = pd.read_csv(tmp_path / "a" / "summary.csv").drop(columns=TIMING_COLUMNS)
+    again = pd.read_csv(tmp_path / "b" / "summary.csv").drop(columns=TIMING_COLUMNS)
+    assert drop.to_csv(index=False) == again.to_csv(index=False)
+    assert (first["status"] == "ok").all() and (second["status"] == "ok").all()
+    for run_id in first["run_id"]:
+        ta = pd.read_parquet(tmp_path / "a" / "runs" / f"{run_id}.parquet")
+        tb = pd.read_parquet(tmp_path / "b" / "runs" / f"{run_id}.parquet")
+        pd.testing.assert_frame_equal(
+            ta.drop(columns="solve_time_us"), tb.drop(columns="solve_time_us")
+        )
+    contract = """run_id, study, scenario, controller, tuning, mu, decel_cmd, status, reason,
+        recuperated_energy_J, stored_energy_J, braking_energy_J, regen_efficiency, deviation_20s_m,
+        max_deviation_m, max_sideslip_deg, yaw_rate_rms_error, max_tyre_utilisation,
+        front_saturated_s, solve_time_median_us, solve_time_p99_us, solve_time_max_us,
+        wall_time_s"""
+    assert a.splitlines()[0].split(",") == [c.strip() for c in contract.split(",")]
+
+
+class _Explodes:
+    def __init__(self, car, tuning):
+        pass
+
+    def reset(self, context):
+        raise ZeroDivisionError("bad tuning")
+
+
+def test_a_run_that_raises_is_recorded_failed_and_the_rest_complete(tmp_path, monkeypatch):
+    spec = ControllerSpec("explodes", CONTROLLERS["phased_regen"].tuning, _Explodes, "test")
+    monkeypatch.setitem(CONTROLLERS, "explodes", spec)
+    text = STUDY.replace(
+        "  - name: friction_only\n", "  - name: friction_only\n  - name: explodes\n"
+    )
+    loaded = load_study(write(tmp_path, text))
+    summary = run_all(loaded.runs, tmp_path / "out", jobs=1)
+    failed = summary[summary.controller == "explodes"]
+    assert list(failed.status) == ["failed"]
+    assert "ZeroDivisionError: bad tuning" in failed.reason.iloc[0]
+    assert (summary[summary.controller != "explodes"].status == "ok").all()
+    assert len(list((tmp_path / "out" / "runs").glob("*.parquet"))) == 3
+    assert not list((tmp_path / "out").rglob("*.part"))
+
+
+def test_cli_run_writes_summary_runs_and_report(tmp_path):
+    path = write(tmp_path, STUDY)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out), "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    summary = pd.read_csv(out / "summary.csv")
+    assert len(summary) == 3
+    report = (out / "report.md").read_text()
+    assert "## Scenario `s3_tiny`" in report and "## Definitions" in report
+    for name in summary.run_id:
+        assert (out / "runs" / f"{name}.parquet").exists()
+    pngs = list((out / "figures").glob("*.png"))
+    assert len(pngs) == 5 and all(p.stat().st_size > 10_000 for p in pngs)
+    columns = pd.read_parquet(out / "runs" / f"{summary.run_id[0]}.parquet").columns
+    for name in ("t", "x", "y", "psi", "u_f", "v", "r", "phi", "dphi", "omega_1r", "delta",
+                 "M_rb_cmd", "M_rb", "Fx_1r", "Fy_2l", "Fz_1l", "kappa_2r", "alpha_1r",
+                 "P_motor", "P_batt", "soc", "r_des", "deviation"):  # fmt: skip
+        assert name in columns
+    again = runner.invoke(app, ["report", str(out)])
+    assert again.exit_code == 0 and "report.md" in again.output

@@ -1,0 +1,210 @@
+"""The study report: Markdown tables per scenario and plots in the style of the paper's figures.
+
+Rendered from the saved results alone (``summary.csv`` and ``runs/*.parquet``), so
+``workbench report DIR`` can re-render it at any time.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from models.layout import WHEEL_LABELS
+from workbench.files import atomic_path
+from workbench.metrics import DEFINITIONS
+
+TABLE_COLUMNS = {
+    "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
+    "stored_energy_J": ("stored [kJ]", 1e-3, "{:.1f}"),
+    "braking_energy_J": ("braking [kJ]", 1e-3, "{:.1f}"),
+    "regen_efficiency": ("efficiency [%]", 100.0, "{:.1f}"),
+    "deviation_20s_m": ("deviation 20 s [m]", 1.0, "{:.2f}"),
+    "max_deviation_m": ("max deviation [m]", 1.0, "{:.2f}"),
+    "max_sideslip_deg": ("max side slip [deg]", 1.0, "{:.2f}"),
+    "yaw_rate_rms_error": ("yaw-rate RMS error [rad/s]", 1.0, "{:.4f}"),
+    "max_tyre_utilisation": ("max tyre utilisation [-]", 1.0, "{:.3f}"),
+    "front_saturated_s": ("front saturated [s]", 1.0, "{:.2f}"),
+    "solve_time_median_us": ("solve median [µs]", 1.0, "{:.1f}"),
+    "solve_time_p99_us": ("solve p99 [µs]", 1.0, "{:.1f}"),
+}
+WHEEL_NAMES = {"1r": "front right", "1l": "front left", "2r": "rear right", "2l": "rear left"}
+TORQUES = {
+    "M_fr1r": "friction front right",
+    "M_fr1l": "friction front left",
+    "M_fr2r": "friction rear right",
+    "M_fr2l": "friction rear left",
+    "M_rb": "motor (both front wheels)",
+}
+
+
+def _label(row: pd.Series) -> str:
+    return row.controller if row.tuning == "default" else f"{row.controller} / {row.tuning}"
+
+
+def _cell(value: float, scale: float, fmt: str) -> str:
+    return (
+        "–"
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else fmt.format(value * scale)
+    )
+
+
+def _save(fig: plt.Figure, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _braking_start(trace: pd.DataFrame) -> float:
+    braking = trace.loc[trace["decel_cmd"] > 0, "t"]
+    return float(braking.iloc[0]) if len(braking) else float(trace["t"].iloc[-1])
+
+
+def _plots(scenario: str, runs: list[tuple[str, pd.DataFrame]], folder: Path) -> list[str]:
+    """Write the scenario's figures; return their file names."""
+    names = []
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    for i, (label, tr) in enumerate(runs):
+        c = colours[i % len(colours)]
+        ax.plot(tr["x"], tr["y"], color=c, label=f"{label}: vehicle")
+        after = tr["t"] >= _braking_start(tr)
+        ax.plot(
+            tr.loc[after, "x_ref"],
+            tr.loc[after, "y_ref"],
+            "--",
+            color=c,
+            lw=1,
+            label=f"{label}: nominal path",
+        )
+    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"{scenario}: trajectory (cf. paper Fig. 8)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    names.append(f"{scenario}_trajectory.png")
+    _save(fig, folder / names[-1])
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, tr in runs:
+        ax.plot(tr["t"], tr["deviation"], label=label)
+    ax.set(
+        xlabel="t [s]",
+        ylabel="deviation from nominal path [m]",
+        title=f"{scenario}: deviation (cf. paper Figs. 9, 12, 14)",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    names.append(f"{scenario}_deviation.png")
+    _save(fig, folder / names[-1])
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    for ax, wheel in zip(axes.ravel(), WHEEL_LABELS, strict=True):
+        for i, (label, tr) in enumerate(runs):
+            c = colours[i % len(colours)]
+            force = np.hypot(tr[f"Fx_{wheel}"], tr[f"Fy_{wheel}"])
+            ax.plot(tr["t"], force / 1e3, color=c, label=f"{label}: |F|")
+            ax.plot(
+                tr["t"],
+                tr["mu"] * tr[f"Fz_{wheel}"] / 1e3,
+                ":",
+                color=c,
+                lw=1,
+                label=f"{label}: max mu Fz",
+            )
+        ax.set(title=WHEEL_NAMES[wheel], ylabel="tyre force [kN]")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"{scenario}: total tyre force and its maximum per wheel (cf. paper Fig. 13)")
+    names.append(f"{scenario}_tyre_forces.png")
+    _save(fig, folder / names[-1])
+
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True, squeeze=False)
+    for ax, (label, tr) in zip(axes[:, 0], runs, strict=True):
+        for name, text in TORQUES.items():
+            ax.plot(tr["t"], tr[name], label=text, lw=1.8 if name == "M_rb" else 1.2)
+        ax.set(ylabel="torque [N m]", title=f"{label}: braking torques applied")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(f"{scenario}: braking torque distribution (cf. paper Fig. 15)")
+    names.append(f"{scenario}_torques.png")
+    _save(fig, folder / names[-1])
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (label, tr) in enumerate(runs):
+        c = colours[i % len(colours)]
+        start = _braking_start(tr)
+        base = tr.loc[tr["t"] >= start].iloc[0] if (tr["t"] >= start).any() else tr.iloc[-1]
+        ax.plot(
+            tr["t"],
+            (tr["E_braking"] - base["E_braking"]).clip(lower=0) / 1e3,
+            "--",
+            color=c,
+            label=f"{label}: braking energy",
+        )
+        ax.plot(
+            tr["t"],
+            (tr["E_recuperated"] - base["E_recuperated"]).clip(lower=0) / 1e3,
+            color=c,
+            label=f"{label}: recuperated",
+        )
+    ax.set(
+        xlabel="t [s]",
+        ylabel="energy since braking start [kJ]",
+        title=f"{scenario}: braking and recuperated energy",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    names.append(f"{scenario}_energy.png")
+    _save(fig, folder / names[-1])
+    return names
+
+
+def write_report(out_dir: Path) -> Path:
+    """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
+    summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
+    folder = out_dir / "figures"
+    folder.mkdir(exist_ok=True)
+    study = summary["study"].iloc[0] if len(summary) else out_dir.name
+    lines = [f"# Study `{study}`", ""]
+    n_failed = int((summary["status"] != "ok").sum())
+    lines += [f"{len(summary)} runs, {len(summary) - n_failed} ok, {n_failed} failed.", ""]
+    for scenario, group in summary.groupby("scenario", sort=False):
+        mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
+        lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]
+        header = ["controller", "status", *(v[0] for v in TABLE_COLUMNS.values())]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        runs = []
+        for _, row in group.iterrows():
+            cells = [_label(row), row.status] + [
+                _cell(row[col], scale, fmt) for col, (_, scale, fmt) in TABLE_COLUMNS.items()
+            ]
+            lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+            path = out_dir / "runs" / f"{row.run_id}.parquet"
+            if path.exists():
+                runs.append((_label(row), pd.read_parquet(path).assign(mu=row.mu)))
+        lines.append("")
+        if runs:
+            for name in _plots(str(scenario), runs, folder):
+                lines += [f"![{name}](figures/{name})", ""]
+    failed = summary[summary["status"] != "ok"]
+    if len(failed):
+        lines += ["## Failed runs", ""]
+        for _, row in failed.iterrows():
+            lines.append(f"- `{row.run_id}` {row.scenario} / {_label(row)}: {row.reason}")
+        lines.append("")
+    lines += ["## Definitions", ""]
+    lines += [f"- `{name}`: {text}." for name, text in DEFINITIONS.items()]
+    with atomic_path(out_dir / "report.md") as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return out_dir / "report.md"
