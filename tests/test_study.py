@@ -165,3 +165,23 @@ def test_cli_run_writes_summary_runs_and_report(tmp_path):
         assert name in columns
     again = runner.invoke(app, ["report", str(out)])
     assert again.exit_code == 0 and "report.md" in again.output
+
+
+def test_cli_exits_1_and_lists_failed_runs(tmp_path, monkeypatch):
+    spec = ControllerSpec("explodes", CONTROLLERS["phased_regen"].tuning, _Explodes, "test")
+    monkeypatch.setitem(CONTROLLERS, "explodes", spec)
+    path = write(tmp_path, STUDY.replace("  - name: friction_only\n", "  - name: explodes\n"))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "--jobs", "1"])
+    assert result.exit_code == 1
+    assert "failed" in result.output and "explodes/default: ZeroDivisionError" in result.output
+    assert "Failed runs" in (tmp_path / "o" / "report.md").read_text()
+
+
+def test_cli_list_names_studies_controllers_and_tunings(tmp_path):
+    write(tmp_path, STUDY, "tiny.yaml")
+    write(tmp_path, "name: [", "broken.yaml")
+    result = runner.invoke(app, ["list", "--studies", str(tmp_path)], env={"COLUMNS": "200"})
+    assert result.exit_code == 0
+    for word in ("friction_only", "phased_regen", "front_capacity_fraction", "tiny.yaml",
+                 "early_rear", "broken.yaml", "invalid"):  # fmt: skip
+        assert word in result.output

@@ -191,51 +191,66 @@ def _set_path(data: dict[str, Any], path: list[str], value: Any) -> dict[str, An
     return out
 
 
+def _apply(
+    point: dict[str, Any], scenario: dict[str, Any], tuning: dict[str, Any], fields: set[str]
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """Scenario and tuning with one sweep point's values set; the tuning values that applied."""
+    applied: dict[str, Any] = {}
+    for path, value in point.items():
+        head, *rest = path.split(".")
+        if head == "scenario":
+            scenario = _set_path(scenario, rest, value)
+        elif rest[0] in fields:  # a tuning axis applies only where the field exists
+            tuning = _set_path(tuning, rest, value)
+            applied[rest[-1]] = value
+    return scenario, tuning, applied
+
+
+def _tuning_label(name: str, applied: dict[str, Any]) -> str:
+    if not applied:
+        return name
+    values = ",".join(
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in applied.items()
+    )
+    return f"{name}[{values}]"
+
+
 def _expand(study: Study, label: str, params_path: str | None) -> list[RunSpec]:
+    """Every run: scenarios x controllers x tunings x sweep points, duplicates dropped."""
     points = study.sweep.points() if study.sweep else [{}]
     runs: list[RunSpec] = []
-    for scenario in study.scenarios:
-        for entry in study.controllers:
-            spec = CONTROLLERS[entry.name]
-            for tuning_name, values in entry.tunings.items():
-                seen: set[str] = set()
-                for point in points:
-                    scen = scenario.model_dump(exclude_none=True)
-                    tun = dict(values)
-                    applied = {}
-                    for path, value in point.items():
-                        head, *rest = path.split(".")
-                        if head == "scenario":
-                            scen = _set_path(scen, rest, value)
-                        elif rest[0] in spec.tuning.model_fields:
-                            tun = _set_path(tun, rest, value)
-                            applied[rest[-1]] = value
-                    try:
-                        scenario_run = Scenario.model_validate(scen)
-                    except ValidationError as exc:
-                        where = f"scenarios[{scenario.name}] (sweep point {point})"
-                        raise StudyError(_describe_error(label, exc, scen, where)) from None
-                    try:
-                        tuning = spec.tuning.model_validate(tun)
-                    except ValidationError as exc:
-                        where = f"controllers[{entry.name}].tunings.{tuning_name}"
-                        raise StudyError(_describe_error(label, exc, tun, where)) from None
-                    suffix = ",".join(
-                        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                        for k, v in applied.items()
-                    )
-                    run = RunSpec(
-                        study=study.name,
-                        scenario=scenario_run,
-                        controller=entry.name,
-                        tuning_name=f"{tuning_name}[{suffix}]" if suffix else tuning_name,
-                        tuning=tuning.model_dump(mode="json"),
-                        simulation=study.simulation,
-                        params_path=params_path,
-                    )
-                    if run.run_id not in seen:  # an axis that does not apply adds no runs
-                        seen.add(run.run_id)
-                        runs.append(run)
+    seen: set[tuple[str, str]] = set()
+    for scenario, entry in itertools.product(study.scenarios, study.controllers):
+        spec = CONTROLLERS[entry.name]
+        for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
+            scen, tun, applied = _apply(
+                point,
+                scenario.model_dump(exclude_none=True),
+                dict(values),
+                set(spec.tuning.model_fields),
+            )
+            try:
+                scenario_run = Scenario.model_validate(scen)
+            except ValidationError as exc:
+                where = f"scenarios[{scenario.name}] (sweep point {point})"
+                raise StudyError(_describe_error(label, exc, scen, where)) from None
+            try:
+                tuning = spec.tuning.model_validate(tun)
+            except ValidationError as exc:
+                where = f"controllers[{entry.name}].tunings.{tuning_name}"
+                raise StudyError(_describe_error(label, exc, tun, where)) from None
+            run = RunSpec(
+                study=study.name,
+                scenario=scenario_run,
+                controller=entry.name,
+                tuning_name=_tuning_label(tuning_name, applied),
+                tuning=tuning.model_dump(mode="json"),
+                simulation=study.simulation,
+                params_path=params_path,
+            )
+            if (tuning_name, run.run_id) not in seen:  # an axis that does not apply adds none
+                seen.add((tuning_name, run.run_id))
+                runs.append(run)
     return runs
 
 
