@@ -67,68 +67,61 @@ def _braking_start(trace: pd.DataFrame) -> float:
     return float(braking.iloc[0]) if len(braking) else float(trace["t"].iloc[-1])
 
 
-def _plots(scenario: str, runs: list[tuple[str, pd.DataFrame]], folder: Path) -> list[str]:
-    """Write the scenario's figures; return their file names."""
-    names = []
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+Runs = list[tuple[str, pd.DataFrame]]
+COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
+
+def _coloured(runs: Runs) -> list[tuple[str, str, pd.DataFrame]]:
+    return [(COLOURS[i % len(COLOURS)], label, tr) for i, (label, tr) in enumerate(runs)]
+
+
+def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def _trajectory(scenario: str, runs: Runs) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 5.5))
-    for i, (label, tr) in enumerate(runs):
-        c = colours[i % len(colours)]
+    for c, label, tr in _coloured(runs):
         ax.plot(tr["x"], tr["y"], color=c, label=f"{label}: vehicle")
         after = tr["t"] >= _braking_start(tr)
-        ax.plot(
-            tr.loc[after, "x_ref"],
-            tr.loc[after, "y_ref"],
-            "--",
-            color=c,
-            lw=1,
-            label=f"{label}: nominal path",
-        )
-    ax.set(xlabel="x [m]", ylabel="y [m]", title=f"{scenario}: trajectory (cf. paper Fig. 8)")
+        ax.plot(tr.loc[after, "x_ref"], tr.loc[after, "y_ref"], "--", color=c, lw=1,
+                label=f"{label}: nominal path")  # fmt: skip
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    names.append(f"{scenario}_trajectory.png")
-    _save(fig, folder / names[-1])
+    _finish(ax, "x [m]", "y [m]", f"{scenario}: trajectory (cf. paper Fig. 8)")
+    return fig
 
+
+def _deviation(scenario: str, runs: Runs) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 4))
-    for label, tr in runs:
-        ax.plot(tr["t"], tr["deviation"], label=label)
-    ax.set(
-        xlabel="t [s]",
-        ylabel="deviation from nominal path [m]",
-        title=f"{scenario}: deviation (cf. paper Figs. 9, 12, 14)",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    names.append(f"{scenario}_deviation.png")
-    _save(fig, folder / names[-1])
+    for c, label, tr in _coloured(runs):
+        ax.plot(tr["t"], tr["deviation"], color=c, label=label)
+    _finish(ax, "t [s]", "deviation from nominal path [m]",
+            f"{scenario}: deviation (cf. paper Figs. 9, 12, 14)")  # fmt: skip
+    return fig
 
+
+def _tyre_forces(scenario: str, runs: Runs) -> plt.Figure:
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     for ax, wheel in zip(axes.ravel(), WHEEL_LABELS, strict=True):
-        for i, (label, tr) in enumerate(runs):
-            c = colours[i % len(colours)]
+        for c, label, tr in _coloured(runs):
             force = np.hypot(tr[f"Fx_{wheel}"], tr[f"Fy_{wheel}"])
             ax.plot(tr["t"], force / 1e3, color=c, label=f"{label}: |F|")
-            ax.plot(
-                tr["t"],
-                tr["mu"] * tr[f"Fz_{wheel}"] / 1e3,
-                ":",
-                color=c,
-                lw=1,
-                label=f"{label}: max mu Fz",
-            )
+            ax.plot(tr["t"], tr["mu"] * tr[f"Fz_{wheel}"] / 1e3, ":", color=c, lw=1,
+                    label=f"{label}: max mu Fz")  # fmt: skip
         ax.set(title=WHEEL_NAMES[wheel], ylabel="tyre force [kN]")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"{scenario}: total tyre force and its maximum per wheel (cf. paper Fig. 13)")
-    names.append(f"{scenario}_tyre_forces.png")
-    _save(fig, folder / names[-1])
+    return fig
 
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True, squeeze=False)
+
+def _torques(scenario: str, runs: Runs) -> plt.Figure:
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True,
+                             squeeze=False)  # fmt: skip
     for ax, (label, tr) in zip(axes[:, 0], runs, strict=True):
         for name, text in TORQUES.items():
             ax.plot(tr["t"], tr[name], label=text, lw=1.8 if name == "M_rb" else 1.2)
@@ -137,36 +130,38 @@ def _plots(scenario: str, runs: list[tuple[str, pd.DataFrame]], folder: Path) ->
     axes[0, 0].legend(fontsize=7, ncol=2)
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{scenario}: braking torque distribution (cf. paper Fig. 15)")
-    names.append(f"{scenario}_torques.png")
-    _save(fig, folder / names[-1])
+    return fig
 
+
+def _energy(scenario: str, runs: Runs) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 4))
-    for i, (label, tr) in enumerate(runs):
-        c = colours[i % len(colours)]
-        start = _braking_start(tr)
-        base = tr.loc[tr["t"] >= start].iloc[0] if (tr["t"] >= start).any() else tr.iloc[-1]
-        ax.plot(
-            tr["t"],
-            (tr["E_braking"] - base["E_braking"]).clip(lower=0) / 1e3,
-            "--",
-            color=c,
-            label=f"{label}: braking energy",
-        )
-        ax.plot(
-            tr["t"],
-            (tr["E_recuperated"] - base["E_recuperated"]).clip(lower=0) / 1e3,
-            color=c,
-            label=f"{label}: recuperated",
-        )
-    ax.set(
-        xlabel="t [s]",
-        ylabel="energy since braking start [kJ]",
-        title=f"{scenario}: braking and recuperated energy",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    names.append(f"{scenario}_energy.png")
-    _save(fig, folder / names[-1])
+    for c, label, tr in _coloured(runs):
+        since = tr["t"] >= _braking_start(tr)
+        base = tr.loc[since].iloc[0] if since.any() else tr.iloc[-1]
+        for column, style, text in (("E_braking", "--", "braking energy"),
+                                    ("E_recuperated", "-", "recuperated")):  # fmt: skip
+            energy = (tr[column] - base[column]).clip(lower=0) / 1e3
+            ax.plot(tr["t"], energy, style, color=c, label=f"{label}: {text}")
+    _finish(ax, "t [s]", "energy since braking start [kJ]",
+            f"{scenario}: braking and recuperated energy")  # fmt: skip
+    return fig
+
+
+FIGURES = {
+    "trajectory": _trajectory,
+    "deviation": _deviation,
+    "tyre_forces": _tyre_forces,
+    "torques": _torques,
+    "energy": _energy,
+}
+
+
+def _plots(scenario: str, runs: Runs, folder: Path) -> list[str]:
+    """Write the scenario's figures; return their file names."""
+    names = []
+    for kind, draw in FIGURES.items():
+        names.append(f"{scenario}_{kind}.png")
+        _save(draw(scenario, runs), folder / names[-1])
     return names
 
 
