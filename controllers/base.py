@@ -34,7 +34,7 @@ class Reference:
     delta: float  # front wheel steer angle [rad]
     decel_cmd: float  # demanded deceleration [m/s^2], >= 0
     r_des: float  # desired yaw rate [rad/s]
-    beta_des: float = 0.0  # desired side slip [rad]
+    beta_des: float = 0.0  # desired side slip [rad]: the reference model's steady side slip
 
 
 @dataclass(frozen=True)

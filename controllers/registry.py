@@ -9,6 +9,7 @@ from pydantic import BaseModel
 
 from controllers.base import Controller
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
+from controllers.sdre import SDRE, SDRETuning
 from models.build import CarModel
 
 
@@ -36,6 +37,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             PhasedRegenTuning,
             PhasedRegen,
             "motor first to its limit, then front friction, then rear; no stability logic",
+        ),
+        ControllerSpec(
+            "sdre",
+            SDRETuning,
+            SDRE,
+            "the paper's SDRE: SDC model, Kleinman ARE, augmented penalties, one-step allocation",
         ),
     )
 }

@@ -117,13 +117,9 @@ class VehicleModel:
         return TyreForces(fx * Fz, fy * Fz, Fz, e * Fz, g * Fz, kappa, alpha, dfx * Fz)
 
     # -- chassis ---------------------------------------------------------------------------
-    def chassis_accelerations(self, z: ca.SX, forces: TyreForces) -> ca.SX:
-        """[du_f, dv, dr, d2phi] from eqs (1)-(4), solving the mass matrix symbolically."""
+    def mass_matrix(self, phi: Expr) -> ca.SX:
+        """Mass matrix of eqs (1)-(4) acting on [du_f, dv, dr, d2phi]."""
         p = self.p
-        u, v, r, phi, dphi = (z[i] for i in Reduced)
-        F_X = ca.sum1(forces.F_X)
-        F_Y = ca.sum1(forces.F_Y)
-        M_Z = ca.dot(self.x_pos, forces.F_Y) - ca.dot(self.y_pos, forces.F_X)
         J = p.I_z * p.theta_r - p.I_xz
         mh = p.m * p.h_roll
         M = ca.SX.zeros(4, 4)
@@ -131,16 +127,38 @@ class VehicleModel:
         M[1, 1], M[1, 3] = p.m, mh
         M[2, 0], M[2, 2], M[2, 3] = -mh * phi, p.I_z, J
         M[3, 1], M[3, 2], M[3, 3] = mh, J, p.I_x + mh * p.h_roll
-        rhs = ca.vertcat(
-            F_X + p.m * r * v + 2 * mh * r * dphi,
-            F_Y - p.m * r * u + mh * r * r * phi,
-            M_Z - mh * r * v * phi,
-            -mh * r * u
-            + (mh * p.h_roll + p.I_y - p.I_z) * r * r * phi
+        return M
+
+    def chassis_rhs(self, z: ca.SX, forces: TyreForces, frozen: ca.SX | None = None) -> ca.SX:
+        """Right-hand side of eqs (1)-(4): tyre forces and the velocity-product terms.
+
+        Each product of two states is written coefficient x state, the coefficient taken from
+        ``frozen`` (default ``z``): with ``frozen = z`` this is the model itself; with ``frozen``
+        a fixed operating point it is linear in ``z``, the SDC factorisation of Appendix 1
+        (r v -> (r) v, r u_f -> (r) u_f, 2 h' r dphi -> (2 h' dphi) r, r^2 phi -> (r^2) phi,
+        r v phi -> (r v) phi, and u_f r in the roll equation -> (u_f) r).
+        """
+        p = self.p
+        u, v, r, phi, dphi = (z[i] for i in Reduced)
+        zf = z if frozen is None else frozen
+        uc, vc, rc, dphic = zf[Reduced.u_f], zf[Reduced.v], zf[Reduced.r], zf[Reduced.dphi]
+        F_X = ca.sum1(forces.F_X)
+        F_Y = ca.sum1(forces.F_Y)
+        M_Z = ca.dot(self.x_pos, forces.F_Y) - ca.dot(self.y_pos, forces.F_X)
+        mh = p.m * p.h_roll
+        return ca.vertcat(
+            F_X + p.m * rc * v + 2 * mh * dphic * r,
+            F_Y - p.m * rc * u + mh * rc * rc * phi,
+            M_Z - mh * rc * vc * phi,
+            -mh * uc * r
+            + (mh * p.h_roll + p.I_y - p.I_z) * rc * rc * phi
             - (p.k_phi1 + p.k_phi2) * dphi
             - (p.c_phi1 + p.c_phi2 - p.m * p.g * p.h_roll) * phi,
         )
-        return ca.solve(M, rhs)
+
+    def chassis_accelerations(self, z: ca.SX, forces: TyreForces) -> ca.SX:
+        """[du_f, dv, dr, d2phi] from eqs (1)-(4), solving the mass matrix symbolically."""
+        return ca.solve(self.mass_matrix(z[Reduced.phi]), self.chassis_rhs(z, forces))
 
     def body_derivative(self, z: ca.SX, forces: TyreForces) -> ca.SX:
         """dz/dt of z = [u_f, v, r, phi, dphi]."""

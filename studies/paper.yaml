@@ -31,3 +31,12 @@ scenarios:
 controllers:
   - name: friction_only
   - name: phased_regen
+  - name: sdre
+    tunings:
+      # NOTES.md: Q on [u_f, v, r, phi, dphi] (the paper's four weights, 0 on dphi) with u_f, v
+      # in m/s and r, phi, dphi in deg(/s); R on the five torques in kN m. Penalties and the
+      # Kleinman limit are the SDRETuning defaults (controllers/sdre.py).
+      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
+      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
+      # the same Q2 with r, phi, dphi in rad(/s): the paper gives no units
+      Q2_SI: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05], angle_unit: rad}

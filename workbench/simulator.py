@@ -121,7 +121,11 @@ class Simulator:
             t = k * Ts
             record(k, s, out)
             reference = Reference(
-                t=t, delta=s[Sim.delta], decel_cmd=driver.decel(t), r_des=out[_OUT["r_des"]]
+                t=t,
+                delta=s[Sim.delta],
+                decel_cmd=driver.decel(t),
+                r_des=out[_OUT["r_des"]],
+                beta_des=out[_OUT["beta_ref"]],
             )
             try:
                 command = controller.step(t, s[: Reduced.size()].copy(), reference)
