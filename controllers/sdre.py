@@ -70,7 +70,7 @@ class SDRETuning(_Tuning):
     Q: tuple[float, float, float, float, float] = (1.0, 0.01, 0.01, 0.001, 0.0)
     R: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 0.05)
     torque_unit: float = Field(default=1000.0, gt=0.0)  # N m per input unit of R
-    kleinman_max_iter: int = Field(default=2, ge=1, le=50)
+    kleinman_max_iter: int = Field(default=4, ge=1, le=50)
     kleinman_tol: float = Field(default=1e-10, gt=0.0)
     angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
     roll_reference: str = Field(default="steady", pattern="^(steady|zero)$")

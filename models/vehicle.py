@@ -134,12 +134,14 @@ class VehicleModel:
 
         Each product of two states is written coefficient x state, the coefficient taken from
         ``frozen`` (default ``z``): with ``frozen = z`` this is the model itself; with ``frozen``
-        a fixed operating point it is linear in ``z``, the SDC factorisation of Appendix 1
-        (r v -> (r) v, r u_f -> (r) u_f, 2 h' r dphi -> (2 h' dphi) r, r^2 phi -> (r^2) phi,
-        r v phi -> (r v) phi, and u_f r in the roll equation -> (u_f) r).
+        a fixed operating point it is linear in ``z``: the SDC factorisation (r v -> (r) v,
+        2 h' r dphi -> (2 h' dphi) r, r^2 phi -> (r^2) phi, r v phi -> (r v) phi, and u_f r ->
+        (u_f) r in eqs (2) and (4)). Appendix 1 writes eq (2)'s centripetal term as (-r) u_f;
+        (-u_f) r is used instead because it makes A(z) the Jacobian at straight running, so the
+        SDRE reduces to the LQR of the linearised model there (tests/test_sdre.py).
         """
         p = self.p
-        u, v, r, phi, dphi = (z[i] for i in Reduced)
+        v, r, phi, dphi = z[Reduced.v], z[Reduced.r], z[Reduced.phi], z[Reduced.dphi]
         zf = z if frozen is None else frozen
         uc, vc, rc, dphic = zf[Reduced.u_f], zf[Reduced.v], zf[Reduced.r], zf[Reduced.dphi]
         F_X = ca.sum1(forces.F_X)
@@ -148,7 +150,7 @@ class VehicleModel:
         mh = p.m * p.h_roll
         return ca.vertcat(
             F_X + p.m * rc * v + 2 * mh * dphic * r,
-            F_Y - p.m * rc * u + mh * rc * rc * phi,
+            F_Y - p.m * uc * r + mh * rc * rc * phi,
             M_Z - mh * rc * vc * phi,
             -mh * uc * r
             + (mh * p.h_roll + p.I_y - p.I_z) * rc * rc * phi

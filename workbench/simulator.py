@@ -104,6 +104,7 @@ class Simulator:
         n = round(driver.scenario.duration / Ts)
         log = np.full((n + 1, len(COLUMNS)), np.nan)
         statuses: list[str] = []
+        stats: list[dict[str, float]] = []
         status, reason = "ok", ""
 
         def record(k: int, s: np.ndarray, out: np.ndarray) -> None:
@@ -142,6 +143,7 @@ class Simulator:
             log[k, COL["solve_time_us"]] = command.wall_time_ns / 1e3
             log[k, COL["iterations"]] = command.iterations
             statuses.append(command.status)
+            stats.append(command.stats)
             applied = np.maximum(torques, 0.0)
             applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
             delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
@@ -162,4 +164,7 @@ class Simulator:
         if np.isnan(log[last, COL["t"]]):
             record(last, s, out)
         trace = pd.DataFrame(log[: last + 1], columns=COLUMNS)
+        if any(stats):  # the controller's own statistics, one column each (stat_<name>)
+            extra = pd.DataFrame(stats).add_prefix("stat_").reindex(range(len(trace)))
+            trace = pd.concat([trace, extra], axis=1)
         return RunResult(status, reason, trace, statuses, time.perf_counter() - start)
