@@ -40,3 +40,11 @@ controllers:
       Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
       # the same Q2 with r, phi, dphi in rad(/s): the paper gives no units
       Q2_SI: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05], angle_unit: rad}
+# The paper's results (section 4; NOTES.md, "The paper's results"), printed beside ours.
+paper_values:
+  - {scenario: s1_decel_0.58, controller: sdre, tuning: Q1, deviation_20s_m: 1.5, recuperated_energy_J: 69777, regen_efficiency: 0.63}
+  - {scenario: s1_decel_0.58, controller: sdre, tuning: Q2, deviation_20s_m: 1.1, recuperated_energy_J: 70000, regen_efficiency: 0.632}
+  - {scenario: s2_decel_1.18, controller: sdre, tuning: Q1, deviation_20s_m: 3.8, recuperated_energy_J: 122000, regen_efficiency: 0.61}
+  - {scenario: s2_decel_1.18, controller: sdre, tuning: Q2, deviation_20s_m: 1.8, recuperated_energy_J: 48000, regen_efficiency: 0.2335}
+  - {scenario: s3_decel_1.72, controller: sdre, tuning: Q1, deviation_20s_m: 10.2, recuperated_energy_J: 40000, regen_efficiency: 0.142}
+  - {scenario: s3_decel_1.72, controller: sdre, tuning: Q2, deviation_20s_m: 2.8, recuperated_energy_J: 47000, regen_efficiency: 0.168}

@@ -1,7 +1,7 @@
 # A fast study of the paper's shape for CI: scenario 3's braking, steering and braking earlier,
 # 6 s in all (seconds of wall time).
 name: smoke
-description: Paper scenario 3 compressed to 6 s (steer at 0.5 s, brake at 3 s), both baselines.
+description: Paper scenario 3 compressed to 6 s (steer at 0.5 s, brake at 3 s), baselines and SDRE.
 scenarios:
   - name: s3_short
     speed_kmh: 100
@@ -12,3 +12,7 @@ scenarios:
 controllers:
   - name: friction_only
   - name: phased_regen
+  - name: sdre
+    tunings:
+      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
+      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}

@@ -94,7 +94,7 @@ def run(
     """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from workbench.report import write_report
+    from workbench.report import write_paper_values, write_report
     from workbench.runner import run_all
 
     try:
@@ -113,6 +113,7 @@ def run(
             progress.advance(task)
 
         summary = run_all(loaded.runs, out_dir, jobs=jobs, on_done=done)
+    write_paper_values(loaded.study.paper_values, out_dir)
     report = write_report(out_dir)
     _print_summary(summary)
     console.print(f"wrote {out_dir / 'summary.csv'}, {out_dir / 'runs'}/, {report}")
@@ -136,7 +137,7 @@ def _print_summary(summary) -> None:
         "status",
         "recup. kJ",
         "eff. %",
-        "dev. 20 s m",
+        "max dev. m",
     ):
         table.add_column(name)
     for _, row in summary.iterrows():

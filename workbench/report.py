@@ -19,6 +19,7 @@ import pandas as pd
 from models.layout import WHEEL_LABELS
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
+from workbench.paper import paper_trends
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -165,6 +166,44 @@ def _plots(scenario: str, runs: Runs, folder: Path) -> list[str]:
     return names
 
 
+PAPER_FILE = "paper_values.csv"
+PAPER_METRICS = {
+    "deviation_20s_m": ("deviation at 20 s [m]", 1.0, "{:.2f}"),
+    "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
+    "regen_efficiency": ("efficiency [%]", 100.0, "{:.1f}"),
+}
+
+
+def write_paper_values(values: list, out_dir: Path) -> None:
+    """Save a study's published values beside its results, for the report's comparison."""
+    if not values:
+        return
+    frame = pd.DataFrame([v.model_dump() for v in values])
+    with atomic_path(out_dir / PAPER_FILE) as tmp:
+        frame.to_csv(tmp, index=False)
+
+
+def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
+    path = out_dir / PAPER_FILE
+    if not path.exists():
+        return []
+    paper = pd.read_csv(path)
+    merged = paper.merge(summary, on=["scenario", "controller", "tuning"], how="left",
+                         suffixes=("_paper", ""))  # fmt: skip
+    header = ["scenario", "controller", "tuning"]
+    for label, _, _ in PAPER_METRICS.values():
+        header += [f"{label} ours", "paper"]
+    intro = "The paper's values (section 4, NOTES.md) beside ours, same scenario and tuning."
+    lines = ["## Beside the paper", "", intro, ""]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for _, row in merged.iterrows():
+        cells = [row.scenario, row.controller, row.tuning]
+        for name, (_, scale, fmt) in PAPER_METRICS.items():
+            cells += [_cell(row[name], scale, fmt), _cell(row[f"{name}_paper"], scale, fmt)]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return [*lines, "", *paper_trends(summary, paper), ""]
+
+
 def write_report(out_dir: Path) -> Path:
     """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
     summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
@@ -174,6 +213,7 @@ def write_report(out_dir: Path) -> Path:
     lines = [f"# Study `{study}`", ""]
     n_failed = int((summary["status"] != "ok").sum())
     lines += [f"{len(summary)} runs, {len(summary) - n_failed} ok, {n_failed} failed.", ""]
+    lines += _paper_comparison(summary, out_dir)
     for scenario, group in summary.groupby("scenario", sort=False):
         mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
         lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]

@@ -104,6 +104,17 @@ class Sweep(Strict):
         return [dict(zip(names, c, strict=True)) for c in combos]
 
 
+class PaperValue(Strict):
+    """A published result to print beside ours (paper section 4, NOTES.md)."""
+
+    scenario: str
+    controller: str
+    tuning: str
+    deviation_20s_m: float
+    recuperated_energy_J: float
+    regen_efficiency: float = Field(ge=0.0, le=1.0)
+
+
 class Study(Strict):
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
     description: str = ""
@@ -113,6 +124,7 @@ class Study(Strict):
     scenarios: list[Scenario] = Field(min_length=1)
     controllers: list[ControllerEntry] = Field(min_length=1)
     sweep: Sweep | None = None
+    paper_values: list[PaperValue] = Field(default_factory=list)
 
     @field_validator("scenarios")
     @classmethod
