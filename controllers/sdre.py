@@ -35,6 +35,11 @@ r and v weights. The lower bound u >= 0 is not a penalty: a larger weight only s
 towards zero and cannot stop it changing sign, so it is enforced by the final clipping to the
 hard bounds (0 <= u, M_rb <= motor limit, friction torques <= ``max_friction_torque``), which
 the statistics count.
+
+The defaults rho = 1e-5, sigma = 0.01 kN m for the torque penalties make them negligible away
+from a bound (2 % of R_motor 0.1 kN m from it) and about 2 R_motor at it, the barrier the
+paper describes; without the tyre penalty the Q2 target's yaw moment overloads the inner front
+wheel, which then locks (the plant has no ABS) and stays locked.
 """
 
 from __future__ import annotations
@@ -75,8 +80,8 @@ class SDRETuning(_Tuning):
     angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
     roll_reference: str = Field(default="steady", pattern="^(steady|zero)$")
     sideslip_reference: str = Field(default="steady", pattern="^(steady|zero)$")
-    motor_penalty: Penalty = Penalty(rho=1e-3, sigma=0.02)  # h in torque units
-    tyre_penalty: Penalty = Penalty(rho=0.0, sigma=0.05)  # h in torque units
+    motor_penalty: Penalty = Penalty(rho=1e-5, sigma=0.01)  # h in torque units
+    tyre_penalty: Penalty = Penalty(rho=1e-5, sigma=0.01)  # h in torque units
     yaw_error_bound: float = Field(default=0.1, gt=0.0)  # rad/s
     yaw_penalty: Penalty = Penalty(rho=1e-6, sigma=0.02)  # h in rad/s
     sideslip_bound_deg: float = Field(default=3.0, gt=0.0)

@@ -100,7 +100,8 @@ def test_near_the_linear_operating_point_sdre_gain_is_the_lqr_gain(car):
     f = car.reduced.dynamics(zs, us, 0.0, 0.3)
     jac = ca.Function("linearised", [zs, us], [ca.jacobian(f, zs), ca.jacobian(f, us)])
     A_lin, B_lin = (np.asarray(m) for m in jac(z0, np.zeros(5)))
-    tuning = SDRETuning(Q=(1.0, 0.01, 0.01, 0.001, 0.0), motor_penalty={"rho": 0.0, "sigma": 1.0},
+    off = {"rho": 0.0, "sigma": 1.0}
+    tuning = SDRETuning(Q=(1.0, 0.01, 0.01, 0.001, 0.0), motor_penalty=off, tyre_penalty=off,
                         yaw_penalty={"rho": 0.0, "sigma": 1.0},
                         sideslip_penalty={"rho": 0.0, "sigma": 1.0})  # fmt: skip
     sdre = SDRE(car, tuning)
