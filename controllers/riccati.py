@@ -71,3 +71,20 @@ def care_reference(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -
 
     P, _, _ = control.care(A, B, Q, R)
     return np.asarray(P)
+
+
+def solve_are(
+    method: str,
+    A: np.ndarray,
+    B: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    P0: np.ndarray | None,
+    max_iter: int,
+    tol: float,
+) -> RiccatiSolution:
+    """The ARE by ``method``: ``kleinman`` (the paper's), ``scipy`` or ``care`` (references)."""
+    if method == "kleinman":
+        return kleinman(A, B, Q, R, P0, max_iter, tol)
+    P = solve_continuous_are(A, B, Q, R) if method == "scipy" else care_reference(A, B, Q, R)
+    return RiccatiSolution(P, 1, are_residual(A, B, Q, R, P), False)

@@ -52,8 +52,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from controllers.base import Command, ControlContext, Reference
-from controllers.riccati import RiccatiSolution, kleinman
+from controllers.riccati import RiccatiSolution, solve_are
 from models.build import CarModel
+from models.compiled import compiled
 from models.layout import Input, Reduced
 from models.sdc import sdc_function
 
@@ -77,6 +78,8 @@ class SDRETuning(_Tuning):
     torque_unit: float = Field(default=1000.0, gt=0.0)  # N m per input unit of R
     kleinman_max_iter: int = Field(default=4, ge=1, le=50)
     kleinman_tol: float = Field(default=1e-10, gt=0.0)
+    # the ARE solver: the paper's Newton-Kleinman, or a reference (SciPy, python-control/SLICOT)
+    riccati_solver: str = Field(default="kleinman", pattern="^(kleinman|scipy|care)$")
     angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
     roll_reference: str = Field(default="steady", pattern="^(steady|zero)$")
     sideslip_reference: str = Field(default="steady", pattern="^(steady|zero)$")
@@ -104,7 +107,9 @@ class SDRE:
         delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
         A, B, w, Fz, Fy = sdc(z, u, delta, mu)
         limit = car.powertrain.regen_limit(z[Reduced.u_f] / car.params.vehicle.R)
-        self._point = ca.Function("sdre_point", [z, u, delta, mu], [A, B, w, Fz, Fy, limit])
+        self._point = compiled(
+            ca.Function("sdre_point", [z, u, delta, mu], [A, B, w, Fz, Fy, limit])
+        )
         angle = math.pi / 180.0 if tuning.angle_unit == "deg" else 1.0
         scale = np.array([1.0, 1.0, angle, angle, angle])  # z_SI = scale * z_tuning
         self.Q = np.diag(np.asarray(tuning.Q) / scale**2)
@@ -202,7 +207,16 @@ class SDRE:
             z, reference, self.u_prev, limit.item(), Fz.ravel(), Fy.ravel()
         )
         point |= {"Q": Q_eff, "R": R_eff}
-        sol = kleinman(A, point["B"], Q_eff, R_eff, self.P, tu.kleinman_max_iter, tu.kleinman_tol)
+        sol = solve_are(
+            tu.riccati_solver,
+            A,
+            point["B"],
+            Q_eff,
+            R_eff,
+            self.P,
+            tu.kleinman_max_iter,
+            tu.kleinman_tol,
+        )
         return np.linalg.solve(R_eff, point["B"].T @ sol.P), sol, point
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import casadi as ca
 
 from models.build import CarModel
+from models.compiled import compiled
 from models.integration import rk4_step
 from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, State
 from models.smooth import smooth_abs
 from models.steady_state import linear_bicycle
-from workbench.compiled import compiled
 
 R_DES_FRICTION_FRACTION = 0.85  # NOTES.md: |r_des| <= 0.85 mu g / u_f
 

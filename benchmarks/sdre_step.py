@@ -1,0 +1,70 @@
+"""SDRE per-step cost: SDC evaluation, the Riccati solve and the whole step, by ARE solver.
+
+Run: ``.venv/bin/python benchmarks/sdre_step.py``. Records the states of one paper run
+(scenario 2, tuning Q2), then replays them through fresh controllers: the paper's warm-started
+Newton-Kleinman, SciPy's ``solve_continuous_are`` and python-control's ``care`` (SLICOT).
+Prints median / p99 / max µs per step. Figures are measurements, not asserted anywhere.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from controllers.base import ControlContext, Reference
+from controllers.riccati import solve_are
+from controllers.sdre import SDRE, SDRETuning
+from models.build import build_model
+from models.layout import Reduced
+from workbench.scenarios import resolve_driver
+from workbench.simulator import Simulator
+from workbench.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def stats(us: list[float]) -> str:
+    a = np.asarray(us)
+    return f"{np.median(a):8.1f} {np.percentile(a, 99):8.1f} {a.max():8.1f}"
+
+
+def main() -> None:
+    study = load_study(ROOT / "studies" / "paper.yaml")
+    run = next(r for r in study.runs if r.tuning_name == "Q2" and "1.18" in r.scenario.name)
+    car = build_model()
+    tuning = SDRETuning.model_validate(run.tuning)
+    result = Simulator(car, study.study.simulation).run(
+        resolve_driver(car, run.scenario), SDRE(car, tuning)
+    )
+    tr = result.trace.iloc[:-1]
+    states = tr[list(Reduced.names())].to_numpy()
+    refs = [
+        Reference(row.t, row.delta, row.decel_cmd, row.r_des, row.beta_ref)
+        for row in tr.itertuples()
+    ]
+    print(f"replaying {len(states)} steps of {run.scenario.name} / sdre Q2")
+    print(f"{'':34s} {'median':>8s} {'p99':>8s} {'max':>8s}  µs")
+    for solver in ("kleinman", "scipy", "care"):
+        controller = SDRE(car, tuning.model_copy(update={"riccati_solver": solver}))
+        controller.reset(ControlContext(0.01, run.scenario.mu))
+        sdc_us, are_us, step_us = [], [], []
+        for z, ref in zip(states, refs, strict=True):
+            t0 = time.perf_counter_ns()
+            point = controller._point(z, controller.u_prev, ref.delta, controller.mu)
+            sdc_us.append((time.perf_counter_ns() - t0) / 1e3)
+            A, B = np.asarray(point[0]), np.asarray(point[1]) * tuning.torque_unit
+            t0 = time.perf_counter_ns()
+            solve_are(solver, A, B, controller.Q, controller.R, controller.P,
+                      tuning.kleinman_max_iter, tuning.kleinman_tol)  # fmt: skip
+            are_us.append((time.perf_counter_ns() - t0) / 1e3)
+            step_us.append(controller.step(ref.t, z, ref).wall_time_ns / 1e3)
+        if solver == "kleinman":
+            print(f"{'SDC evaluation (CasADi call)':34s} {stats(sdc_us)}")
+        print(f"{'ARE, ' + solver:34s} {stats(are_us)}")
+        print(f"{'whole step, ' + solver:34s} {stats(step_us)}")
+
+
+if __name__ == "__main__":
+    main()
