@@ -104,7 +104,7 @@ def _deviation(scenario: str, runs: Runs) -> plt.Figure:
 
 
 def _tyre_forces(scenario: str, runs: Runs) -> plt.Figure:
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True, layout="constrained")
     for ax, wheel in zip(axes.ravel(), WHEEL_LABELS, strict=True):
         for c, label, tr in _coloured(runs):
             force = np.hypot(tr[f"Fx_{wheel}"], tr[f"Fy_{wheel}"])
@@ -122,7 +122,7 @@ def _tyre_forces(scenario: str, runs: Runs) -> plt.Figure:
 
 def _torques(scenario: str, runs: Runs) -> plt.Figure:
     fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True,
-                             squeeze=False)  # fmt: skip
+                             squeeze=False, layout="constrained")  # fmt: skip
     for ax, (label, tr) in zip(axes[:, 0], runs, strict=True):
         for name, text in TORQUES.items():
             ax.plot(tr["t"], tr[name], label=text, lw=1.8 if name == "M_rb" else 1.2)
