@@ -35,6 +35,11 @@ class LinearBicycle:
         """Steady r / delta [1/s] at ``speed`` [m/s]."""
         return speed / (self.L + self.K_us * speed**2)
 
+    def steady_sideslip(self, speed, r, a: float, b: float, m: float):
+        """Steady side slip at the CG [rad] when turning at yaw rate r [rad/s]: the rear axle
+        carries m a_y a / L, so beta = b r / u - m a u r / (L C_rear). Works on CasADi too."""
+        return b * r / speed - m * a * speed * r / (self.L * self.C_rear)
+
 
 def linear_bicycle(model: VehicleModel, mu: float) -> LinearBicycle:
     """Axle cornering stiffnesses from the tyre's slope at zero slip (CasADi derivative)."""

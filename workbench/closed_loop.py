@@ -31,35 +31,25 @@ from models.steady_state import linear_bicycle
 R_DES_FRICTION_FRACTION = 0.85  # NOTES.md: |r_des| <= 0.85 mu g / u_f
 
 
-class Sim(Layout):
-    """Simulation state: the plant's State first, then the augmenting signals."""
-
-    u_f = 0
-    v = 1
-    r = 2
-    phi = 3
-    dphi = 4
-    omega_1r = 5
-    omega_1l = 6
-    omega_2r = 7
-    omega_2l = 8
-    x = 9
-    y = 10
-    psi = 11
-    M_fr1r = 12  # applied torques after the actuator lag [N m]
-    M_fr1l = 13
-    M_fr2r = 14
-    M_fr2l = 15
-    M_rb = 16
-    delta = 17  # front wheel steer angle [rad]
-    soc = 18
-    psi_ref = 19  # nominal path heading [rad] and position [m]
-    x_ref = 20
-    y_ref = 21
-    E_braking = 22  # [J] since t = 0
-    E_recuperated = 23
-    E_stored = 24
-
+# Simulation state: the plant's State first, then the augmenting signals: the applied torques
+# after the actuator lag [N m], the front wheel steer angle [rad], the battery SoC, the nominal
+# path's heading [rad] and position [m], and the energies since t = 0 [J].
+Sim = Layout(
+    "Sim",
+    [
+        *State.names(),
+        *Input.names(),
+        "delta",
+        "soc",
+        "psi_ref",
+        "x_ref",
+        "y_ref",
+        "E_braking",
+        "E_recuperated",
+        "E_stored",
+    ],
+    start=0,
+)
 
 PLANT = slice(0, State.size())
 APPLIED = slice(Sim.M_fr1r, Sim.M_rb + 1)
@@ -100,7 +90,7 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
     r_des = ca.fmin(ca.fmax(u_f * delta / (p.L + bicycle.K_us * u_f**2), -r_bound), r_bound)
     # the reference moves along its own course psi_ref + beta_ref: the bicycle's steady side
     # slip at r_des (rear axle force m a_y a / L), so a car that holds r_des holds the path
-    beta_ref = p.b * r_des / u_d - p.m * p.a * u_f * r_des / (p.L * bicycle.C_rear)
+    beta_ref = bicycle.steady_sideslip(u_d, r_des, p.a, p.b, p.m)
     speed = ca.sqrt(u_f**2 + v**2)
     course_ref = s[Sim.psi_ref] + beta_ref
     ds = ca.vertcat(
