@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from models.layout import WHEEL_LABELS
+from models.parameters import load_params
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
 from workbench.paper import paper_trends
@@ -201,7 +202,31 @@ def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
         for name, (_, scale, fmt) in PAPER_METRICS.items():
             cells += [_cell(row[name], scale, fmt), _cell(row[f"{name}_paper"], scale, fmt)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-    return [*lines, "", *paper_trends(summary, paper), ""]
+    return [*lines, "", *paper_trends(summary, paper), "", *_bookkeeping(merged, out_dir), ""]
+
+
+def _bookkeeping(merged: pd.DataFrame, out_dir: Path) -> list[str]:
+    """Evidence for the energy gap: the share of the kinetic energy lost that the brakes take."""
+    mass = load_params().vehicle.m
+    shares = []
+    for _, row in merged.iterrows():
+        path = out_dir / "runs" / f"{row.run_id}.parquet"
+        if not isinstance(row.run_id, str) or not path.exists():
+            continue
+        tr = pd.read_parquet(path, columns=["u_f", "v", "decel_cmd"])
+        braking = tr.index[tr.decel_cmd > 0]
+        if len(braking) == 0:
+            continue
+        speed2 = tr.u_f**2 + tr.v**2
+        drop = 0.5 * mass * (speed2.loc[braking[0]] - speed2.iloc[-1])
+        shares.append(f"{row.scenario} {row.tuning}: {row.braking_energy_J / drop:.2f}")
+    if not shares:
+        return []
+    return [
+        "Braking energy as a share of the kinetic energy lost over the braking phase (default "
+        f"parameter set, m = {mass:g} kg): " + "; ".join(shares) + ". NOTES.md reads the "
+        "paper's as about 0.7 in all three scenarios."
+    ]
 
 
 def write_report(out_dir: Path) -> Path:
