@@ -52,9 +52,9 @@ def main() -> None:
         sdc_us, are_us, step_us = [], [], []
         for z, ref in zip(states, refs, strict=True):
             t0 = time.perf_counter_ns()
-            point = controller._point(z, controller.u_prev, ref.delta, controller.mu)
+            A, B, *_ = controller.operating_point(z, ref.delta)
             sdc_us.append((time.perf_counter_ns() - t0) / 1e3)
-            A, B = np.asarray(point[0]), np.asarray(point[1]) * tuning.torque_unit
+            B = B * tuning.torque_unit
             t0 = time.perf_counter_ns()
             solve_are(solver, A, B, controller.Q, controller.R, controller.P,
                       tuning.kleinman_max_iter, tuning.kleinman_tol)  # fmt: skip

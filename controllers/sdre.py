@@ -107,9 +107,9 @@ class SDRE:
         delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
         A, B, w, Fz, Fy = sdc(z, u, delta, mu)
         limit = car.powertrain.regen_limit(z[Reduced.u_f] / car.params.vehicle.R)
-        self._point = compiled(
-            ca.Function("sdre_point", [z, u, delta, mu], [A, B, w, Fz, Fy, limit])
-        )
+        # one flat output: a single conversion to numpy per step
+        flat = ca.vertcat(ca.vec(A), ca.vec(B), w, Fz, Fy, limit)
+        self._point = compiled(ca.Function("sdre_point", [z, u, delta, mu], [flat]))
         angle = math.pi / 180.0 if tuning.angle_unit == "deg" else 1.0
         scale = np.array([1.0, 1.0, angle, angle, angle])  # z_SI = scale * z_tuning
         self.Q = np.diag(np.asarray(tuning.Q) / scale**2)
@@ -131,7 +131,9 @@ class SDRE:
         if tu.tyre_penalty.rho > 0:
             radius = self.car.params.vehicle.R
             capacity = radius * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0))
-            margin = (capacity - np.asarray(self.car.vehicle.wheel_torques(u_prev)).ravel()) / unit
+            half = 0.5 * u_prev[Input.M_rb]  # eqs (9)-(12): the motor splits over the front wheels
+            wheel = u_prev[:4] + np.array([half, half, 0.0, 0.0])
+            margin = (capacity - wheel) / unit
             for i in range(4):
                 R_eff[i, i] += _penalty(tu.tyre_penalty, margin[i])
             R_eff[4, 4] += _penalty(tu.tyre_penalty, min(margin[0], margin[1]))
@@ -194,18 +196,23 @@ class SDRE:
         z_s = np.concatenate([[z[Reduced.u_f]], y[:n_x]])
         return z_s, u_s
 
+    def operating_point(self, z: np.ndarray, delta: float) -> tuple:
+        """A, B [SI], w, Fz, Fy per wheel and the motor limit at z and the previous command."""
+        flat = self._point(z, self.u_prev, delta, self.mu).full().ravel()
+        n, m = Reduced.size(), Input.size()
+        A = flat[: n * n].reshape(n, n, order="F")
+        B = flat[n * n : n * n + n * m].reshape(n, m, order="F")
+        rest = flat[n * n + n * m :]
+        return A, B, rest[:n], rest[n : n + 4], rest[n + 4 : n + 8], float(rest[-1])
+
     def gain(
         self, z: np.ndarray, reference: Reference
     ) -> tuple[np.ndarray, RiccatiSolution, dict[str, np.ndarray | float]]:
         """K (in torque units per SI state), the ARE solution, and the SDC data at this sample."""
         tu = self.tuning
-        A, B, w, Fz, Fy, limit = (
-            np.asarray(v) for v in self._point(z, self.u_prev, reference.delta, self.mu)
-        )
-        point = {"A": A, "B": B * tu.torque_unit, "w": w.ravel(), "limit": limit.item()}
-        Q_eff, R_eff = self._weights(
-            z, reference, self.u_prev, limit.item(), Fz.ravel(), Fy.ravel()
-        )
+        A, B, w, Fz, Fy, limit = self.operating_point(z, reference.delta)
+        point = {"A": A, "B": B * tu.torque_unit, "w": w, "limit": limit}
+        Q_eff, R_eff = self._weights(z, reference, self.u_prev, limit, Fz, Fy)
         point |= {"Q": Q_eff, "R": R_eff}
         sol = solve_are(
             tu.riccati_solver,
