@@ -174,6 +174,13 @@ class MagicFormulaTyre:
             best = max(best, -float(f(kappa, alpha)[0]))
         return best
 
+    def combined_envelope(self, alpha: float, mu: float, Fz: float = 4000.0) -> float:
+        """Largest sqrt(F_x^2 + F_y^2) / (mu Fz) over braking slips at slip angle ``alpha``."""
+        k = ca.SX.sym("kappa")
+        Fx, Fy = self.forces(k, alpha, Fz, mu)
+        f = ca.Function("utilisation", [k], [ca.sqrt(Fx**2 + Fy**2) / (mu * Fz)]).map(2001)
+        return float(np.max(np.asarray(f(np.linspace(-1.0, 0.0, 2001)))))
+
     # -- CasADi Functions --------------------------------------------------------------------
     def functions(self, n: int = 4) -> dict[str, ca.Function]:
         """``tyre_forces`` and ``tyre_sdc`` on n wheels: (kappa[n], alpha[n], Fz[n], mu) -> ..."""

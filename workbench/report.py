@@ -18,6 +18,7 @@ import pandas as pd
 
 from models.layout import WHEEL_LABELS
 from models.parameters import load_params
+from models.tyre import MagicFormulaTyre
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
 from workbench.paper import paper_trends
@@ -202,7 +203,8 @@ def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
         for name, (_, scale, fmt) in PAPER_METRICS.items():
             cells += [_cell(row[name], scale, fmt), _cell(row[f"{name}_paper"], scale, fmt)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-    return [*lines, "", *paper_trends(summary, paper), "", *_bookkeeping(merged, out_dir), ""]
+    evidence = [*_bookkeeping(merged, out_dir), "", *_allocation(merged, out_dir)]
+    return [*lines, "", *paper_trends(summary, paper), "", *evidence, ""]
 
 
 def _bookkeeping(merged: pd.DataFrame, out_dir: Path) -> list[str]:
@@ -226,6 +228,44 @@ def _bookkeeping(merged: pd.DataFrame, out_dir: Path) -> list[str]:
         "Braking energy as a share of the kinetic energy lost over the braking phase (default "
         f"parameter set, m = {mass:g} kg): " + "; ".join(shares) + ". NOTES.md reads the "
         "paper's as about 0.7 in all three scenarios."
+    ]
+
+
+def _allocation(merged: pd.DataFrame, out_dir: Path) -> list[str]:
+    """Evidence for the allocation: how each run split its braking, and the tyre's envelope."""
+    vehicle = load_params()
+    tyre = MagicFormulaTyre(vehicle.tyre)
+    rows = []
+    for _, row in merged.iterrows():
+        path = out_dir / "runs" / f"{row.run_id}.parquet"
+        if not isinstance(row.run_id, str) or not path.exists():
+            continue
+        tr = pd.read_parquet(path)
+        phase = tr[tr.decel_cmd > 0]
+        if phase.empty:
+            continue
+        total = phase[["M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l", "M_rb"]].sum(axis=1)
+        motor = (phase.M_rb.sum() / total.sum()) if total.sum() > 0 else math.nan
+        left_right = ((phase.M_fr1l + phase.M_fr2l) - (phase.M_fr1r + phase.M_fr2r)).mean()
+        alpha = float(phase.alpha_1r.abs().median())
+        envelope = tyre.combined_envelope(alpha, float(row.mu))
+        rows.append(
+            f"| {row.scenario} | {row.tuning} | {100 * motor:.0f} | {left_right:.0f} | "
+            f"{np.degrees(alpha):.2f} | {envelope:.3f} | {row.max_tyre_utilisation:.3f} |"
+        )
+    if not rows:
+        return []
+    return [
+        "How the braking was split over the braking phase: the motor's share of all braking "
+        "torque, the mean left-minus-right friction torque (a direct yaw moment to the left "
+        "when > 0), the median front slip angle, the largest utilisation the combined-slip "
+        "tyre can reach at that slip angle (any longitudinal slip), and the largest front "
+        "utilisation reached.",
+        "",
+        "| scenario | tuning | motor share [%] | left - right friction [N m] | front slip "
+        "angle [deg] | tyre envelope at it [-] | max utilisation, any wheel [-] |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
     ]
 
 
