@@ -185,3 +185,46 @@ def test_cli_list_names_studies_controllers_and_tunings(tmp_path):
     for word in ("friction_only", "phased_regen", "front_capacity_fraction", "tiny.yaml",
                  "early_rear", "broken.yaml", "invalid"):  # fmt: skip
         assert word in result.output
+
+
+PAPER_STUDY = (
+    """\
+name: tiny_paper
+scenarios:
+"""
+    + "".join(
+        f"""  - name: s{i}
+    steering: {{t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6}}
+    braking: {{t_start: 1.0, ramp_s: 0.3, decel: {d}}}
+    duration: 2.0
+"""
+        for i, d in ((1, 0.58), (2, 1.18), (3, 1.72))
+    )
+    + """controllers:
+  - name: sdre
+    tunings:
+      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
+      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+paper_values:
+"""
+    + "".join(
+        f"  - {{scenario: s{i}, controller: sdre, tuning: {t}, deviation_20s_m: 1.0, "
+        f"recuperated_energy_J: 5e4, regen_efficiency: 0.5}}\n"
+        for i in (1, 2, 3)
+        for t in ("Q1", "Q2")
+    )
+)
+
+
+def test_paper_study_report_puts_the_paper_beside_ours(tmp_path):
+    path = write(tmp_path, PAPER_STUDY)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out), "--jobs", "2"])
+    assert result.exit_code == 0, result.output
+    report = (out / "report.md").read_text()
+    assert "## Beside the paper" in report and "### The paper's trends" in report
+    # 20 s deviations do not exist in 2 s runs: the table says so with a dash, never a number
+    assert report.count("| sdre | Q1 | – | 1.00 |") == 3
+    assert "share of the kinetic energy lost" in report
+    table = [line for line in report.splitlines() if line.startswith("| s") and "| Q" in line]
+    assert len(table) == 12  # 6 beside the paper + 6 in the allocation evidence
