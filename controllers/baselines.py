@@ -38,6 +38,14 @@ def _split(front: float, rear: float, regen: float) -> np.ndarray:
     return np.array([front / 2, front / 2, rear / 2, rear / 2, regen])
 
 
+def phased_torques(total: float, motor_limit: float, front_capacity: float) -> np.ndarray:
+    """The phased rule [N m]: motor to its limit, then front friction up to the front axle's
+    capacity (motor included), then rear friction."""
+    regen = min(total, motor_limit)
+    front = min(max(front_capacity - regen, 0.0), total - regen)
+    return _split(front, total - regen - front, regen)
+
+
 class FrictionOnly:
     """No regeneration; friction torque split front/rear in a fixed ratio, equal left/right."""
 
@@ -73,6 +81,4 @@ class PhasedRegen:
         R = self.car.params.vehicle.R
         total = braking_force_demand(self.car, reference.decel_cmd) * R
         limit = float(self.car.powertrain.regen_limit(z[Reduced.u_f] / R))
-        regen = min(total, limit)
-        front = min(max(self.front_capacity - regen, 0.0), total - regen)
-        return _split(front, total - regen - front, regen), 0, "ok", {}
+        return phased_torques(total, limit, self.front_capacity), 0, "ok", {}

@@ -10,6 +10,7 @@ from pydantic import BaseModel
 from controllers.base import Controller
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
 from controllers.sdre import SDRE, SDRETuning
+from controllers.two_stage import TwoStage, TwoStageTuning
 from models.build import CarModel
 
 
@@ -43,6 +44,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             SDRETuning,
             SDRE,
             "the paper's SDRE: SDC model, Kleinman ARE, augmented penalties, one-step allocation",
+        ),
+        ControllerSpec(
+            "two_stage",
+            TwoStageTuning,
+            TwoStage,
+            "LQR yaw moment on the linear bicycle, then QP allocation (osqp / clarabel)",
         ),
     )
 }

@@ -1,0 +1,136 @@
+"""Two-stage controller (Han et al. 2011, the paper's foil): LQR yaw moment, then QP allocation.
+
+Upper level: LQR on the linear single-track error model in e = [beta - beta_des, r - r_des],
+linearised from the shared reduced model at straight running (CasADi Jacobian; beta = v/u_f),
+with the yaw moment M_z [kN m] as input: the response of the reduced model to a left/right
+friction torque difference on the rear axle, per unit of the yaw moment it makes (2 l t / R).
+Gains from python-control ``lqr`` on a speed grid, interpolated linearly in speed (clamped at
+the grid's ends). M_z = -K(u_f) e, bounded by ``max_yaw_moment``; > 0 turns left, so an
+understeering car (r below r_des in a left turn) gets a moment into the turn.
+
+Lower level: :class:`controllers.allocation.Allocator` splits the driver's braking force and
+M_z over the five actuators within the motor's limit and each wheel's friction ellipse (loads
+and lateral forces from the shared model at the quasi-static slips of the previous command).
+A QP failure falls back to the phased allocation for that step, and is counted.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import control
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from controllers.allocation import Allocator, Demand
+from controllers.base import Command, ControlContext, Reference, braking_force_demand
+from controllers.baselines import phased_torques
+from models.build import CarModel
+from models.compiled import compiled
+from models.layout import Input, Reduced
+
+KN = 1000.0  # N (m) per kN (m): the QP's units
+
+
+class TwoStageTuning(BaseModel):
+    """LQR weights on [beta (rad), r (rad/s)] and M_z (kN m); allocation weights and solver."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    Q_beta: float = Field(default=1.0, ge=0.0)
+    Q_r: float = Field(default=10.0, ge=0.0)
+    R_Mz: float = Field(default=1.0, gt=0.0)
+    speed_grid: tuple[float, ...] = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
+    max_yaw_moment: float = Field(default=1.5, gt=0.0)  # kN m
+    w_F: float = Field(default=1.0, gt=0.0)  # per kN^2 of braking-force error
+    w_M: float = Field(default=1.0, ge=0.0)  # per (kN m)^2 of yaw-moment error
+    solver: str = "osqp"  # any qpsolvers backend; osqp and clarabel also have direct APIs
+    api: str = Field(default="direct", pattern="^(direct|qpsolvers)$")
+
+    @field_validator("solver")
+    @classmethod
+    def _installed(cls, solver: str) -> str:
+        import qpsolvers
+
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(
+                f"not an installed QP solver; installed: {qpsolvers.available_solvers}"
+            )
+        return solver
+
+    @model_validator(mode="after")
+    def _direct_api(self) -> TwoStageTuning:
+        if self.api == "direct" and self.solver not in ("osqp", "clarabel"):
+            raise ValueError("api 'direct' exists for osqp and clarabel; use api: qpsolvers")
+        return self
+
+
+def lateral_model(car: CarModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of e = [beta, r] with input M_z [kN m], from the reduced model's Jacobian."""
+    z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
+    f = car.reduced.dynamics(z, u, 0.0, 0.5)
+    jac = ca.Function("lateral_jacobian", [z, u], [ca.jacobian(f, z), ca.jacobian(f, u)])
+    J_z, J_u = (np.asarray(m) for m in jac(Reduced.vector(u_f=speed), np.zeros(Input.size())))
+    v, r = Reduced.v, Reduced.r
+    A = np.array([[J_z[v, v], J_z[v, r] / speed], [J_z[r, v] * speed, J_z[r, r]]])
+    p = car.params.vehicle
+    per_torque = 0.5 * (J_u[:, Input.M_fr2l] - J_u[:, Input.M_fr2r])  # +t left, -t right
+    per_moment = per_torque * p.R / p.l * KN  # that pair makes M_z = 2 l t / R
+    B = np.array([[per_moment[v] / speed], [per_moment[r]]])
+    return A, B
+
+
+class TwoStage:
+    """Upper-level LQR yaw moment and lower-level QP allocation."""
+
+    def __init__(self, car: CarModel, tuning: TwoStageTuning) -> None:
+        self.car = car
+        self.tuning = tuning
+        grid = np.asarray(tuning.speed_grid, dtype=float)
+        Q = np.diag([tuning.Q_beta, tuning.Q_r])
+        gains = [control.lqr(*lateral_model(car, s), Q, [[tuning.R_Mz]])[0] for s in grid]
+        self.grid, self.gains = grid, np.vstack(gains)
+        z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
+        delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
+        forces = car.vehicle.tyre_forces(z, car.reduced.slips(z, u, delta, mu), delta, mu)
+        limit = car.powertrain.regen_limit(z[Reduced.u_f] / car.params.vehicle.R)
+        flat = ca.vertcat(forces.Fz, forces.Fy, limit)
+        self._wheels = compiled(ca.Function("two_stage_wheels", [z, u, delta, mu], [flat]))
+        p = car.params.vehicle
+        self.allocator = Allocator(p.R, p.l, tuning.w_F, tuning.w_M, tuning.solver, tuning.api)
+
+    def gain(self, speed: float) -> np.ndarray:
+        """LQR gain [kN m per (rad, rad/s)] at ``speed``, interpolated on the grid."""
+        return np.array([np.interp(speed, self.grid, self.gains[:, j]) for j in range(2)])
+
+    def reset(self, context: ControlContext) -> None:
+        self.mu = context.mu
+        self.u_prev = np.zeros(Input.size())
+        self.fallbacks = 0
+
+    def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        start = time.perf_counter_ns()
+        p, tu = self.car.params.vehicle, self.tuning
+        speed = z[Reduced.u_f]
+        beta = math.atan2(z[Reduced.v], speed)
+        error = np.array([beta - reference.beta_des, z[Reduced.r] - reference.r_des])
+        M_z = float(np.clip(-self.gain(speed) @ error, -tu.max_yaw_moment, tu.max_yaw_moment))
+        flat = self._wheels(z, self.u_prev, reference.delta, self.mu).full().ravel()
+        Fz, Fy, limit = flat[:4], flat[4:8], float(flat[8])
+        capacity = p.R * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0)) / KN
+        force = braking_force_demand(self.car, reference.decel_cmd) / KN
+        demand = Demand(F=force, M_z=M_z, motor_limit=limit / KN, wheel_capacity=capacity)
+        allocation = self.allocator.allocate(demand)
+        status = "ok"
+        if allocation is None:
+            self.fallbacks += 1
+            status = "fallback"
+            front = float(np.sum(capacity[:2])) * KN
+            torques = phased_torques(force * p.R * KN, limit, front)
+        else:
+            torques = allocation.x * KN
+        self.u_prev = torques
+        stats = {"M_z_demand": M_z * KN, "fallbacks": float(self.fallbacks)}
+        return Command(torques, time.perf_counter_ns() - start, 0, status, stats)

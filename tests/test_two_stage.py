@@ -1,0 +1,110 @@
+"""Two-stage controller: the QP allocation against independent formulations, the LQR level."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+from scipy.optimize import linprog, minimize
+
+from controllers.allocation import WHEEL_ROWS, Allocator, Demand, demand_rows
+from controllers.base import ControlContext, Reference
+from controllers.two_stage import TwoStage, TwoStageTuning, lateral_model
+from models.layout import Input, Reduced
+
+R, L = 0.313, 0.765
+
+
+def random_bounds(rng):
+    return rng.uniform(0.0, 0.6), rng.uniform(0.05, 0.5, 4)
+
+
+@pytest.mark.parametrize(("solver", "tol"), [("clarabel", 1e-6), ("osqp", 1e-6)])
+def test_feasible_demands_are_met_with_the_most_regen_the_bounds_allow(solver, tol):
+    rng = np.random.default_rng(3)
+    allocator = Allocator(R, L, 1.0, 1.0, solver, "direct")
+    D = demand_rows(R, L)
+    for _ in range(40):
+        limit, cap = random_bounds(rng)
+        # a feasible demand: made by torques that respect every bound
+        x_true = np.r_[rng.uniform(0, 0.1, 4), rng.uniform(0, limit)]
+        x_true[:4] = np.minimum(x_true[:4], np.maximum(cap - WHEEL_ROWS[:, 4] * x_true[4], 0))
+        if np.any(WHEEL_ROWS @ x_true > cap):
+            continue
+        F, M = D @ x_true
+        out = allocator.allocate(Demand(F, M, limit, cap))
+        assert abs(out.F - F) < tol * max(1.0, F) and abs(out.M_z - M) < tol
+        # independent: the LP max of M_rb with the demands met exactly and the same bounds
+        lp = linprog(-np.eye(5)[4], A_eq=D, b_eq=[F, M], A_ub=WHEEL_ROWS, b_ub=cap,
+                     bounds=[(0, None)] * 4 + [(0, limit)], method="highs")  # fmt: skip
+        assert lp.status == 0
+        assert out.x[Input.M_rb] == pytest.approx(lp.x[4], abs=1e-5)
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "osqp"])
+def test_infeasible_demands_hold_the_bounds_and_leave_the_least_squares_residual(solver):
+    rng = np.random.default_rng(4)
+    allocator = Allocator(R, L, 1.0, 2.0, solver, "direct")
+    D, W = demand_rows(R, L), np.diag([1.0, 2.0])
+    for _ in range(20):
+        limit, cap = random_bounds(rng)
+        demand = Demand(rng.uniform(4.0, 8.0), rng.uniform(-1.0, 1.0), limit, cap)  # too much
+        out = allocator.allocate(demand)
+        assert np.all(out.x >= 0) and out.x[Input.M_rb] <= limit + 1e-7
+        assert np.all(WHEEL_ROWS @ out.x <= cap + 1e-7)
+        d = np.array([demand.F, demand.M_z])
+
+        def cost(x, d=d):
+            e = D @ x - d
+            return e @ W @ e
+
+        ref = minimize(cost, np.zeros(5), method="SLSQP", bounds=[(0, None)] * 4 + [(0, limit)],
+                       constraints=[{"type": "ineq", "fun": lambda x, c=cap: c - WHEEL_ROWS @ x}],
+                       options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
+        assert cost(out.x) == pytest.approx(ref.fun, rel=1e-5, abs=1e-9)
+
+
+def test_osqp_and_clarabel_agree_on_a_closed_loop_trace(car, simulator):
+    from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+
+    scenario = Scenario(name="s", steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
+                        braking=BrakingProfile(t_start=1.5, decel=1.18), duration=4.0)  # fmt: skip
+    controller = TwoStage(car, TwoStageTuning(Q_r=100.0, w_M=10.0))
+    result = simulator.run(resolve_driver(car, scenario), controller)
+    assert result.status == "ok", result.reason
+    tr = result.trace
+    clarabel = Allocator(R, L, 1.0, 10.0, "clarabel", "direct")
+    osqp = Allocator(R, L, 1.0, 10.0, "osqp", "direct")
+    commands = tr[[f"{n}_cmd" for n in Input.names()]].to_numpy()
+    controller.reset(ControlContext(0.01, 0.3))
+    compared = 0
+    for i in range(1, len(tr) - 1, 20):
+        controller.u_prev = commands[i - 1]
+        z = tr.loc[i, list(Reduced.names())].to_numpy(dtype=float)
+        flat = controller._wheels(z, controller.u_prev, tr.delta[i], 0.3).full().ravel()
+        cap = R * np.sqrt(np.maximum((0.3 * flat[:4]) ** 2 - flat[4:8] ** 2, 0)) / 1000
+        demand = Demand(1.8 * tr.decel_cmd[i], tr.stat_M_z_demand[i] / 1000, flat[8] / 1000, cap)
+        a, b = osqp.allocate(demand), clarabel.allocate(demand)
+        np.testing.assert_allclose(a.x, b.x, atol=1e-4)
+        compared += 1
+    assert compared > 5
+
+
+def test_lqr_gain_is_python_controls_and_the_moment_turns_into_the_curve(car):
+    tuning = TwoStageTuning(Q_beta=2.0, Q_r=50.0, R_Mz=0.5)
+    two_stage = TwoStage(car, tuning)
+    A, B = lateral_model(car, 25.0)
+    K, _, _ = control.lqr(A, B, np.diag([2.0, 50.0]), [[0.5]])
+    np.testing.assert_allclose(two_stage.gain(25.0), K.ravel(), rtol=1e-12)
+    mid = 0.5 * (lateral_model(car, 20.0)[0] + A)  # interpolation is on the gains, not models
+    assert mid.shape == (2, 2)
+    K20 = control.lqr(*lateral_model(car, 20.0), np.diag([2.0, 50.0]), [[0.5]])[0].ravel()
+    np.testing.assert_allclose(two_stage.gain(22.5), 0.5 * (K20 + K.ravel()), rtol=1e-12)
+    # the yaw moment enters the yaw acceleration as about 1/I_z (roll coupling aside)
+    assert B[1, 0] == pytest.approx(1000.0 / car.params.vehicle.I_z, rel=0.05)
+    # understeer in a left turn: r below r_des -> a moment to the left (positive)
+    two_stage.reset(ControlContext(0.01, 0.3))
+    z = Reduced.vector(u_f=25.0, r=0.05)
+    command = two_stage.step(0.0, z, Reference(0.0, 0.005, 0.0, 0.07, 0.0))
+    assert command.stats["M_z_demand"] > 0
+    assert command.torques[Input.M_fr2l] > command.torques[Input.M_fr2r]
