@@ -1,7 +1,7 @@
 # A fast study of the paper's shape for CI: scenario 3's braking, steering and braking earlier,
 # 6 s in all (seconds of wall time).
 name: smoke
-description: Paper scenario 3 compressed to 6 s (steer at 0.5 s, brake at 3 s), baselines and SDRE.
+description: Paper scenario 3 compressed to 6 s (steer at 0.5 s, brake at 3 s), baselines, SDRE and the two-stage controller.
 scenarios:
   - name: s3_short
     speed_kmh: 100
@@ -16,3 +16,7 @@ controllers:
     tunings:
       Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
       Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+  - name: two_stage
+    tunings:
+      energy_osqp: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: osqp}
+      stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
