@@ -35,6 +35,7 @@ class Reference:
     decel_cmd: float  # demanded deceleration [m/s^2], >= 0
     r_des: float  # desired yaw rate [rad/s]
     beta_des: float = 0.0  # desired side slip [rad]: the reference model's steady side slip
+    charge_power_limit: float = float("inf")  # battery's charge-power limit now [W] (supervisor)
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,15 @@ def braking_force_demand(car: CarModel, decel: float) -> float:
     """
     p = car.params.vehicle
     return (p.m + 4.0 * p.I_w / p.R**2) * decel
+
+
+def motor_torque_limit(
+    car: CarModel, speed: float, map_limit: float, reference: Reference
+) -> float:
+    """M_rb bound [N m]: the motor map's, and (efficiency < 1, so conservatively) mechanical
+    power within the battery's charge-power limit at wheel speed speed / R."""
+    omega = max(speed / car.params.vehicle.R, 1.0)
+    return min(map_limit, reference.charge_power_limit / omega)
 
 
 def timed(step_body):

@@ -28,8 +28,8 @@ weight on them (Q2) it pays, through B's lateral rows, for the cornering force t
 braking takes away, which grows as the front tyres near saturation.
 
 Penalties (eqs 36-37), each w = rho / (h^2 + sigma^2) with h the distance to the boundary:
-motor torque limit (speed-dependent map; the simulator also applies the battery's charge
-limit) on M_rb; each tyre's friction limit (the torque the friction ellipse leaves beside the
+motor torque limit (speed-dependent map and the battery's charge-power limit the reference
+carries) on M_rb; each tyre's friction limit (the torque the friction ellipse leaves beside the
 current lateral force) on the torques of that wheel; yaw-rate error and side-slip bounds on the
 r and v weights. The lower bound u >= 0 is not a penalty: a larger weight only shrinks an input
 towards zero and cannot stop it changing sign, so it is enforced by the final clipping to the
@@ -51,7 +51,7 @@ import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from controllers.base import Command, ControlContext, Reference
+from controllers.base import Command, ControlContext, Reference, motor_torque_limit
 from controllers.riccati import RiccatiSolution, solve_are
 from models.build import CarModel
 from models.compiled import compiled
@@ -210,7 +210,8 @@ class SDRE:
     ) -> tuple[np.ndarray, RiccatiSolution, dict[str, np.ndarray | float]]:
         """K (in torque units per SI state), the ARE solution, and the SDC data at this sample."""
         tu = self.tuning
-        A, B, w, Fz, Fy, limit = self.operating_point(z, reference.delta)
+        A, B, w, Fz, Fy, map_limit = self.operating_point(z, reference.delta)
+        limit = motor_torque_limit(self.car, z[Reduced.u_f], map_limit, reference)
         point = {"A": A, "B": B * tu.torque_unit, "w": w, "limit": limit}
         Q_eff, R_eff = self._weights(z, reference, self.u_prev, limit, Fz, Fy)
         point |= {"Q": Q_eff, "R": R_eff}

@@ -9,7 +9,8 @@ the grid's ends). M_z = -K(u_f) e, bounded by ``max_yaw_moment``; > 0 turns left
 understeering car (r below r_des in a left turn) gets a moment into the turn.
 
 Lower level: :class:`controllers.allocation.Allocator` splits the driver's braking force and
-M_z over the five actuators within the motor's limit and each wheel's friction ellipse (loads
+M_z over the five actuators within the motor's limit (its map and the battery's charge-power
+limit the reference carries) and each wheel's friction ellipse (loads
 and lateral forces from the shared model at the quasi-static slips of the previous command).
 A QP failure falls back to the phased allocation for that step, and is counted.
 """
@@ -25,7 +26,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from controllers.allocation import Allocator, Demand
-from controllers.base import Command, ControlContext, Reference, braking_force_demand
+from controllers.base import (
+    Command,
+    ControlContext,
+    Reference,
+    braking_force_demand,
+    motor_torque_limit,
+)
 from controllers.baselines import phased_torques
 from models.build import CarModel
 from models.compiled import compiled
@@ -118,7 +125,8 @@ class TwoStage:
         error = np.array([beta - reference.beta_des, z[Reduced.r] - reference.r_des])
         M_z = float(np.clip(-self.gain(speed) @ error, -tu.max_yaw_moment, tu.max_yaw_moment))
         flat = self._wheels(z, self.u_prev, reference.delta, self.mu).full().ravel()
-        Fz, Fy, limit = flat[:4], flat[4:8], float(flat[8])
+        Fz, Fy = flat[:4], flat[4:8]
+        limit = motor_torque_limit(self.car, speed, float(flat[8]), reference)
         capacity = p.R * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0)) / KN
         force = braking_force_demand(self.car, reference.decel_cmd) / KN
         demand = Demand(F=force, M_z=M_z, motor_limit=limit / KN, wheel_capacity=capacity)

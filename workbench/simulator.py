@@ -127,6 +127,7 @@ class Simulator:
                 decel_cmd=driver.decel(t),
                 r_des=out[_OUT["r_des"]],
                 beta_des=out[_OUT["beta_ref"]],
+                charge_power_limit=out[_OUT["P_charge_max"]],
             )
             try:
                 command = controller.step(t, s[: Reduced.size()].copy(), reference)
