@@ -9,6 +9,7 @@ from pydantic import BaseModel
 
 from controllers.base import Controller
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
+from controllers.nmpc import NMPC, NMPCTuning
 from controllers.sdre import SDRE, SDRETuning
 from controllers.two_stage import TwoStage, TwoStageTuning
 from models.build import CarModel
@@ -50,6 +51,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             TwoStageTuning,
             TwoStage,
             "LQR yaw moment on the linear bicycle, then QP allocation (osqp / clarabel)",
+        ),
+        ControllerSpec(
+            "nmpc",
+            NMPCTuning,
+            NMPC,
+            "nonlinear MPC on the reduced model: ipopt to convergence, or SQP real-time iteration",
         ),
     )
 }

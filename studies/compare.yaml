@@ -2,7 +2,7 @@
 # (Q1, Q2) and the two-stage LQR + QP controller it positions itself against (Han et al. 2011),
 # with an "energy" and a "stability" tuning, each with OSQP and with Clarabel.
 name: compare
-description: Paper scenarios 1-3 x {friction_only, phased_regen, SDRE Q1/Q2, two-stage energy/stability x osqp/clarabel}.
+description: Paper scenarios 1-3 x {friction_only, phased_regen, SDRE Q1/Q2, two-stage energy/stability x osqp/clarabel, NMPC (RTI) energy/stability}.
 scenarios:
   - name: s1_decel_0.58
     steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
@@ -29,3 +29,9 @@ controllers:
       stability_osqp: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: osqp}
       energy_clarabel: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: clarabel}
       stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
+  - name: nmpc
+    tunings:
+      # SQP real-time iteration at the study's 100 Hz (about 20 ms a step); ipopt to
+      # convergence takes ~0.4 s a step and runs at 20 Hz in studies/nmpc.yaml.
+      energy_rti: {solver: rti, horizon: 20, w_energy: 1.0, w_yaw: 10.0}
+      stability_rti: {solver: rti, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}

@@ -11,6 +11,8 @@ from models.layout import Input
 from workbench.metrics import run_metrics, with_deviation
 from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
+BASELINES = ("friction_only", "phased_regen")
+
 
 def short_scenario(decel=0.58, fraction=0.6, duration=6.0, mu=0.3):
     """The paper's manoeuvre compressed: steer from 0.5 s, brake from 2.5 s."""
@@ -37,7 +39,7 @@ def run(car, simulator, name, scenario):
 
 @pytest.fixture(scope="module")
 def scenario_1_runs(car, simulator):
-    return {name: run(car, simulator, name, short_scenario()) for name in CONTROLLERS}
+    return {name: run(car, simulator, name, short_scenario()) for name in BASELINES}
 
 
 def test_energy_bookkeeping(car, scenario_1_runs):

@@ -1,0 +1,250 @@
+"""Nonlinear MPC on the shared reduced model (Ólafsdóttir et al. 2012's approach to blending).
+
+The optimal-control problem, built once per run from the shared model's CasADi expressions:
+
+- multiple shooting over N intervals of ``dt``; states z_k = [u_f, v, r, phi, dphi] (scaled),
+  torques u_k [kN m] and the four wheel slips kappa_k as decision variables per interval, the
+  slips held over it; z_{k+1} = RK4 of :func:`models.reduced.reduced_functions` ``from_slips``;
+- the quasi-static wheels as equality constraints, R F_x,i(z_k, kappa_k) + M_br,i + I_w du/R = 0
+  (Appendix 1), so the solver, not an inner Newton loop, finds each wheel's slip; each slip is
+  bounded by the pure-slip peak slip, which keeps every tyre inside its friction envelope;
+- objective per interval: deceleration tracking (du + decel_cmd)^2, yaw-rate and side-slip
+  tracking, minus the electrical power recovered (the motor's efficiency map), plus a price on
+  friction torque and input-rate regularisation; the yaw-rate and side-slip envelopes are soft
+  constraints with slacks priced by an exact (L1) penalty, so the problem is always feasible;
+- bounds: 0 <= torques, friction torques <= ``max_friction_torque``, the motor's limit (its map
+  and the battery's charge-power limit) on M_rb, all as simple bounds updated every call.
+
+Solvers (``solver`` in the tuning): ``ipopt`` to convergence every sample, or ``rti``: one SQP
+step (CasADi ``sqpmethod``, ``qrqp``, exact Hessian) from the shifted previous solution. Both
+warm start from the shifted primal and dual solution. A failed solve applies the shifted
+previous plan and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from controllers.base import Command, ControlContext, Reference, motor_torque_limit
+from models.build import CarModel
+from models.layout import Input, Reduced
+
+KN = 1000.0
+Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for conditioning
+KAPPA_SCALE = 0.05
+
+
+class NMPCTuning(BaseModel):
+    """Horizon, weights, envelopes and the solver of the NMPC."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    horizon: int = Field(default=20, ge=2, le=100)
+    dt: float = Field(default=0.05, gt=0.0, le=0.5)
+    solver: str = Field(default="ipopt", pattern="^(ipopt|rti)$")
+    max_iter: int = Field(default=100, ge=0)  # ipopt iterations per sample
+    rti_iterations: int = Field(default=1, ge=1)  # SQP steps per sample (1: real-time iteration)
+    line_search: bool = False  # RTI takes full steps; a line search helps iterating to the end
+    # the deceleration is the driver's: tracked hard, so that the energy reward only chooses
+    # how it is delivered, never asks for more braking than demanded
+    w_decel: float = Field(default=1000.0, ge=0.0)  # per (m/s^2)^2
+    w_yaw: float = Field(default=100.0, ge=0.0)  # per (rad/s)^2
+    w_sideslip: float = Field(default=1.0, ge=0.0)  # per (m/s)^2 of v
+    w_energy: float = Field(default=1.0, ge=0.0)  # per 10 kW recovered
+    w_friction: float = Field(default=0.1, ge=0.0)  # per kN m of friction torque
+    w_rate: float = Field(default=1.0, ge=0.0)  # per (kN m)^2 change between intervals
+    yaw_error_bound: float = Field(default=0.05, gt=0.0)  # rad/s, soft
+    sideslip_bound: float = Field(default=0.5, gt=0.0)  # m/s of v, soft
+    w_slack: float = Field(default=1e3, gt=0.0)  # exact penalty per unit of slack
+    max_friction_torque: float = Field(default=3000.0, gt=0.0)  # N m
+
+
+class NMPC:
+    """Multiple-shooting NMPC; one solver built at construction, warm started every sample."""
+
+    def __init__(self, car: CarModel, tuning: NMPCTuning) -> None:
+        self.car, self.tuning = car, tuning
+        self._build()
+
+    def _stage_functions(self) -> tuple[ca.Function, ca.Function]:
+        car, tu = self.car, self.tuning
+        p = car.params.vehicle
+        z, u, kappa = (ca.SX.sym(n, 5 if n != "kappa" else 4) for n in ("z", "u", "kappa"))
+        delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
+        f = car.reduced.from_slips
+
+        def rhs(zz):
+            return f(zz, kappa, delta, mu)
+
+        k1 = rhs(z)
+        k2 = rhs(z + 0.5 * tu.dt * k1)
+        k3 = rhs(z + 0.5 * tu.dt * k2)
+        k4 = rhs(z + tu.dt * k3)
+        z_next = z + tu.dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = ca.Function("nmpc_step", [z, kappa, delta, mu], [z_next])
+        forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
+        du = k1[Reduced.u_f]
+        torques = car.vehicle.wheel_torques(u * KN)
+        quasi_static = (p.R * forces.Fx + torques + p.I_w * du / p.R) / KN
+        power = car.powertrain.motor_power(u[Input.M_rb] * KN, z[Reduced.u_f] / p.R)
+        point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power], {})
+        return step, point
+
+    def _build(self) -> None:
+        tu = self.tuning
+        step, point = self._stage_functions()
+        N = tu.horizon
+        nz, nu, nk, ns = 5, 5, 4, 2
+        per = nu + nk + ns + nz  # one interval's block: u_k, kappa_k, slacks, z_{k+1}
+        w = ca.MX.sym("w", nz + N * per)
+        par = ca.MX.sym("p", 5 + nu)  # delta, decel, r_des, v_des, mu, u_prev
+        delta, decel, r_des, v_des, mu = (par[i] for i in range(5))
+        u_prev = par[5:]
+        scale = ca.DM(Z_SCALE)
+        J = 0
+        # z_0 is pinned by its bounds (lbx = ubx); a second, equal row would make the QP's
+        # active constraints dependent
+        g, lbg, ubg = [], [], []
+        z_k = w[:nz] * scale
+        u_last = u_prev
+        for k in range(N):
+            base = nz + k * per
+            u_k = w[base : base + nu]
+            kappa_k = w[base + nu : base + nu + nk] * KAPPA_SCALE
+            s_k = w[base + nu + nk : base + nu + nk + ns]
+            z_next = w[base + nu + nk + ns : base + per] * scale
+            qs, du, power = point(z_k, u_k, kappa_k, delta, mu)
+            yaw_err = z_k[Reduced.r] - r_des
+            v_err = z_k[Reduced.v] - v_des
+            g += [qs, yaw_err - s_k[0], -yaw_err - s_k[0], v_err - s_k[1], -v_err - s_k[1]]
+            lbg += [0.0] * 4 + [-ca.inf] * 4
+            ubg += [0.0] * 4 + [tu.yaw_error_bound] * 2 + [tu.sideslip_bound] * 2
+            J += tu.dt * (
+                tu.w_decel * (du + decel) ** 2
+                + tu.w_yaw * yaw_err**2
+                + tu.w_sideslip * v_err**2
+                - tu.w_energy * power / 1e4
+                + tu.w_friction * ca.sum1(u_k[:4])
+                + tu.w_slack * ca.sum1(s_k)
+            )
+            J += tu.w_rate * ca.sumsqr(u_k - u_last)
+            u_last = u_k
+            g.append(z_next - step(z_k, kappa_k, delta, mu))
+            lbg += [0.0] * nz
+            ubg += [0.0] * nz
+            z_k = z_next
+        nlp = {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)}
+        if tu.solver == "ipopt":
+            opts = {
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": tu.max_iter,
+                "ipopt.warm_start_init_point": "yes",
+            }
+            self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        else:
+            opts = {
+                "qpsol": "qrqp",
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "error_on_fail": False,
+                },
+                "max_iter": tu.rti_iterations,
+                "max_iter_ls": 3 if tu.line_search else 0,
+                "convexify_strategy": "regularize",
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+                "print_time": False,
+                "error_on_fail": False,
+            }
+            self.solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.sizes = (nz, nu, nk, ns, per, N)
+
+    def _bounds(self, z0: np.ndarray, motor_limit: float) -> tuple[np.ndarray, np.ndarray]:
+        nz, nu, nk, ns, _, N = self.sizes
+        peak = float(self.car.vehicle.tyre.peak_slips(self.mu)[0]) / KAPPA_SCALE
+        friction = self.tuning.max_friction_torque / KN
+        block_lo = np.r_[np.zeros(nu), np.full(nk, -peak), np.zeros(ns), -np.inf * np.ones(nz)]
+        block_lo[nu + nk + ns] = 0.1 / Z_SCALE[0]  # the car keeps moving forward
+        block_hi = np.r_[np.full(4, friction), motor_limit / KN, np.full(nk, peak),
+                         np.full(ns, np.inf), np.full(nz, np.inf)]  # fmt: skip
+        z = z0 / Z_SCALE
+        return np.r_[z, np.tile(block_lo, N)], np.r_[z, np.tile(block_hi, N)]
+
+    def reset(self, context: ControlContext) -> None:
+        self.mu = context.mu
+        self.x_prev: np.ndarray | None = None
+        self.lam_x: np.ndarray | None = None
+        self.lam_g: np.ndarray | None = None
+        self.u_prev = np.zeros(Input.size())
+        self.failures = 0
+
+    def _shift(self, x: np.ndarray) -> np.ndarray:
+        """The plan one interval on: z_1 becomes z_0, the last interval is repeated."""
+        nz, _, _, _, per, _ = self.sizes
+        blocks = x[nz:].reshape(-1, per)
+        return np.r_[blocks[0, per - nz :], blocks[1:].ravel(), blocks[-1]]
+
+    def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        start = time.perf_counter_ns()
+        nz, nu, nk, ns, per, N = self.sizes
+        map_limit = float(
+            self.car.powertrain.regen_limit(z[Reduced.u_f] / self.car.params.vehicle.R)
+        )
+        limit = motor_torque_limit(self.car, z[Reduced.u_f], map_limit, reference)
+        lbx, ubx = self._bounds(z, limit)
+        v_des = z[Reduced.u_f] * np.tan(reference.beta_des)
+        par = np.r_[reference.delta, reference.decel_cmd, reference.r_des, v_des, self.mu,
+                    self.u_prev / KN]  # fmt: skip
+        if self.x_prev is None:
+            x0 = np.zeros(nz + N * per)
+            x0[:nz] = z / Z_SCALE
+            for k in range(N):
+                x0[nz + k * per + nu + nk + ns : nz + (k + 1) * per] = z / Z_SCALE
+        else:
+            x0 = self._shift(self.x_prev)
+        x0 = np.clip(x0, lbx, ubx)
+        args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if self.lam_x is not None:
+            args |= {"lam_x0": self.lam_x, "lam_g0": self.lam_g}
+        sol = self.solver(**args)
+        stats = self.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        ok = bool(stats.get("success", False)) and np.all(np.isfinite(x))
+        if self.tuning.solver == "rti":  # a fixed number of SQP steps by design: success
+            limited = stats.get("return_status") == "Maximum_Iterations_Exceeded"
+            ok = (ok or limited) and np.all(np.isfinite(x))
+        status = "ok"
+        if ok:
+            self.x_prev = x
+            self.lam_x, self.lam_g = (
+                np.asarray(sol["lam_x"]).ravel(),
+                np.asarray(sol["lam_g"]).ravel(),
+            )
+            u = x[nz : nz + nu] * KN
+        else:
+            self.failures += 1
+            status = "fallback"
+            if self.x_prev is not None:
+                self.x_prev = self._shift(self.x_prev)
+                u = self.x_prev[nz : nz + nu] * KN
+            else:
+                u = self.u_prev
+        u = np.clip(u, 0.0, np.r_[np.full(4, self.tuning.max_friction_torque), limit])
+        self.u_prev = u
+        slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
+        iterations = int(stats.get("iter_count", 0))
+        info = {
+            "failures": float(self.failures),
+            "slack_yaw": float(slack[0]),
+            "slack_sideslip": float(slack[1]),
+        }
+        return Command(u, time.perf_counter_ns() - start, iterations, status, info)

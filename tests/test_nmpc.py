@@ -1,0 +1,95 @@
+"""NMPC: RTI iterated to convergence is ipopt's optimum; bounds, slack, failures in closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.base import ControlContext, Reference
+from controllers.nmpc import NMPC, NMPCTuning
+from models.layout import Input
+from workbench.metrics import run_metrics, with_deviation
+from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.simulator import SimulationSettings, Simulator
+
+Z = np.array([27.0, -0.35, 0.0636, -0.03, 0.0])
+REF = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126)
+
+
+@pytest.fixture(scope="module")
+def sim20(car):
+    return Simulator(car, SimulationSettings(controller_rate_hz=20.0))
+
+
+def solve_once(car, **tuning):
+    nmpc = NMPC(car, NMPCTuning(horizon=5, **tuning))
+    nmpc.reset(ControlContext(0.05, 0.3))
+    command = nmpc.step(REF.t, Z, REF)
+    return command, nmpc
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: sqpmethod + qrqp (exact Hessian, regularised) creeps with ~4e-4 steps and "
+    "stalls at inf_du 0.25 instead of converging to ipopt's KKT point (issue 6, open)",
+)
+def test_rti_iterated_to_convergence_is_the_ipopt_solution(car):
+    ipopt, a = solve_once(car, solver="ipopt")
+    sqp, b = solve_once(car, solver="rti", rti_iterations=200, line_search=True)
+    assert ipopt.status == "ok" and sqp.status == "ok"
+    assert b.solver.stats()["return_status"] == "Solve_Succeeded"
+    np.testing.assert_allclose(b.x_prev, a.x_prev, atol=1e-6)
+    np.testing.assert_allclose(sqp.torques, ipopt.torques, atol=1e-3)  # N m
+    assert ipopt.torques.sum() > 100  # it brakes
+
+
+def short(decel):
+    return Scenario(
+        name="s",
+        steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=1.5, decel=decel),
+        duration=4.0,
+    )
+
+
+def test_closed_loop_scenario_3_holds_the_hard_bounds_and_reports_slack(car, sim20):
+    driver = resolve_driver(car, short(1.72))
+    result = sim20.run(driver, NMPC(car, NMPCTuning(solver="rti", horizon=10)))
+    assert result.status == "ok", result.reason
+    tr = result.trace.iloc[:-1]
+    commands = tr[[f"{n}_cmd" for n in Input.names()]].to_numpy()
+    assert np.all(commands >= 0)
+    assert np.all(tr.M_rb_cmd <= tr.motor_limit * (1 + 1e-9) + 1e-9)
+    assert np.all(commands[:, :4] <= 3000.0)
+    assert {"stat_slack_yaw", "stat_slack_sideslip"} <= set(tr.columns)
+    assert np.all(np.isfinite(tr.stat_slack_yaw)) and tr.stat_slack_yaw.min() > -1e-6
+    assert run_metrics(with_deviation(result.trace, 0.05), 1.5, 0.05)["braking_energy_J"] > 5e4
+
+
+def test_a_forced_solver_failure_is_counted_and_the_run_goes_on(car, sim20):
+    driver = resolve_driver(car, short(0.58))
+    nmpc = NMPC(car, NMPCTuning(solver="ipopt", horizon=5, max_iter=0))
+    result = sim20.run(driver, nmpc)
+    assert result.status == "ok", result.reason
+    assert nmpc.failures == len(result.trace) - 1  # every solve stopped at iteration 0
+    assert set(result.controller_status) == {"fallback"}
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: with horizon 40 the NMPC delivers 3.5 % less deceleration (the actuator lag "
+    "is not in its model) and recovers 52.0 vs 54.0 kJ (issue 6, open)",
+)
+def test_long_horizon_recovers_at_least_what_phased_regen_does(car, sim20):
+    from controllers.registry import CONTROLLERS
+
+    driver = resolve_driver(car, short(0.58))
+    spec = CONTROLLERS["phased_regen"]
+    phased = sim20.run(driver, spec.build(car, spec.tuning()))
+    nmpc = sim20.run(driver, NMPC(car, NMPCTuning(solver="ipopt", horizon=40)))
+    m_p = run_metrics(with_deviation(phased.trace, 0.05), 1.5, 0.05)
+    m_n = run_metrics(with_deviation(nmpc.trace, 0.05), 1.5, 0.05)
+    # the same deceleration delivered (braking energy within 2 %), at least as much recovered
+    assert m_n["braking_energy_J"] == pytest.approx(m_p["braking_energy_J"], rel=0.02)
+    assert m_n["recuperated_energy_J"] >= m_p["recuperated_energy_J"]
