@@ -31,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from controllers.base import Command, ControlContext, Reference, motor_torque_limit
 from models.build import CarModel
+from models.integration import rk4_step
 from models.layout import Input, Reduced
 
 KN = 1000.0
@@ -73,25 +74,15 @@ class NMPC:
     def _stage_functions(self) -> tuple[ca.Function, ca.Function]:
         car, tu = self.car, self.tuning
         p = car.params.vehicle
-        z, u, kappa = (ca.SX.sym(n, 5 if n != "kappa" else 4) for n in ("z", "u", "kappa"))
-        delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
-        f = car.reduced.from_slips
-
-        def rhs(zz):
-            return f(zz, kappa, delta, mu)
-
-        k1 = rhs(z)
-        k2 = rhs(z + 0.5 * tu.dt * k1)
-        k3 = rhs(z + 0.5 * tu.dt * k2)
-        k4 = rhs(z + tu.dt * k3)
-        z_next = z + tu.dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("nmpc_step", [z, kappa, delta, mu], [z_next])
+        z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
+        kappa, delta, mu = ca.SX.sym("kappa", 4), ca.SX.sym("delta"), ca.SX.sym("mu")
+        step = rk4_step(car.reduced.from_slips, tu.dt)  # (z, kappa, delta, mu) -> z_next
+        du = car.reduced.from_slips(z, kappa, delta, mu)[Reduced.u_f]
         forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
-        du = k1[Reduced.u_f]
         torques = car.vehicle.wheel_torques(u * KN)
         quasi_static = (p.R * forces.Fx + torques + p.I_w * du / p.R) / KN
         power = car.powertrain.motor_power(u[Input.M_rb] * KN, z[Reduced.u_f] / p.R)
-        point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power], {})
+        point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power])
         return step, point
 
     def _build(self) -> None:
