@@ -27,19 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from models.layout import Input
+from models.layout import WHEEL_TORQUES, Input
 
 N = Input.size()
 FRICTION = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
-# wheel-torque rows: the front wheels carry their friction torque and half the motor's
-WHEEL_ROWS = np.array(
-    [
-        [1.0, 0.0, 0.0, 0.0, 0.5],
-        [0.0, 1.0, 0.0, 0.0, 0.5],
-        [0.0, 0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0, 0.0],
-    ]
-)
 BIG = 1e30  # "no bound": OSQP's generated code dislikes inf (TOOLCHAIN.md)
 
 
@@ -69,7 +60,7 @@ def _constraints(D: np.ndarray, demand: Demand, fixed: np.ndarray | None):
     """OSQP form: rows [I; wheels; (D if fixed)] x in [lower, upper]."""
     upper_x = np.array([BIG, BIG, BIG, BIG, max(demand.motor_limit, 0.0)])
     cap = np.maximum(demand.wheel_capacity, 0.0)
-    rows = [np.eye(N), WHEEL_ROWS]
+    rows = [np.eye(N), WHEEL_TORQUES]
     lower = [np.zeros(N), np.full(4, -BIG)]
     upper = [upper_x, cap]
     if fixed is not None:

@@ -55,7 +55,7 @@ from controllers.base import Command, ControlContext, Reference, motor_torque_li
 from controllers.riccati import RiccatiSolution, solve_are
 from models.build import CarModel
 from models.compiled import compiled
-from models.layout import Input, Reduced
+from models.layout import WHEEL_TORQUES, Input, Reduced
 from models.sdc import sdc_function
 
 
@@ -131,9 +131,7 @@ class SDRE:
         if tu.tyre_penalty.rho > 0:
             radius = self.car.params.vehicle.R
             capacity = radius * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0))
-            half = 0.5 * u_prev[Input.M_rb]  # eqs (9)-(12): the motor splits over the front wheels
-            wheel = u_prev[:4] + np.array([half, half, 0.0, 0.0])
-            margin = (capacity - wheel) / unit
+            margin = (capacity - WHEEL_TORQUES @ u_prev) / unit
             for i in range(4):
                 R_eff[i, i] += _penalty(tu.tyre_penalty, margin[i])
             R_eff[4, 4] += _penalty(tu.tyre_penalty, min(margin[0], margin[1]))

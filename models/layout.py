@@ -95,4 +95,14 @@ BODY = slice(State.u_f, State.dphi + 1)
 WHEEL_LABELS = ("1r", "1l", "2r", "2l")
 # Geometry of each wheel in Wheel order: +1 front / -1 rear, and the side sign (y = side * l).
 IS_FRONT = np.array([1.0, 1.0, 0.0, 0.0])
+# Eqs (9)-(12): total braking torque per wheel (Wheel order) = WHEEL_TORQUES @ u (Input order);
+# each front wheel carries its friction torque and half the motor's.
+WHEEL_TORQUES = np.array(
+    [
+        [1.0, 0.0, 0.0, 0.0, 0.5],
+        [0.0, 1.0, 0.0, 0.0, 0.5],
+        [0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0, 0.0],
+    ]
+)
 SIDE = np.array([-1.0, 1.0, -1.0, 1.0])

@@ -18,7 +18,17 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from models.layout import BODY, IS_FRONT, SIDE, WHEEL_SPEEDS, Input, Reduced, State, Wheel
+from models.layout import (
+    BODY,
+    IS_FRONT,
+    SIDE,
+    WHEEL_SPEEDS,
+    WHEEL_TORQUES,
+    Input,
+    Reduced,
+    State,
+    Wheel,
+)
 from models.parameters import ModelParams, VehicleParams
 from models.smooth import Expr, smooth_abs, smooth_positive
 from models.tyre import MagicFormulaTyre
@@ -170,10 +180,7 @@ class VehicleModel:
     @staticmethod
     def wheel_torques(u: ca.SX) -> ca.SX:
         """Total braking torque per wheel, eqs (9)-(12): motor split equally to the front wheels."""
-        half = 0.5 * u[Input.M_rb]
-        return ca.vertcat(
-            u[Input.M_fr1r] + half, u[Input.M_fr1l] + half, u[Input.M_fr2r], u[Input.M_fr2l]
-        )
+        return ca.mtimes(ca.DM(WHEEL_TORQUES), u)
 
     # -- the full plant ----------------------------------------------------------------------
     def plant(self, x: ca.SX, u: ca.SX, delta: Expr, mu: Expr) -> tuple[ca.SX, TyreForces]:

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog, minimize
 
-from controllers.allocation import WHEEL_ROWS, Allocator, Demand, demand_rows
+from controllers.allocation import Allocator, Demand, demand_rows
 from controllers.base import ControlContext, Reference
 from controllers.two_stage import TwoStage, TwoStageTuning, lateral_model
-from models.layout import Input, Reduced
+from models.layout import WHEEL_TORQUES, Input, Reduced
 
 R, L = 0.313, 0.765
 
@@ -28,14 +28,14 @@ def test_feasible_demands_are_met_with_the_most_regen_the_bounds_allow(solver, t
         limit, cap = random_bounds(rng)
         # a feasible demand: made by torques that respect every bound
         x_true = np.r_[rng.uniform(0, 0.1, 4), rng.uniform(0, limit)]
-        x_true[:4] = np.minimum(x_true[:4], np.maximum(cap - WHEEL_ROWS[:, 4] * x_true[4], 0))
-        if np.any(WHEEL_ROWS @ x_true > cap):
+        x_true[:4] = np.minimum(x_true[:4], np.maximum(cap - WHEEL_TORQUES[:, 4] * x_true[4], 0))
+        if np.any(WHEEL_TORQUES @ x_true > cap):
             continue
         F, M = D @ x_true
         out = allocator.allocate(Demand(F, M, limit, cap))
         assert abs(out.F - F) < tol * max(1.0, F) and abs(out.M_z - M) < tol
         # independent: the LP max of M_rb with the demands met exactly and the same bounds
-        lp = linprog(-np.eye(5)[4], A_eq=D, b_eq=[F, M], A_ub=WHEEL_ROWS, b_ub=cap,
+        lp = linprog(-np.eye(5)[4], A_eq=D, b_eq=[F, M], A_ub=WHEEL_TORQUES, b_ub=cap,
                      bounds=[(0, None)] * 4 + [(0, limit)], method="highs")  # fmt: skip
         assert lp.status == 0
         assert out.x[Input.M_rb] == pytest.approx(lp.x[4], abs=1e-5)
@@ -51,16 +51,16 @@ def test_infeasible_demands_hold_the_bounds_and_leave_the_least_squares_residual
         demand = Demand(rng.uniform(4.0, 8.0), rng.uniform(-1.0, 1.0), limit, cap)  # too much
         out = allocator.allocate(demand)
         assert np.all(out.x >= 0) and out.x[Input.M_rb] <= limit + 1e-7
-        assert np.all(WHEEL_ROWS @ out.x <= cap + 1e-7)
+        assert np.all(WHEEL_TORQUES @ out.x <= cap + 1e-7)
         d = np.array([demand.F, demand.M_z])
 
         def cost(x, d=d):
             e = D @ x - d
             return e @ W @ e
 
+        wheels = {"type": "ineq", "fun": lambda x, c=cap: c - WHEEL_TORQUES @ x}
         ref = minimize(cost, np.zeros(5), method="SLSQP", bounds=[(0, None)] * 4 + [(0, limit)],
-                       constraints=[{"type": "ineq", "fun": lambda x, c=cap: c - WHEEL_ROWS @ x}],
-                       options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
+                       constraints=[wheels], options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
         assert cost(out.x) == pytest.approx(ref.fun, rel=1e-5, abs=1e-9)
 
 
