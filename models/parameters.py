@@ -220,13 +220,34 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
     return merged
 
 
-def _lookup(data: Mapping[str, Any], loc: tuple[Any, ...]) -> tuple[bool, Any]:
+def _lookup(data: Any, loc: tuple[Any, ...]) -> tuple[bool, Any]:
+    """(found, value) at the key path ``loc`` through mappings and lists."""
     node: Any = data
     for key in loc:
-        if not isinstance(node, Mapping) or key not in node:
+        try:
+            node = node[key]
+        except (KeyError, IndexError, TypeError):
             return False, None
-        node = node[key]
     return True, node
+
+
+def validation_detail(
+    exc: ValidationError, data: Any, prefix: str = "", unknown_key: str | None = None
+) -> str:
+    """What is wrong, in one sentence: the key path (after ``prefix``), the value given, and what
+    is allowed. ``unknown_key`` replaces pydantic's words for a key that is not allowed."""
+    err = exc.errors()[0]
+    loc = tuple(err["loc"])
+    key = ".".join([prefix, *(str(k) for k in loc)] if prefix else [str(k) for k in loc])
+    key = key or "(top level)"
+    msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "missing":
+        return f"key '{key}' is missing; it is required."
+    if err["type"] == "extra_forbidden":
+        return f"key '{key}' {unknown_key or f'is not allowed here ({msg.lower()})'}."
+    found, value = _lookup(data, loc)
+    shown = f" = {value!r}" if found and loc and not isinstance(value, dict | list) else ""
+    return f"'{key}'{shown} is not allowed: {msg}."
 
 
 def _validate(
@@ -236,26 +257,14 @@ def _validate(
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = tuple(err["loc"])
-        key = ".".join([section, *(str(k) for k in loc)])
+        loc = tuple(exc.errors()[0]["loc"])
         label = sources[-1][0]
         for source_label, source_data in reversed(sources):
             if _lookup(source_data, loc)[0]:
                 label = source_label
                 break
-        found, value = _lookup(data, loc)
-        msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "missing":
-            detail = f"key '{key}' is missing; it is required."
-        elif err["type"] == "extra_forbidden":
-            detail = (
-                f"key '{key}' is not a known parameter; allowed keys: {sorted(model.model_fields)}."
-            )
-        else:
-            shown = f" = {value!r}" if found and loc else ""
-            detail = f"'{key}'{shown} is not allowed: {msg}."
-        raise ParameterError(f"{label}: {detail}") from None
+        unknown = f"is not a known parameter; allowed keys: {sorted(model.model_fields)}"
+        raise ParameterError(f"{label}: {validation_detail(exc, data, section, unknown)}") from None
 
 
 def _motor_data(raw: dict[str, Any]) -> dict[str, Any]:

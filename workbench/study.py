@@ -27,6 +27,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.registry import CONTROLLERS
+from models.parameters import validation_detail
 from workbench.scenarios import Scenario, Strict
 from workbench.simulator import SimulationSettings
 
@@ -176,24 +177,7 @@ class LoadedStudy:
 
 def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "") -> str:
     """One paragraph: file, key path (after ``prefix``), value, and what is allowed."""
-    err = exc.errors()[0]
-    loc = [str(p) for p in err["loc"]]
-    node: Any = data
-    found = True
-    for part in err["loc"]:
-        try:
-            node = node[part]
-        except (KeyError, IndexError, TypeError):
-            found = False
-            break
-    key = ".".join([prefix, *loc] if prefix else loc) or "(top level)"
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "missing":
-        return f"{label}: key '{key}' is missing; it is required."
-    if err["type"] == "extra_forbidden":
-        return f"{label}: key '{key}' is not allowed here ({msg.lower()})."
-    shown = f" = {node!r}" if found and loc and not isinstance(node, dict | list) else ""
-    return f"{label}: '{key}'{shown} is not allowed: {msg}."
+    return f"{label}: {validation_detail(exc, data, prefix)}"
 
 
 def _set_path(data: dict[str, Any], path: list[str], value: Any) -> dict[str, Any]:
