@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from models.layout import WHEEL_LABELS
-from models.parameters import load_params
+from models.parameters import ModelParams, load_params
 from models.tyre import MagicFormulaTyre
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
@@ -185,7 +185,9 @@ def write_paper_values(values: list, out_dir: Path) -> None:
         frame.to_csv(tmp, index=False)
 
 
-def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
+def _paper_comparison(
+    summary: pd.DataFrame, out_dir: Path, traces: dict[str, pd.DataFrame]
+) -> list[str]:
     path = out_dir / PAPER_FILE
     if not path.exists():
         return []
@@ -203,19 +205,16 @@ def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
         for name, (_, scale, fmt) in PAPER_METRICS.items():
             cells += [_cell(row[name], scale, fmt), _cell(row[f"{name}_paper"], scale, fmt)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-    evidence = [*_bookkeeping(merged, out_dir), "", *_allocation(merged, out_dir)]
+    runs = [(row, traces[row.run_id]) for _, row in merged.iterrows() if row.run_id in traces]
+    params = load_params()
+    evidence = [*_bookkeeping(runs, params.vehicle.m), "", *_allocation(runs, params)]
     return [*lines, "", *paper_trends(summary, paper), "", *evidence, ""]
 
 
-def _bookkeeping(merged: pd.DataFrame, out_dir: Path) -> list[str]:
+def _bookkeeping(runs: list[tuple[pd.Series, pd.DataFrame]], mass: float) -> list[str]:
     """Evidence for the energy gap: the share of the kinetic energy lost that the brakes take."""
-    mass = load_params().vehicle.m
     shares = []
-    for _, row in merged.iterrows():
-        path = out_dir / "runs" / f"{row.run_id}.parquet"
-        if not isinstance(row.run_id, str) or not path.exists():
-            continue
-        tr = pd.read_parquet(path, columns=["u_f", "v", "decel_cmd"])
+    for row, tr in runs:
         braking = tr.index[tr.decel_cmd > 0]
         if len(braking) == 0:
             continue
@@ -231,16 +230,11 @@ def _bookkeeping(merged: pd.DataFrame, out_dir: Path) -> list[str]:
     ]
 
 
-def _allocation(merged: pd.DataFrame, out_dir: Path) -> list[str]:
+def _allocation(runs: list[tuple[pd.Series, pd.DataFrame]], params: ModelParams) -> list[str]:
     """Evidence for the allocation: how each run split its braking, and the tyre's envelope."""
-    vehicle = load_params()
-    tyre = MagicFormulaTyre(vehicle.tyre)
+    tyre = MagicFormulaTyre(params.tyre)
     rows = []
-    for _, row in merged.iterrows():
-        path = out_dir / "runs" / f"{row.run_id}.parquet"
-        if not isinstance(row.run_id, str) or not path.exists():
-            continue
-        tr = pd.read_parquet(path)
+    for row, tr in runs:
         phase = tr[tr.decel_cmd > 0]
         if phase.empty:
             continue
@@ -278,7 +272,12 @@ def write_report(out_dir: Path) -> Path:
     lines = [f"# Study `{study}`", ""]
     n_failed = int((summary["status"] != "ok").sum())
     lines += [f"{len(summary)} runs, {len(summary) - n_failed} ok, {n_failed} failed.", ""]
-    lines += _paper_comparison(summary, out_dir)
+    traces = {
+        row.run_id: pd.read_parquet(path).assign(mu=row.mu)
+        for _, row in summary.iterrows()
+        if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
+    }
+    lines += _paper_comparison(summary, out_dir, traces)
     for scenario, group in summary.groupby("scenario", sort=False):
         mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
         lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]
@@ -290,9 +289,8 @@ def write_report(out_dir: Path) -> Path:
                 _cell(row[col], scale, fmt) for col, (_, scale, fmt) in TABLE_COLUMNS.items()
             ]
             lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-            path = out_dir / "runs" / f"{row.run_id}.parquet"
-            if path.exists():
-                runs.append((_label(row), pd.read_parquet(path).assign(mu=row.mu)))
+            if row.run_id in traces:
+                runs.append((_label(row), traces[row.run_id]))
         lines.append("")
         if runs:
             for name in _plots(str(scenario), runs, folder):
