@@ -66,8 +66,6 @@ class ClosedLoop:
 
     interval: ca.Function  # (s, M_cmd[5], delta_rate, mu, tau) -> (s_next, outputs at s_next)
     outputs: ca.Function  # (s, mu) -> outputs
-    sample_time: float
-    substeps: int
 
 
 def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
@@ -164,4 +162,4 @@ def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedL
         ["s", "M_cmd", "delta_rate", "mu", "tau"],
         ["s_next", "outputs"],
     )
-    return ClosedLoop(compiled(interval), compiled(outputs), sample_time, substeps)
+    return ClosedLoop(compiled(interval), compiled(outputs))
