@@ -8,25 +8,21 @@ looks at yaw rate or side slip.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from controllers.base import ControlContext, Reference, braking_force_demand, timed
+from controllers.base import ControlContext, Reference, Tuning, braking_force_demand, timed
 from models.build import CarModel
 from models.layout import Reduced
 
 
-class _Tuning(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class FrictionOnlyTuning(_Tuning):
+class FrictionOnlyTuning(Tuning):
     """``front_share``: fraction of the braking torque on the front axle; default (None) is the
     static axle-load share b / (a + b)."""
 
     front_share: float | None = Field(default=None, ge=0.0, le=1.0)
 
 
-class PhasedRegenTuning(_Tuning):
+class PhasedRegenTuning(Tuning):
     """``front_capacity_fraction``: the front axle (motor + friction) takes torque up to this
     fraction of its straight-line friction capacity mu Fz_front R before the rear brakes start."""
 

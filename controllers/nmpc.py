@@ -27,9 +27,9 @@ import time
 
 import casadi as ca
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from controllers.base import Command, ControlContext, Reference, motor_torque_limit
+from controllers.base import Command, ControlContext, Reference, Tuning, motor_torque_limit
 from models.build import CarModel
 from models.integration import rk4_step
 from models.layout import Input, Reduced
@@ -39,10 +39,8 @@ Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for 
 KAPPA_SCALE = 0.05
 
 
-class NMPCTuning(BaseModel):
+class NMPCTuning(Tuning):
     """Horizon, weights, envelopes and the solver of the NMPC."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     horizon: int = Field(default=20, ge=2, le=100)
     dt: float = Field(default=0.05, gt=0.0, le=0.5)

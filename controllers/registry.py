@@ -5,9 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from pydantic import BaseModel
-
-from controllers.base import Controller
+from controllers.base import Controller, Tuning
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
 from controllers.nmpc import NMPC, NMPCTuning
 from controllers.sdre import SDRE, SDRETuning
@@ -20,8 +18,8 @@ class ControllerSpec:
     """How to build one controller family from (model, tuning)."""
 
     name: str
-    tuning: type[BaseModel]
-    build: Callable[[CarModel, BaseModel], Controller]
+    tuning: type[Tuning]
+    build: Callable[[CarModel, Tuning], Controller]
     summary: str
 
 
@@ -62,6 +60,6 @@ CONTROLLERS: dict[str, ControllerSpec] = {
 }
 
 
-def build_controller(car: CarModel, name: str, tuning: BaseModel) -> Controller:
+def build_controller(car: CarModel, name: str, tuning: Tuning) -> Controller:
     """A controller of family ``name`` with validated ``tuning``."""
     return CONTROLLERS[name].build(car, tuning)

@@ -49,9 +49,9 @@ import time
 
 import casadi as ca
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from controllers.base import Command, ControlContext, Reference, motor_torque_limit
+from controllers.base import Command, ControlContext, Reference, Tuning, motor_torque_limit
 from controllers.riccati import RiccatiSolution, solve_are
 from models.build import CarModel
 from models.compiled import compiled
@@ -59,18 +59,14 @@ from models.layout import WHEEL_TORQUES, Input, Reduced
 from models.sdc import sdc_function
 
 
-class _Tuning(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class Penalty(_Tuning):
+class Penalty(Tuning):
     """w = rho / (h^2 + sigma^2); rho = 0 switches the penalty off."""
 
     rho: float = Field(ge=0.0)
     sigma: float = Field(gt=0.0)
 
 
-class SDRETuning(_Tuning):
+class SDRETuning(Tuning):
     """Weights, scaling, iteration limit and the constraint penalties of the SDRE controller."""
 
     Q: tuple[float, float, float, float, float] = (1.0, 0.01, 0.01, 0.001, 0.0)

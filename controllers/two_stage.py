@@ -23,13 +23,14 @@ import time
 import casadi as ca
 import control
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from controllers.allocation import Allocator, Demand
 from controllers.base import (
     Command,
     ControlContext,
     Reference,
+    Tuning,
     braking_force_demand,
     motor_torque_limit,
 )
@@ -41,10 +42,8 @@ from models.layout import Input, Reduced
 KN = 1000.0  # N (m) per kN (m): the QP's units
 
 
-class TwoStageTuning(BaseModel):
+class TwoStageTuning(Tuning):
     """LQR weights on [beta (rad), r (rad/s)] and M_z (kN m); allocation weights and solver."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     Q_beta: float = Field(default=1.0, ge=0.0)
     Q_r: float = Field(default=10.0, ge=0.0)
