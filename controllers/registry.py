@@ -58,8 +58,3 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         ),
     )
 }
-
-
-def build_controller(car: CarModel, name: str, tuning: Tuning) -> Controller:
-    """A controller of family ``name`` with validated ``tuning``."""
-    return CONTROLLERS[name].build(car, tuning)
