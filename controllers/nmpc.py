@@ -15,10 +15,13 @@ The optimal-control problem, built once per run from the shared model's CasADi e
 - bounds: 0 <= torques, friction torques <= ``max_friction_torque``, the motor's limit (its map
   and the battery's charge-power limit) on M_rb, all as simple bounds updated every call.
 
-Solvers (``solver`` in the tuning): ``ipopt`` to convergence every sample, or ``rti``: one SQP
-step (CasADi ``sqpmethod``, ``qrqp``, exact Hessian) from the shifted previous solution. Both
-warm start from the shifted primal and dual solution. A failed solve applies the shifted
-previous plan and is counted.
+Solvers (``solver`` in the tuning): ``ipopt`` to convergence every sample (exact Hessian,
+adaptive barrier), or ``rti``: the real-time iteration, one full SQP step per sample from the
+shifted previous solution, with the Gauss-Newton Hessian of the least-squares terms (the energy
+reward and the L1 prices enter through their gradient only) and each QP solved by CasADi's
+active-set ``qrqp``. Iterated (``rti_iterations``), the SQP converges to ipopt's KKT point: a
+fixed point of the step is one whatever the Hessian. Both warm start from the shifted primal
+and dual solution; a failed solve applies the shifted previous plan and is counted.
 """
 
 from __future__ import annotations
@@ -46,8 +49,10 @@ class NMPCTuning(Tuning):
     dt: float = Field(default=0.05, gt=0.0, le=0.5)
     solver: str = Field(default="ipopt", pattern="^(ipopt|rti)$")
     max_iter: int = Field(default=100, ge=0)  # ipopt iterations per sample
+    tolerance: float = Field(default=1e-8, gt=0.0)  # ipopt's tol (its default)
     rti_iterations: int = Field(default=1, ge=1)  # SQP steps per sample (1: real-time iteration)
-    line_search: bool = False  # RTI takes full steps; a line search helps iterating to the end
+    rti_regularization: float = Field(default=1e-4, ge=0.0)  # added to the Gauss-Newton Hessian
+    step_tolerance: float = Field(default=1e-10, gt=0.0)  # RTI stops early below this step
     # the deceleration is the driver's: tracked hard, so that the energy reward only chooses
     # how it is delivered, never asks for more braking than demanded
     w_decel: float = Field(default=1000.0, ge=0.0)  # per (m/s^2)^2
@@ -94,7 +99,9 @@ class NMPC:
         delta, decel, r_des, v_des, mu = (par[i] for i in range(5))
         u_prev = par[5:]
         scale = ca.DM(Z_SCALE)
-        J = 0
+        # the objective is sum(residuals^2) + rest: the residuals give RTI its Gauss-Newton
+        # Hessian, the rest (energy reward, friction and slack prices) only its gradient
+        residuals, rest = [], 0
         # z_0 is pinned by its bounds (lbx = ubx); a second, equal row would make the QP's
         # active constraints dependent
         g, lbg, ubg = [], [], []
@@ -112,48 +119,51 @@ class NMPC:
             g += [qs, yaw_err - s_k[0], -yaw_err - s_k[0], v_err - s_k[1], -v_err - s_k[1]]
             lbg += [0.0] * 4 + [-ca.inf] * 4
             ubg += [0.0] * 4 + [tu.yaw_error_bound] * 2 + [tu.sideslip_bound] * 2
-            J += tu.dt * (
-                tu.w_decel * (du + decel) ** 2
-                + tu.w_yaw * yaw_err**2
-                + tu.w_sideslip * v_err**2
-                - tu.w_energy * power / 1e4
+            residuals += [
+                np.sqrt(tu.dt * tu.w_decel) * (du + decel),
+                np.sqrt(tu.dt * tu.w_yaw) * yaw_err,
+                np.sqrt(tu.dt * tu.w_sideslip) * v_err,
+                np.sqrt(tu.w_rate) * (u_k - u_last),
+            ]
+            rest += tu.dt * (
+                -tu.w_energy * power / 1e4
                 + tu.w_friction * ca.sum1(u_k[:4])
                 + tu.w_slack * ca.sum1(s_k)
             )
-            J += tu.w_rate * ca.sumsqr(u_k - u_last)
             u_last = u_k
             g.append(z_next - step(z_k, kappa_k, delta, mu))
             lbg += [0.0] * nz
             ubg += [0.0] * nz
             z_k = z_next
-        nlp = {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)}
+        res, G = ca.vertcat(*residuals), ca.vertcat(*g)
+        J = ca.sumsqr(res) + rest
         if tu.solver == "ipopt":
             opts = {
                 "ipopt.print_level": 0,
                 "print_time": False,
                 "ipopt.sb": "yes",
                 "ipopt.max_iter": tu.max_iter,
+                "ipopt.tol": tu.tolerance,
                 "ipopt.warm_start_init_point": "yes",
+                # measured: the adaptive barrier update halves the warm-started iterations
+                # (38 -> 18 at N = 20) and SX expansion cuts each by ~30 %
+                "ipopt.mu_strategy": "adaptive",
+                "expand": True,
             }
+            nlp = {"x": w, "p": par, "f": J, "g": G}
             self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
         else:
-            opts = {
-                "qpsol": "qrqp",
-                "qpsol_options": {
-                    "print_iter": False,
-                    "print_header": False,
-                    "error_on_fail": False,
-                },
-                "max_iter": tu.rti_iterations,
-                "max_iter_ls": 3 if tu.line_search else 0,
-                "convexify_strategy": "regularize",
-                "print_header": False,
-                "print_iteration": False,
-                "print_status": False,
-                "print_time": False,
-                "error_on_fail": False,
-            }
-            self.solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+            jac_res = ca.jacobian(res, w)
+            hessian = 2 * ca.mtimes(jac_res.T, jac_res) + tu.rti_regularization * ca.MX.eye(
+                w.numel()
+            )
+            self.qp_data = ca.Function(
+                "nmpc_qp_data", [w, par], [hessian, ca.gradient(J, w), G, ca.jacobian(G, w)]
+            )
+            sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(3)}
+            qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
+                       "error_on_fail": False}  # fmt: skip
+            self.qp = ca.conic("nmpc_qp", "qrqp", sparsity, qp_opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.sizes = (nz, nu, nk, ns, per, N)
 
@@ -182,6 +192,47 @@ class NMPC:
         blocks = x[nz:].reshape(-1, per)
         return np.r_[blocks[0, per - nz :], blocks[1:].ravel(), blocks[-1]]
 
+    def _ipopt(self, x0, par, lbx, ubx):
+        args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if self.lam_x is not None:
+            args |= {"lam_x0": self.lam_x, "lam_g0": self.lam_g}
+        sol = self.solver(**args)
+        stats = self.solver.stats()
+        x, lam_x, lam_g = (np.asarray(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
+        return x, lam_x, lam_g, ok, int(stats.get("iter_count", 0))
+
+    def _rti(self, x0, par, lbx, ubx):
+        """``rti_iterations`` full SQP steps with the Gauss-Newton Hessian, each a QP in the
+        step d: min 1/2 d'Hd + grad'd, lbg <= g + A d <= ubg, lbx <= x + d <= ubx.
+
+        The first linearisation is at the shifted plan, whose z_0 is the predicted state, so it
+        needs no measurement (preparation); the measured z_0 enters through the bounds on d
+        (feedback). The two phases' times of the first iteration are in ``self.phase_ns``.
+        """
+        x = x0.copy()
+        nx, ng = x.size, self.lbg.size
+        lam_x = np.zeros(nx) if self.lam_x is None else self.lam_x
+        lam_g = np.zeros(ng) if self.lam_g is None else self.lam_g
+        self.phase_ns = [0, 0]
+        for iteration in range(1, self.tuning.rti_iterations + 1):
+            start = time.perf_counter_ns()
+            H, grad, g, A = self.qp_data(x, par)
+            g = np.asarray(g).ravel()
+            prepared = time.perf_counter_ns()
+            sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g,
+                          lbx=lbx - x, ubx=ubx - x, lam_x0=lam_x, lam_a0=lam_g)  # fmt: skip
+            if iteration == 1:
+                self.phase_ns = [prepared - start, time.perf_counter_ns() - prepared]
+            if not self.qp.stats()["success"]:
+                return x, lam_x, lam_g, False, iteration
+            d = np.asarray(sol["x"]).ravel()
+            x = x + d
+            lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_a"]).ravel()
+            if np.max(np.abs(d)) < self.tuning.step_tolerance:
+                break
+        return x, lam_x, lam_g, bool(np.all(np.isfinite(x))), iteration
+
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         start = time.perf_counter_ns()
         nz, nu, nk, ns, per, N = self.sizes
@@ -200,24 +251,17 @@ class NMPC:
                 x0[nz + k * per + nu + nk + ns : nz + (k + 1) * per] = z / Z_SCALE
         else:
             x0 = self._shift(self.x_prev)
+        predicted = x0[:nz].copy()
         x0 = np.clip(x0, lbx, ubx)
-        args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
-        if self.lam_x is not None:
-            args |= {"lam_x0": self.lam_x, "lam_g0": self.lam_g}
-        sol = self.solver(**args)
-        stats = self.solver.stats()
-        x = np.asarray(sol["x"]).ravel()
-        ok = bool(stats.get("success", False)) and np.all(np.isfinite(x))
-        if self.tuning.solver == "rti":  # a fixed number of SQP steps by design: success
-            limited = stats.get("return_status") == "Maximum_Iterations_Exceeded"
-            ok = (ok or limited) and np.all(np.isfinite(x))
+        if self.tuning.solver == "rti":
+            x0[:nz] = predicted  # linearise at the prediction, feed the measurement back
+        self.last_parameters, self.last_bounds = par, (lbx, ubx)
+        solve = self._ipopt if self.tuning.solver == "ipopt" else self._rti
+        x, lam_x, lam_g, ok, iterations = solve(x0, par, lbx, ubx)
         status = "ok"
         if ok:
             self.x_prev = x
-            self.lam_x, self.lam_g = (
-                np.asarray(sol["lam_x"]).ravel(),
-                np.asarray(sol["lam_g"]).ravel(),
-            )
+            self.lam_x, self.lam_g = lam_x, lam_g
             u = x[nz : nz + nu] * KN
         else:
             self.failures += 1
@@ -230,10 +274,14 @@ class NMPC:
         u = np.clip(u, 0.0, np.r_[np.full(4, self.tuning.max_friction_torque), limit])
         self.u_prev = u
         slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
-        iterations = int(stats.get("iter_count", 0))
         info = {
             "failures": float(self.failures),
             "slack_yaw": float(slack[0]),
             "slack_sideslip": float(slack[1]),
         }
+        if self.tuning.solver == "rti":
+            info |= {
+                "preparation_us": self.phase_ns[0] / 1e3,
+                "feedback_us": self.phase_ns[1] / 1e3,
+            }
         return Command(u, time.perf_counter_ns() - start, iterations, status, info)

@@ -31,7 +31,7 @@ controllers:
       stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
   - name: nmpc
     tunings:
-      # SQP real-time iteration at the study's 100 Hz (about 20 ms a step); ipopt to
-      # convergence takes ~0.4 s a step and runs at 20 Hz in studies/nmpc.yaml.
+      # SQP real-time iteration (Gauss-Newton, qrqp) at the study's 100 Hz, ~5 ms a step in
+      # Python; ipopt to convergence takes ~0.12 s a step and runs at 20 Hz in studies/nmpc.yaml.
       energy_rti: {solver: rti, horizon: 20, w_energy: 1.0, w_yaw: 10.0}
       stability_rti: {solver: rti, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}

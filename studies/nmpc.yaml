@@ -1,5 +1,5 @@
 # NMPC with ipopt to convergence (and RTI beside it) on the paper's three scenarios; the
-# controller runs at 20 Hz because one ipopt solve of the horizon-20 problem takes ~0.4 s.
+# controller runs at 20 Hz because one ipopt solve of the horizon-20 problem takes ~0.12 s.
 name: nmpc
 description: Paper scenarios 1-3 with the NMPC (ipopt and RTI, energy and stability) at 20 Hz.
 simulation:
