@@ -52,16 +52,15 @@ def main() -> None:
         sdc_us, are_us, step_us = [], [], []
         for z, ref in zip(states, refs, strict=True):
             t0 = time.perf_counter_ns()
-            A, B, *_ = controller.operating_point(z, ref.delta)
+            pt = controller.operating_point(z, ref)
             sdc_us.append((time.perf_counter_ns() - t0) / 1e3)
-            B = B * tuning.torque_unit
             t0 = time.perf_counter_ns()
-            solve_are(solver, A, B, controller.Q, controller.R, controller.P,
-                      tuning.kleinman_max_iter, tuning.kleinman_tol)  # fmt: skip
+            solve_are(solver, pt["A"], pt["B"], pt["Q"], np.diag(pt["r"].ravel()), controller.P,
+                      tuning.kleinman_iterations)  # fmt: skip
             are_us.append((time.perf_counter_ns() - t0) / 1e3)
             step_us.append(controller.step(ref.t, z, ref).wall_time_ns / 1e3)
         if solver == "kleinman":
-            print(f"{'SDC evaluation (CasADi call)':34s} {stats(sdc_us)}")
+            print(f"{'SDC + penalties (CasADi call)':34s} {stats(sdc_us)}")
         print(f"{'ARE, ' + solver:34s} {stats(are_us)}")
         print(f"{'whole step, ' + solver:34s} {stats(step_us)}")
 

@@ -239,7 +239,9 @@ class NMPC:
         map_limit = float(
             self.car.powertrain.regen_limit(z[Reduced.u_f] / self.car.params.vehicle.R)
         )
-        limit = motor_torque_limit(self.car, z[Reduced.u_f], map_limit, reference)
+        limit = motor_torque_limit(
+            self.car, z[Reduced.u_f], map_limit, reference.charge_power_limit
+        )
         lbx, ubx = self._bounds(z, limit)
         v_des = z[Reduced.u_f] * np.tan(reference.beta_des)
         par = np.r_[reference.delta, reference.decel_cmd, reference.r_des, v_des, self.mu,

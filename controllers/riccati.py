@@ -3,15 +3,18 @@
 :func:`kleinman` is the paper's solver: Newton-Kleinman iteration (each step one Lyapunov
 equation, SciPy's Bartels-Stewart) with a maximum number of iterations, warm-started from the
 previous sample's P. :func:`care_reference` is the reference path (python-control's ``care``,
-SLICOT when slycot is installed) for tests and benchmarks.
+SLICOT when slycot is installed) for tests and benchmarks. :func:`kleinman_expression` is the
+same iteration as a CasADi expression with a fixed number of steps, for the generated step.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
-from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
+from scipy.linalg import solve_continuous_are
 
 
 @dataclass(frozen=True)
@@ -43,26 +46,26 @@ def kleinman(
     Q: np.ndarray,
     R: np.ndarray,
     P0: np.ndarray | None,
-    max_iter: int,
-    tol: float = 1e-12,
+    iterations: int,
 ) -> RiccatiSolution:
-    """Newton-Kleinman from P0 (its gain must stabilise A - B K; else one direct solve)."""
+    """``iterations`` Newton-Kleinman steps from P0, R diagonal; when P0's gain does not
+    stabilise A - B K (or there is no P0) one direct solve (SciPy) replaces the warm start.
+
+    The steps are :func:`kleinman_expression`, the code the generated controller runs."""
     restarted = False
     if P0 is None or not is_hurwitz(A - B @ np.linalg.solve(R, B.T @ P0)):
         P0 = solve_continuous_are(A, B, Q, R)
         restarted = True
-    P = P0
-    iterations = 0
-    for iterations in range(1, max_iter + 1):  # noqa: B007
-        K = np.linalg.solve(R, B.T @ P)
-        Ac = A - B @ K
-        P_next = solve_continuous_lyapunov(Ac.T, -(Q + K.T @ R @ K))
-        P_next = 0.5 * (P_next + P_next.T)
-        change = np.linalg.norm(P_next - P) / max(np.linalg.norm(P_next), 1e-300)
-        P = P_next
-        if change < tol:
-            break
-    return RiccatiSolution(P, iterations, are_residual(A, B, Q, R, P), restarted)
+    P, residual = _kleinman_function(A.shape[0], B.shape[1], iterations)(A, B, Q, np.diag(R), P0)
+    return RiccatiSolution(np.asarray(P), iterations, float(residual), restarted)
+
+
+@functools.cache
+def _kleinman_function(n: int, m: int, iterations: int) -> ca.Function:
+    A, Q, P0 = (ca.SX.sym(k, n, n) for k in ("A", "Q", "P0"))
+    B, r = ca.SX.sym("B", n, m), ca.SX.sym("r", m)
+    P, residual = kleinman_expression(A, B, Q, r, P0, iterations)
+    return ca.Function("kleinman", [A, B, Q, r, P0], [P, residual])
 
 
 def care_reference(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -80,11 +83,54 @@ def solve_are(
     Q: np.ndarray,
     R: np.ndarray,
     P0: np.ndarray | None,
-    max_iter: int,
-    tol: float,
+    iterations: int,
 ) -> RiccatiSolution:
     """The ARE by ``method``: ``kleinman`` (the paper's), ``scipy`` or ``care`` (references)."""
     if method == "kleinman":
-        return kleinman(A, B, Q, R, P0, max_iter, tol)
+        return kleinman(A, B, Q, R, P0, iterations)
     P = solve_continuous_are(A, B, Q, R) if method == "scipy" else care_reference(A, B, Q, R)
     return RiccatiSolution(P, 1, are_residual(A, B, Q, R, P), False)
+
+
+def _symmetric(entries: ca.SX, n: int) -> ca.SX:
+    """The symmetric n x n matrix whose upper triangle, row by row, is ``entries``."""
+    X = ca.SX(n, n)
+    for k, (i, j) in enumerate(zip(*np.triu_indices(n), strict=True)):
+        X[i, j] = entries[k]
+        X[j, i] = entries[k]
+    return X
+
+
+def lyapunov_expression(Ac: ca.SX, M: ca.SX) -> ca.SX:
+    """X with Ac^T X + X Ac + M = 0 (M symmetric), as one linear solve in X's n(n+1)/2
+    independent entries: an SX expression that generates to plain C (15 unknowns for n = 5)."""
+    n = Ac.shape[0]
+    upper = np.triu_indices(n)
+    x = ca.SX.sym("x", len(upper[0]))
+    E = ca.mtimes(Ac.T, _symmetric(x, n))
+    E = E + E.T + M
+    equations = ca.vertcat(*[E[i, j] for i, j in zip(*upper, strict=True)])
+    # the equations are linear in x: their Jacobian is the operator, their value at 0 is M
+    operator = ca.jacobian(equations, x)
+    constant = ca.substitute(equations, x, ca.DM.zeros(x.shape))
+    return _symmetric(ca.solve(operator, -constant), n)
+
+
+def kleinman_expression(
+    A: ca.SX, B: ca.SX, Q: ca.SX, r: ca.SX, P0: ca.SX, iterations: int
+) -> tuple[ca.SX, ca.SX]:
+    """``iterations`` Newton-Kleinman steps from P0 with R = diag(r): (P, relative residual).
+
+    The fixed count is what generated code needs; the warm start must stabilise A - B K(P0)
+    (the caller checks the result and restarts otherwise)."""
+    P = P0
+    for _ in range(iterations):
+        K = ca.mtimes(B.T, P) / ca.repmat(r, 1, A.shape[0])
+        Ac = A - ca.mtimes(B, K)
+        P = lyapunov_expression(Ac, Q + ca.mtimes(K.T, K * ca.repmat(r, 1, A.shape[0])))
+    AtP = ca.mtimes(A.T, P)
+    BtP = ca.mtimes(B.T, P)
+    PBRBP = ca.mtimes(BtP.T, BtP / ca.repmat(r, 1, A.shape[0]))
+    scale = 2 * ca.norm_fro(AtP) + ca.norm_fro(PBRBP) + ca.norm_fro(Q)
+    residual = ca.norm_fro(AtP + AtP.T - PBRBP + Q) / ca.fmax(scale, 1e-300)
+    return P, residual

@@ -125,7 +125,7 @@ class TwoStage:
         M_z = float(np.clip(-self.gain(speed) @ error, -tu.max_yaw_moment, tu.max_yaw_moment))
         flat = self._wheels(z, self.u_prev, reference.delta, self.mu).full().ravel()
         Fz, Fy = flat[:4], flat[4:8]
-        limit = motor_torque_limit(self.car, speed, float(flat[8]), reference)
+        limit = motor_torque_limit(self.car, speed, float(flat[8]), reference.charge_power_limit)
         capacity = p.R * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0)) / KN
         force = braking_force_demand(self.car, reference.decel_cmd) / KN
         demand = Demand(F=force, M_z=M_z, motor_limit=limit / KN, wheel_capacity=capacity)

@@ -69,10 +69,10 @@ def _paper_state(car, sdc):
 def test_kleinman_matches_slicot_care_and_solves_the_are(car, sdc):
     A, B, Q, R = _paper_state(car, sdc)
     reference = care_reference(A, B, Q, R)
-    cold = kleinman(A, B, Q, R, None, max_iter=5)
+    cold = kleinman(A, B, Q, R, None, iterations=5)
     assert cold.restarted  # no previous P: one direct solve to start
-    warm = kleinman(A, B, Q, R, 1.1 * reference, max_iter=5)
-    assert not warm.restarted and warm.iterations <= 5
+    warm = kleinman(A, B, Q, R, 1.1 * reference, iterations=5)
+    assert not warm.restarted
     for sol in (cold, warm):
         assert sol.residual < 1e-8
         np.testing.assert_allclose(sol.P, reference, rtol=1e-8, atol=1e-8 * np.abs(reference).max())
@@ -85,7 +85,7 @@ def test_kleinman_tracks_a_slowly_varying_sequence_within_two_iterations(car, sd
         z = Reduced.vector(u_f=27.0 - 0.05 * k, v=-0.35, r=0.0636 - 0.0005 * k, phi=-0.03)
         A, B, _, _, _ = (np.asarray(x) for x in sdc(z, np.r_[50, 50, 60, 60, 400.0], 0.0062, 0.3))
         Q, R = np.diag([1.0, 0.01, 32.8, 3.28, 0.0]), np.diag([1.0, 1.0, 1.0, 1.0, 0.05])
-        sol = kleinman(A, B * 1000, Q, R, P, max_iter=2)
+        sol = kleinman(A, B * 1000, Q, R, P, iterations=2)
         assert sol.restarted == (k == 0)
         assert sol.residual < 1e-8
         P = sol.P
@@ -142,14 +142,14 @@ def test_closed_loop_is_hurwitz_and_bounds_hold_along_a_paper_run(car, simulator
     result = simulator.run(driver, sdre)
     assert result.status == "ok", result.reason
     tr = result.trace
-    # every step's warm-started Kleinman (at most 4 iterations) solved its ARE; the largest
+    # every step's warm-started Kleinman (3 iterations) solved its ARE; the largest
     # residuals (~1e-8) come where braking starts and the target jumps
     assert tr.stat_riccati_residual.dropna().max() < 1e-6
     assert tr.stat_riccati_residual.dropna().median() < 1e-10
     assert tr.stat_riccati_restart.dropna().sum() == 1  # only the very first step starts cold
     assert np.all(tr.M_rb_cmd.dropna() <= tr.motor_limit[tr.M_rb_cmd.notna()] * (1 + 1e-9))
     assert np.all(tr[[f"{n}_cmd" for n in Input.names()]].dropna().to_numpy() >= 0)
-    probe = SDRE(car, SDRETuning(kleinman_max_iter=20))
+    probe = SDRE(car, SDRETuning(kleinman_iterations=20))
     probe.reset(ControlContext(0.01, 0.3))
     for i in range(0, len(tr) - 1, 25):
         row = tr.iloc[i]
