@@ -111,12 +111,13 @@ class SDRE:
         self.u_prev = np.zeros(Input.size())
 
     def operating_point(self, z: np.ndarray, reference: Reference) -> dict[str, np.ndarray]:
-        """A, B (per torque unit), w, the penalised Q and diag r, and the motor limit [N m] at z
-        and the previous command."""
+        """A, B (per torque unit), w, the penalised weights (diagonals q, r and Q = diag(q)), and
+        the motor limit [N m] at z and the previous command."""
         args = (z, self.u_prev, reference.delta, self.mu, reference.r_des,
                 reference.charge_power_limit)  # fmt: skip
-        names = ("A", "B", "w", "Q", "r", "limit")
-        return {k: np.asarray(v) for k, v in zip(names, self._point(*args), strict=True)}
+        names = ("A", "B", "w", "q", "r", "limit")
+        point = {k: np.asarray(v) for k, v in zip(names, self._point(*args), strict=True)}
+        return point | {"Q": np.diag(point["q"].ravel())}
 
     def gain(
         self, z: np.ndarray, reference: Reference
@@ -143,7 +144,7 @@ class SDRE:
                 )
             self.P = None
         _, sol, pt = self.gain(z, reference)
-        point = [pt[k] for k in ("A", "B", "w", "Q", "r", "limit")]
+        point = [pt[k] for k in ("A", "B", "w", "q", "r", "limit")]
         out = self._law(*point, sol.P, z, *ref)
         return [np.asarray(v) for v in out], sol
 

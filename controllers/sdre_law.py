@@ -3,8 +3,9 @@
 Three pieces, each an SX Function, and their composition (:class:`SDRELaw`):
 
 - ``point(z, u_prev, delta, mu, r_des, charge_limit)`` -> A, B (per torque unit), w, the
-  augmented weights Q + W_z(z) and diag(R + W_u(u)) (eqs 35-37) and the motor torque limit;
-- ``law(A, B, w, Q, r, limit, P, z, decel, r_des, beta_des)`` -> torques [N m], the number of
+  diagonals q, r of the augmented weights Q + W_z(z), R + W_u(u) (eqs 35-37) and the motor
+  torque limit;
+- ``law(A, B, w, q, r, limit, P, z, decel, r_des, beta_des)`` -> torques [N m], the number of
   clipped inputs, the steady target's v and r, and the closed-loop matrix A - B K;
 - ``step(z, u_prev, P_prev, delta, mu, decel, r_des, beta_des, charge_limit)`` -> torques, P,
   the ARE residual, clipped, target v and r, A - B K: point, ``kleinman_iterations``
@@ -14,7 +15,7 @@ The steady target's bounds are met by an active set with a fixed number of passe
 input and one more), each a solve of one fixed-size KKT system in which a fixed input's row and
 column are replaced by the identity and the constraint block carries -eps I, so the system is
 regular whatever is fixed (all five inputs at a bound leaves five equations on four states: they
-are then met in the least-squares sense). A pass that fixes nothing repeats the previous
+are then met in the weighted least-squares sense). A pass that fixes nothing repeats the previous
 solution, so the fixed count equals an active-set loop that stops when nothing changes.
 """
 
@@ -32,8 +33,8 @@ from models.build import CarModel
 from models.layout import WHEEL_TORQUES, Input, Reduced
 from models.sdc import sdc_function
 
-KKT_REGULARISATION = 1e-10  # the -eps I block: far below any weight, keeps the KKT regular
-LATERAL_REGULARISATION = 1e-9  # on the lateral states of the target, where Q may be zero
+KKT_REGULARISATION = 1e-12  # the -eps I block, relative to trace(S): keeps the KKT regular
+LATERAL_REGULARISATION = 1e-6  # on the lateral states of the target, where Q may be zero
 
 
 class SDRELaw(NamedTuple):
@@ -74,29 +75,34 @@ def _point_expressions(car: CarModel, tuning, z, u_prev, delta, mu, r_des, charg
     q[Reduced.r] += _penalty(yp.rho, yp.sigma, yaw_margin)
     v_bound = math.tan(math.radians(tuning.sideslip_bound_deg)) * z[Reduced.u_f]
     q[Reduced.v] += _penalty(sp.rho, sp.sigma, v_bound - ca.fabs(z[Reduced.v]))
-    return A, B * unit, w, ca.diag(q), r, limit
+    return A, B * unit, w, q, r, limit
 
 
-def steady_target_expression(A, B, w, Q, r, z, z_des, decel, upper) -> tuple[ca.SX, ca.SX]:
-    """Steady target (z_s, u_s): min (z_s - z_des)' Q (z_s - z_des) + u_s' diag(r) u_s subject
-    to A z_s + B u_s + w = [-decel, 0, 0, 0, 0] at the current speed and 0 <= u_s <= upper."""
+def steady_target_expression(A, B, w, q, r, z, z_des, decel, upper) -> tuple[ca.SX, ca.SX]:
+    """Steady target (z_s, u_s): min (z_s - z_des)' diag(q) (z_s - z_des) + u_s' diag(r) u_s
+    subject to A z_s + B u_s + w = [-decel, 0, 0, 0, 0] at the current speed and
+    0 <= u_s <= upper. The weights are diagonal, so each KKT solve is its Schur complement
+    G D^-1 G' + eps I (5 x 5, positive definite: a Cholesky factor and two triangular solves).
+    The measured effect of the regularisations on the paper study is below 0.1 % (issue 7)."""
     n_x, n_u = Reduced.size() - 1, Input.size()
-    n = n_x + n_u
     G = ca.horzcat(A[:, 1:], B)
     c = -w - A[:, Reduced.u_f] * z[Reduced.u_f]
     c[Reduced.u_f] -= decel
-    H = ca.diagcat(Q[1:, 1:] + LATERAL_REGULARISATION * ca.DM.eye(n_x), ca.diag(r))
+    d = ca.vertcat(q[1:] + LATERAL_REGULARISATION, r)
     y_des = ca.vertcat(z_des[1:], ca.DM.zeros(n_u))
     fixed, value = ca.SX.zeros(n_u), ca.SX.zeros(n_u)
     y = y_des
     for _ in range(n_u + 1):
         free = ca.vertcat(ca.DM.ones(n_x), 1 - fixed)
-        H_f = H * ca.mtimes(free, free.T) + ca.diag(ca.vertcat(ca.DM.zeros(n_x), fixed))
+        d_f = d * free + (1 - free)  # a fixed input's row: y_i = value_i
         G_f = G * ca.repmat(free.T, G.shape[0], 1)
         c_f = c - ca.mtimes(B, fixed * value)
-        top = ca.vertcat(ca.mtimes(H, y_des)[:n_x], fixed * value)
-        kkt = ca.blockcat(H_f, G_f.T, G_f, -KKT_REGULARISATION * ca.DM.eye(G.shape[0]))
-        y = ca.solve(kkt, ca.vertcat(top, c_f))[:n]
+        top = ca.vertcat(d[:n_x] * y_des[:n_x], fixed * value)
+        S = ca.mtimes(G_f / ca.repmat(d_f.T, G.shape[0], 1), G_f.T)
+        eps = KKT_REGULARISATION * ca.trace(S)  # relative: S spans 1/d from 1 to 1e6
+        U = ca.chol(S + eps * ca.DM.eye(G.shape[0]))
+        lam = ca.solve(U, ca.solve(U.T, ca.mtimes(G_f, top / d_f) - c_f))
+        y = (top - ca.mtimes(G_f.T, lam)) / d_f
         u_s = y[n_x:]
         low = (1 - fixed) * (u_s < 0.0)
         high = (1 - fixed) * (u_s > upper)
@@ -118,12 +124,12 @@ def _desired_state(car: CarModel, tuning, u_f, r_des, beta_des) -> ca.SX:
     return ca.vertcat(u_f, v_des, r_des, phi_des, 0.0)
 
 
-def _law_expressions(car: CarModel, tuning, A, B, w, Q, r, limit, P, z, decel, r_des, beta_des):
+def _law_expressions(car: CarModel, tuning, A, B, w, q, r, limit, P, z, decel, r_des, beta_des):
     unit = tuning.torque_unit
     z_des = _desired_state(car, tuning, z[Reduced.u_f], r_des, beta_des)
     upper = ca.vertcat(ca.DM.ones(4) * tuning.max_friction_torque, limit)
     K = ca.mtimes(B.T, P) / ca.repmat(r, 1, Reduced.size())
-    z_s, u_s = steady_target_expression(A, B, w, Q, r, z, z_des, decel, upper / unit)
+    z_s, u_s = steady_target_expression(A, B, w, q, r, z, z_des, decel, upper / unit)
     raw = (u_s - ca.mtimes(K, z - z_s)) * unit
     torques = ca.fmin(ca.fmax(raw, 0.0), upper)
     clipped = ca.sum1(ca.fabs(torques - raw) > 1e-9 * unit)
@@ -139,7 +145,7 @@ def sdre_law(car: CarModel, tuning) -> SDRELaw:
     reference = [decel, r_des, beta_des]
     reference_names = ["decel", "r_des", "beta_des"]
     point_out = _point_expressions(car, tuning, z, u_prev, delta, mu, r_des, charge)
-    point_names = ["A", "B", "w", "Q", "r", "limit"]
+    point_names = ["A", "B", "w", "q", "r", "limit"]
     point = ca.Function(
         "sdre_point",
         [z, u_prev, delta, mu, r_des, charge],
@@ -157,9 +163,9 @@ def sdre_law(car: CarModel, tuning) -> SDRELaw:
         [*point_names, "P", "z", *reference_names],
         law_names,
     )
-    A, B, _, Q, r, _ = point_out
+    A, B, _, q, r, _ = point_out
     P_prev = ca.SX.sym("P_prev", n, n)
-    P_new, residual = kleinman_expression(A, B, Q, r, P_prev, tuning.kleinman_iterations)
+    P_new, residual = kleinman_expression(A, B, ca.diag(q), r, P_prev, tuning.kleinman_iterations)
     out = _law_expressions(car, tuning, *point_out, P_new, z, *reference)
     step = ca.Function(
         "sdre_step",

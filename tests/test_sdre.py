@@ -159,3 +159,44 @@ def test_closed_loop_is_hurwitz_and_bounds_hold_along_a_paper_run(car, simulator
         K, sol, point = probe.gain(z, reference)
         probe.P = sol.P
         assert is_hurwitz(point["A"] - point["B"] @ K)
+
+
+@pytest.mark.parametrize("tuning_Q", [(1.0, 0.01, 0.01, 0.001, 0.0), (1.0, 0.01, 10.0, 1.0, 0.0)])
+@pytest.mark.parametrize("decel", [0.58, 1.18, 1.72])
+def test_steady_target_is_the_bounded_qp_optimum(car, tuning_Q, decel):
+    """The fixed-pass active set against Clarabel on the same bounded, equality-constrained QP
+    (the regularisations aside, which the tolerance covers); the bounds are set low enough that
+    the motor's is active in every case."""
+    import casadi as ca
+    import qpsolvers
+    import scipy.sparse as sp
+
+    from controllers.sdre_law import steady_target_expression
+
+    sdre = SDRE(car, SDRETuning(Q=tuning_Q))
+    sdre.reset(ControlContext(0.01, 0.3))
+    sdre.u_prev = np.r_[50.0, 50.0, 60.0, 60.0, 300.0]
+    z = Reduced.vector(u_f=27.0, v=-0.35, r=0.0636, phi=-0.03)
+    pt = sdre.operating_point(z, Reference(15.0, 0.0062, decel, 0.0636, -0.0126))
+    z_des = np.r_[27.0, -0.34, 0.0636, -0.03, 0.0]
+    upper = np.r_[0.3, 0.3, 0.3, 0.3, 0.25]  # kN m: low, so that bounds become active
+    args = [pt[k] for k in ("A", "B", "w", "q", "r")] + [z, z_des, decel, upper]
+    z_s, u_s = (np.asarray(v).ravel() for v in ca.Function(
+        "target", [], list(steady_target_expression(*(ca.DM(a) for a in args))))()
+        .values())  # fmt: skip
+    A, B, w, q, r = (np.asarray(pt[k]) for k in ("A", "B", "w", "q", "r"))
+    q, r = q.ravel(), r.ravel()
+    G = np.hstack([A[:, 1:], B])
+    c = -w.ravel() - A[:, 0] * z[0]
+    c[0] -= decel
+    d = np.r_[q[1:] + 1e-6, r]
+    y_des = np.r_[z_des[1:], np.zeros(5)]
+    lb = np.r_[np.full(4, -1e6), np.zeros(5)]
+    ub = np.r_[np.full(4, 1e6), upper]
+    P = sp.csc_matrix(np.diag(2 * d))
+    y = qpsolvers.solve_qp(P, -2 * d * y_des, A=sp.csc_matrix(G), b=c, lb=lb, ub=ub,
+                           solver="clarabel", tol_gap_abs=1e-11, tol_gap_rel=1e-11)  # fmt: skip
+    assert y is not None
+    np.testing.assert_allclose(u_s, y[4:], atol=1e-6)
+    np.testing.assert_allclose(z_s[1:], y[:4], atol=1e-6)
+    assert u_s[Input.M_rb] == pytest.approx(upper[Input.M_rb], abs=1e-9)
