@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from controllers.base import Controller, Tuning
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
@@ -21,6 +21,17 @@ class ControllerSpec:
     tuning: type[Tuning]
     build: Callable[[CarModel, Tuning], Controller]
     summary: str
+    # named tunings (``workbench codegen --tuning NAME``); "default" is the schema's defaults
+    presets: dict[str, dict] = field(default_factory=dict)
+
+    def preset(self, name: str) -> Tuning:
+        """The named tuning, validated; KeyError names the ones there are."""
+        if name == "default":
+            return self.tuning()
+        if name not in self.presets:
+            known = ", ".join(["default", *self.presets])
+            raise KeyError(f"controller {self.name!r} has no tuning {name!r}; known: {known}")
+        return self.tuning.model_validate(self.presets[name])
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -43,6 +54,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             SDRETuning,
             SDRE,
             "the paper's SDRE: SDC model, Kleinman ARE, augmented penalties, one-step allocation",
+            # the paper's two weightings as studies/paper.yaml states them (NOTES.md units)
+            {
+                "Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},
+                "Q2": {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},
+            },
         ),
         ControllerSpec(
             "two_stage",
@@ -55,6 +71,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             NMPCTuning,
             NMPC,
             "nonlinear MPC on the reduced model: ipopt to convergence, or SQP real-time iteration",
+            # as studies/compare.yaml
+            {
+                "energy_rti": {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
+                "stability_rti": {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0},
+            },
         ),
     )
 }

@@ -17,6 +17,9 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 
+FLUSH_BELOW = 1e-150
+
+
 @dataclass(frozen=True)
 class RiccatiSolution:
     P: np.ndarray
@@ -128,6 +131,10 @@ def kleinman_expression(
         K = ca.mtimes(B.T, P) / ca.repmat(r, 1, A.shape[0])
         Ac = A - ca.mtimes(B, K)
         P = lyapunov_expression(Ac, Q + ca.mtimes(K.T, K * ca.repmat(r, 1, A.shape[0])))
+        # entries that are zero in exact arithmetic (the u_f-lateral coupling in straight
+        # running) decay through rounding into subnormals, which x86 computes ~6x slower
+        # (measured: 76 vs 13 µs a step); below 1e-150 they mean nothing and are flushed
+        P = ca.if_else(ca.fabs(P) < FLUSH_BELOW, 0.0, P)
     AtP = ca.mtimes(A.T, P)
     BtP = ca.mtimes(B.T, P)
     PBRBP = ca.mtimes(BtP.T, BtP / ca.repmat(r, 1, A.shape[0]))

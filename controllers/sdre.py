@@ -50,6 +50,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
+from controllers.deployment import Deployment, Port
 from controllers.riccati import RiccatiSolution, is_hurwitz, solve_are
 from controllers.sdre_law import base_weights, sdre_law
 from models.build import CarModel
@@ -109,6 +110,49 @@ class SDRE:
         self.mu = context.mu
         self.P: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
+        # the arguments and results of the last step when the step Function made it (not on a
+        # restart): what code generation records to replay through the generated C
+        self.last_call: tuple[list, list] | None = None
+
+    def deployment(self) -> Deployment:
+        """The step for code generation: the ``sdre_step`` Function this controller runs."""
+        torque = f"N m, {', '.join(Input.names())}"
+        inputs = (
+            Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+            Port("u_prev", torque, "previous command (the SDC operating point)"),
+            Port("P_prev", "-", "previous ARE solution, 5 x 5 column-major (warm start)"),
+            Port("delta", "rad", "front wheel steer angle"),
+            Port("mu", "-", "road friction coefficient"),
+            Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
+            Port("r_des", "rad/s", "reference yaw rate"),
+            Port("beta_des", "rad", "reference side slip"),
+            Port("charge_limit", "W", "battery charge-power limit"),
+        )
+        outputs = (
+            Port("torques", torque, "command, within 0 and the hard bounds"),
+            Port(
+                "P",
+                "-",
+                f"ARE solution after {self.tuning.kleinman_iterations} "
+                "Newton-Kleinman steps, 5 x 5 column-major; feed back as P_prev",
+            ),
+            Port("residual", "-", "relative ARE residual; above 1e-6 restart P from P_init"),
+            Port("clipped", "-", "number of inputs the hard bounds clipped"),
+            Port("target_v", "m/s", "steady target's lateral velocity"),
+            Port("target_r", "rad/s", "steady target's yaw rate"),
+            Port("A_cl", "1/s", "closed-loop matrix A - B K, 5 x 5 column-major"),
+        )
+        return Deployment(
+            "sdre",
+            self.functions.step,
+            inputs,
+            outputs,
+            "SDRE braking controller (Jansen et al.): SDC model, penalised weights, "
+            f"{self.tuning.kleinman_iterations} warm-started Newton-Kleinman steps, steady "
+            "target, u = u_s - K (z - z_s), clipped to the hard bounds",
+            tolerance=1e-9,
+            memory={"P": "P_prev", "torques": "u_prev"},
+        )
 
     def operating_point(self, z: np.ndarray, reference: Reference) -> dict[str, np.ndarray]:
         """A, B (per torque unit), w, the penalised weights (diagonals q, r and Q = diag(q)), and
@@ -133,12 +177,15 @@ class SDRE:
     def _solve(self, z: np.ndarray, reference: Reference) -> tuple[list, RiccatiSolution]:
         """The step's outputs (torques, clipped, target v, r, A_cl) and the ARE solution."""
         ref = (reference.decel_cmd, reference.r_des, reference.beta_des)
+        self.last_call = None
         if self.tuning.riccati_solver == "kleinman" and self.P is not None:
-            out = self._step(z, self.u_prev, self.P, reference.delta, self.mu, *ref,
-                             reference.charge_power_limit)  # fmt: skip
-            torques, P, residual, *rest = (np.asarray(v) for v in out)
+            args = [z, self.u_prev, self.P, reference.delta, self.mu, *ref,
+                    reference.charge_power_limit]  # fmt: skip
+            out = [np.asarray(v) for v in self._step(*args)]
+            torques, P, residual, *rest = out
             # the warm start must give a stabilising, converged P; else start again cold
             if residual.item() < RESTART_RESIDUAL and is_hurwitz(rest[-1]):
+                self.last_call = (args, out)
                 return [torques, *rest], RiccatiSolution(
                     P, self.tuning.kleinman_iterations, residual.item(), False
                 )

@@ -154,6 +154,45 @@ def _print_summary(summary) -> None:
 
 
 @app.command()
+def codegen(
+    target: Annotated[str, typer.Argument(help="Controller (sdre, ...) or plant.")],
+    out: Annotated[Path, typer.Option(help="Folder of the C package.")],
+    tuning: Annotated[str, typer.Option(help="Named tuning (see `workbench list`).")] = "default",
+    params: Annotated[
+        Path | None,
+        typer.Option(
+            help="YAML file overriding parameters (sections vehicle, tyre, motor, battery)."
+        ),
+    ] = None,
+) -> None:
+    """Generate a self-contained C package of a controller's step (or the plant's), with a
+    harness that replays a trace recorded from Python. Build with `make -C OUT`, check with
+    `make -C OUT check`."""
+    from models.build import build_model
+    from workbench.deploy import generate
+    from workbench.simulator import SimulationSettings
+
+    console = Console(stderr=True)
+    try:
+        car = build_model(load_params(params))
+        result = generate(car, target, tuning, out, SimulationSettings())
+    except ParameterError as exc:
+        _fail(str(exc))
+    except KeyError as exc:
+        _fail(str(exc.args[0]))
+    except OSError as exc:
+        _fail(f"cannot write the package to {out}: {exc.strerror or exc}.")
+    name = f"regen_{result.deployment.name}"
+    state = (
+        f"written ({result.steps} samples recorded for the harness)"
+        if result.written
+        else "up to date (same fingerprint): nothing written"
+    )
+    console.print(f"{out}: {name} package {state}", highlight=False)
+    console.print(f"build: make -C {out}    check: make -C {out} check", highlight=False)
+
+
+@app.command()
 def report(
     folder: Annotated[Path, typer.Argument(help="A study's output folder.")],
 ) -> None:

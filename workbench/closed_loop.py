@@ -139,8 +139,9 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
     return dynamics, out
 
 
-def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedLoop:
-    """Build the sample-period integrator: ``round(sample_time / plant_step)`` RK4 steps."""
+def interval_function(car: CarModel, sample_time: float, plant_step: float) -> ca.Function:
+    """``closed_loop_interval(s, M_cmd, delta_rate, mu, tau) -> (s_next, outputs)``: one sample
+    period as ``round(sample_time / plant_step)`` RK4 steps (MX over one SX step: generates)."""
     substeps = round(sample_time / plant_step)
     if substeps < 1 or abs(substeps * plant_step - sample_time) > 1e-9 * sample_time:
         raise ValueError(
@@ -155,11 +156,16 @@ def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedL
     sk = s
     for _ in range(substeps):
         sk = step(sk, M_cmd, delta_rate, mu, tau)
-    interval = ca.Function(
+    return ca.Function(
         "closed_loop_interval",
         [s, M_cmd, delta_rate, mu, tau],
         [sk, outputs(sk, mu)],
         ["s", "M_cmd", "delta_rate", "mu", "tau"],
         ["s_next", "outputs"],
     )
-    return ClosedLoop(compiled(interval), compiled(outputs))
+
+
+def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedLoop:
+    """The compiled sample-period integrator and the outputs at a state."""
+    _, outputs = _augmented(car)
+    return ClosedLoop(compiled(interval_function(car, sample_time, plant_step)), compiled(outputs))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,8 +97,14 @@ class Simulator:
             return f"spin-out: heading error {heading:.1f} deg beyond {cfg.max_heading_error_deg}"
         return None
 
-    def run(self, driver: Driver, controller: Controller) -> RunResult:
-        """Simulate ``driver``'s scenario with ``controller``."""
+    def run(
+        self,
+        driver: Driver,
+        controller: Controller,
+        observer: Callable[[list, list], None] | None = None,
+    ) -> RunResult:
+        """Simulate ``driver``'s scenario with ``controller``; ``observer``, if given, sees the
+        arguments and results of every sample interval (what the plant's C package replays)."""
         start = time.perf_counter()
         cfg, loop = self.settings, self.loop
         mu, Ts = driver.scenario.mu, cfg.sample_time
@@ -148,7 +155,10 @@ class Simulator:
             applied = np.maximum(torques, 0.0)
             applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
             delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
-            s_next, out_next = loop.interval(s, applied, delta_rate, mu, cfg.actuator_tau_s)
+            args = [s, applied, delta_rate, mu, cfg.actuator_tau_s]
+            s_next, out_next = loop.interval(*args)
+            if observer is not None:
+                observer(args, [s_next, out_next])
             s, out = np.asarray(s_next).ravel(), np.asarray(out_next).ravel()
             if t + Ts < driver.braking_start - 1e-9:
                 s[Sim.x_ref], s[Sim.y_ref] = s[Sim.x], s[Sim.y]

@@ -1,0 +1,53 @@
+"""What a controller hands to C code generation: its step as one CasADi Function, documented.
+
+A :class:`Deployment` names the step's arguments and results with their sizes, units and
+meaning (the generated header is written from them), says which results feed which arguments
+at the next sample (the controller's memory), and the tolerance to which the generated C must
+reproduce the Python controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Port:
+    """One argument or result of the step: its name in the Function, unit and meaning."""
+
+    name: str
+    unit: str
+    doc: str
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """A controller's step for code generation.
+
+    ``memory`` maps a result to the argument it becomes at the next sample (e.g. P -> P_prev);
+    ``tolerance`` is the relative agreement required of the C results (floored at
+    ``tolerance`` times each result's largest magnitude over the trace).
+    """
+
+    name: str  # C identifier prefix: regen_<name>_step
+    function: ca.Function
+    inputs: tuple[Port, ...]
+    outputs: tuple[Port, ...]
+    summary: str
+    tolerance: float
+    memory: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f = self.function
+        names_in = [f.name_in(i) for i in range(f.n_in())]
+        names_out = [f.name_out(i) for i in range(f.n_out())]
+        if [p.name for p in self.inputs] != names_in or [p.name for p in self.outputs] != names_out:
+            raise ValueError(f"ports of {self.name} do not match {f.name()}'s arguments")
+
+
+def flat(values: list) -> np.ndarray:
+    """Arguments or results of a Function call as one vector (each column-major)."""
+    return np.concatenate([np.asarray(v, dtype=float).ravel(order="F") for v in values])

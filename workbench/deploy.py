@@ -1,0 +1,123 @@
+"""``workbench codegen``: which step a target generates and the run its C is verified on.
+
+Targets: the controllers that can hand over their step as one CasADi Function
+(:meth:`deployment`), and ``plant``: the closed loop's sample interval (the 8-DOF model's RK4
+steps, actuator lags, battery and energies) for hardware-in-the-loop style replay. The trace is
+one run of the paper's scenario 2 (1.18 m/s^2 while cornering on mu 0.3), shortened to 5 s:
+straight running, the steering ramp, the steady turn and the first 3 s of braking.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+
+from controllers.deployment import Deployment, Port
+from controllers.registry import CONTROLLERS
+from models.build import CarModel
+from workbench import codegen
+from workbench.closed_loop import OUTPUTS, Sim, interval_function
+from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.simulator import SimulationSettings, Simulator
+
+PLANT = "plant"
+PLANT_DRIVER = "phased_regen"  # the plant's trace needs some controller: the cheapest
+
+
+def deployable() -> list[str]:
+    """Target names: controllers with a ``deployment`` method, and the plant."""
+    return [n for n, s in CONTROLLERS.items() if hasattr(s.build, "deployment")] + [PLANT]
+
+
+def trace_scenario() -> Scenario:
+    return Scenario(
+        name="s2_short",
+        steering=SteeringProfile(t_start=0.5, ramp_s=1.0, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=2.0, ramp_s=0.5, decel=1.18),
+        duration=5.0,
+    )
+
+
+@dataclass(frozen=True)
+class Generated:
+    out: Path
+    written: bool  # False: the folder already held this package
+    steps: int  # samples recorded (0 when nothing was written)
+    deployment: Deployment
+
+
+def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
+    f = interval_function(car, settings.sample_time, settings.plant_step_s)
+    names = ", ".join(Sim.names())
+    return Deployment(
+        PLANT,
+        f,
+        (
+            Port("s", "SI", f"closed-loop state: {names}"),
+            Port("M_cmd", "N m", "commanded torques M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb"),
+            Port("delta_rate", "rad/s", "driver's steer rate over the interval"),
+            Port("mu", "-", "road friction coefficient"),
+            Port("tau", "s", "actuator time constant"),
+        ),
+        (
+            Port("s_next", "SI", "closed-loop state one sample later (same layout as s)"),
+            Port("outputs", "SI", "signals at s_next: " + ", ".join(OUTPUTS)),
+        ),
+        f"8-DOF plant with combined-slip tyres, actuator lags, battery and energy integrals: one "
+        f"{settings.sample_time * 1e3:g} ms sample as "
+        f"{round(settings.sample_time / settings.plant_step_s)} RK4 steps",
+        tolerance=1e-9,
+        memory={"s_next": "s"},
+    )
+
+
+def generate(
+    car: CarModel, target: str, tuning_name: str, out: Path, settings: SimulationSettings
+) -> Generated:
+    """Record the trace, write the package (a no-op when unchanged). KeyError for an unknown
+    target or tuning (its message lists the known ones)."""
+    if target not in deployable():
+        raise KeyError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
+    simulator = Simulator(car, settings)
+    driver = resolve_driver(car, trace_scenario())
+    spec = CONTROLLERS[PLANT_DRIVER if target == PLANT else target]
+    tuning = spec.preset("default" if target == PLANT else tuning_name)
+    controller = spec.build(car, tuning)
+    if target == PLANT:
+        deployment = plant_deployment(car, settings)
+        trace = codegen.record_intervals(
+            lambda observer: simulator.run(driver, controller, observer)
+        )
+    else:
+        deployment = controller.deployment()
+        trace = codegen.record(controller, lambda c: simulator.run(driver, c))
+    config = {
+        "target": target,
+        "tuning": tuning.model_dump(mode="json") if target != PLANT else None,
+        "params_sha256": codegen.digest(car.params.model_dump()),
+        "settings": settings.model_dump(mode="json"),
+        "scenario": trace_scenario().model_dump(mode="json"),
+        "package_version": importlib.metadata.version("regen-workbench"),
+    }
+    controller = spec.build(car, tuning)
+    deployment = plant_deployment(car, settings) if target == PLANT else controller.deployment()
+    if codegen.up_to_date(out, config):
+        return Generated(out, False, 0, deployment)
+    simulator = Simulator(car, settings)
+    driver = resolve_driver(car, trace_scenario())
+    if target == PLANT:
+        trace = codegen.record_intervals(
+            lambda observer: simulator.run(driver, controller, observer)
+        )
+    else:
+        trace = codegen.record(controller, lambda c: simulator.run(driver, c))
+    meta = {
+        "target": target,
+        "tuning": tuning_name if target != PLANT else "-",
+        "function": deployment.function.name(),
+        "trace": f"{trace_scenario().name}, {len(trace.args)} samples",
+        "fingerprint": codegen.fingerprint(config)[:16],
+    }
+    codegen.write_package(deployment, trace, out, config, meta)
+    return Generated(out, True, len(trace.args), deployment)
