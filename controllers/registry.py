@@ -64,7 +64,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "two_stage",
             TwoStageTuning,
             TwoStage,
-            "LQR yaw moment on the linear bicycle, then QP allocation (osqp / clarabel)",
+            "LQR yaw moment on the linear bicycle, then QP allocation (osqp / clarabel / qrqp)",
+            # as studies/compare.yaml (energy_osqp, stability_osqp)
+            {
+                "energy": {"Q_beta": 0.1, "Q_r": 1.0, "w_M": 0.1, "solver": "osqp"},
+                "stability": {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"},
+            },
         ),
         ControllerSpec(
             "nmpc",

@@ -16,7 +16,6 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-
 FLUSH_BELOW = 1e-150
 
 

@@ -17,7 +17,6 @@ A QP failure falls back to the phased allocation for that step, and is counted.
 
 from __future__ import annotations
 
-import math
 import time
 
 import casadi as ca
@@ -26,15 +25,10 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from controllers.allocation import Allocator, Demand
-from controllers.base import (
-    Command,
-    ControlContext,
-    Reference,
-    Tuning,
-    braking_force_demand,
-    motor_torque_limit,
-)
+from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.baselines import phased_torques
+from controllers.deployment import Deployment, Port
+from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
 from models.layout import Input, Reduced
@@ -52,7 +46,9 @@ class TwoStageTuning(Tuning):
     max_yaw_moment: float = Field(default=1.5, gt=0.0)  # kN m
     w_F: float = Field(default=1.0, gt=0.0)  # per kN^2 of braking-force error
     w_M: float = Field(default=1.0, ge=0.0)  # per (kN m)^2 of yaw-moment error
-    solver: str = "osqp"  # any qpsolvers backend; osqp and clarabel also have direct APIs
+    # any qpsolvers backend; osqp and clarabel also have direct APIs; qrqp is CasADi's
+    # active-set solver inside the step Function (the code `workbench codegen` emits)
+    solver: str = "osqp"
     api: str = Field(default="direct", pattern="^(direct|qpsolvers)$")
 
     @field_validator("solver")
@@ -60,16 +56,16 @@ class TwoStageTuning(Tuning):
     def _installed(cls, solver: str) -> str:
         import qpsolvers
 
-        if solver not in qpsolvers.available_solvers:
+        if solver != "qrqp" and solver not in qpsolvers.available_solvers:
             raise ValueError(
-                f"not an installed QP solver; installed: {qpsolvers.available_solvers}"
+                f"not an installed QP solver; installed: qrqp, {qpsolvers.available_solvers}"
             )
         return solver
 
     @model_validator(mode="after")
     def _direct_api(self) -> TwoStageTuning:
-        if self.api == "direct" and self.solver not in ("osqp", "clarabel"):
-            raise ValueError("api 'direct' exists for osqp and clarabel; use api: qpsolvers")
+        if self.api == "direct" and self.solver not in ("osqp", "clarabel", "qrqp"):
+            raise ValueError("api 'direct' exists for osqp, clarabel and qrqp; use api: qpsolvers")
         return self
 
 
@@ -96,48 +92,84 @@ class TwoStage:
         self.tuning = tuning
         grid = np.asarray(tuning.speed_grid, dtype=float)
         Q = np.diag([tuning.Q_beta, tuning.Q_r])
-        gains = [control.lqr(*lateral_model(car, s), Q, [[tuning.R_Mz]])[0] for s in grid]
-        self.grid, self.gains = grid, np.vstack(gains)
-        z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
-        delta, mu = ca.SX.sym("delta"), ca.SX.sym("mu")
-        forces = car.vehicle.tyre_forces(z, car.reduced.slips(z, u, delta, mu), delta, mu)
-        limit = car.powertrain.regen_limit(z[Reduced.u_f] / car.params.vehicle.R)
-        flat = ca.vertcat(forces.Fz, forces.Fy, limit)
-        self._wheels = compiled(ca.Function("two_stage_wheels", [z, u, delta, mu], [flat]))
+        gains = np.vstack(
+            [control.lqr(*lateral_model(car, s), Q, [[tuning.R_Mz]])[0] for s in grid]
+        )
         p = car.params.vehicle
         self.allocator = Allocator(p.R, p.l, tuning.w_F, tuning.w_M, tuning.solver, tuning.api)
+        self.law = two_stage_law(car, tuning, grid, gains, self.allocator.eps_tracking,
+                                 self.allocator.eps_split)  # fmt: skip
+        self._demand = compiled(self.law.demand)
+        self._step = compiled(self.law.step) if tuning.solver == "qrqp" else None
+        speed = ca.SX.sym("speed")
+        self._gain = ca.Function("gain", [speed], [interpolated_gain(speed, grid, gains)])
 
     def gain(self, speed: float) -> np.ndarray:
         """LQR gain [kN m per (rad, rad/s)] at ``speed``, interpolated on the grid."""
-        return np.array([np.interp(speed, self.grid, self.gains[:, j]) for j in range(2)])
+        return np.asarray(self._gain(speed)).ravel()
 
     def reset(self, context: ControlContext) -> None:
         self.mu = context.mu
         self.u_prev = np.zeros(Input.size())
         self.fallbacks = 0
+        self.last_call: tuple[list, list] | None = None
+
+    def deployment(self) -> Deployment:
+        """The step for code generation: ``two_stage_step`` (demand + two ``qrqp`` QPs); a
+        Python controller on another QP solver is matched to 1e-5 (the solvers' agreement)."""
+        ports = two_stage_ports()
+        tolerance = 1e-9 if self.tuning.solver == "qrqp" else 1e-5
+        summary = (
+            "two-stage braking controller: speed-scheduled LQR yaw moment on [beta, r], then a "
+            "lexicographic QP allocation (tracking, then regeneration) by CasADi's qrqp"
+        )
+        return Deployment("two_stage", self.law.step, *ports, summary, tolerance,
+                          {"torques": "u_prev"})  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         start = time.perf_counter_ns()
-        p, tu = self.car.params.vehicle, self.tuning
-        speed = z[Reduced.u_f]
-        beta = math.atan2(z[Reduced.v], speed)
-        error = np.array([beta - reference.beta_des, z[Reduced.r] - reference.r_des])
-        M_z = float(np.clip(-self.gain(speed) @ error, -tu.max_yaw_moment, tu.max_yaw_moment))
-        flat = self._wheels(z, self.u_prev, reference.delta, self.mu).full().ravel()
-        Fz, Fy = flat[:4], flat[4:8]
-        limit = motor_torque_limit(self.car, speed, float(flat[8]), reference.charge_power_limit)
-        capacity = p.R * np.sqrt(np.maximum((self.mu * Fz) ** 2 - Fy**2, 0.0)) / KN
-        force = braking_force_demand(self.car, reference.decel_cmd) / KN
-        demand = Demand(F=force, M_z=M_z, motor_limit=limit / KN, wheel_capacity=capacity)
-        allocation = self.allocator.allocate(demand)
+        p = self.car.params.vehicle
+        args = [z, self.u_prev, reference.delta, self.mu, reference.decel_cmd, reference.r_des,
+                reference.beta_des, reference.charge_power_limit]  # fmt: skip
         status = "ok"
-        if allocation is None:
-            self.fallbacks += 1
-            status = "fallback"
-            front = float(np.sum(capacity[:2])) * KN
-            torques = phased_torques(force * p.R * KN, limit, front)
+        if self._step is not None:
+            torques, M_z = (np.asarray(v).ravel() for v in self._step(*args))
+            self.last_call = (args, [torques, M_z])
+            M_z = float(M_z[0]) / KN
         else:
-            torques = allocation.x * KN
+            F, M_z, limit, capacity = (np.asarray(v).ravel() for v in self._demand(*args))
+            M_z = float(M_z[0])
+            demand = Demand(F=float(F[0]), M_z=M_z, motor_limit=float(limit[0]),
+                            wheel_capacity=capacity)  # fmt: skip
+            allocation = self.allocator.allocate(demand)
+            if allocation is None:
+                self.fallbacks += 1
+                status = "fallback"
+                front = float(np.sum(capacity[:2])) * KN
+                torques = phased_torques(demand.F * p.R * KN, demand.motor_limit * KN, front)
+                self.last_call = None
+            else:
+                torques = allocation.x * KN
+                self.last_call = (args, [torques, np.array([M_z * KN])])
         self.u_prev = torques
         stats = {"M_z_demand": M_z * KN, "fallbacks": float(self.fallbacks)}
         return Command(torques, time.perf_counter_ns() - start, 0, status, stats)
+
+
+def two_stage_ports() -> tuple[tuple[Port, ...], tuple[Port, ...]]:
+    torque = f"N m, {', '.join(Input.names())}"
+    inputs = (
+        Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+        Port("u_prev", torque, "previous command (wheel loads and lateral forces at it)"),
+        Port("delta", "rad", "front wheel steer angle"),
+        Port("mu", "-", "road friction coefficient"),
+        Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
+        Port("r_des", "rad/s", "reference yaw rate"),
+        Port("beta_des", "rad", "reference side slip"),
+        Port("charge_limit", "W", "battery charge-power limit"),
+    )
+    outputs = (
+        Port("torques", torque, "command: motor first, within the bounds and friction limits"),
+        Port("M_z", "N m", "upper level's yaw moment demand (> 0 to the left)"),
+    )
+    return inputs, outputs

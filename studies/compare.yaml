@@ -29,6 +29,8 @@ controllers:
       stability_osqp: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: osqp}
       energy_clarabel: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: clarabel}
       stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
+      # CasADi's qrqp inside the step Function: the code `workbench codegen two_stage` emits
+      energy_qrqp: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: qrqp}
   - name: nmpc
     tunings:
       # SQP real-time iteration (Gauss-Newton, qrqp) at the study's 100 Hz, ~5 ms a step in

@@ -22,7 +22,20 @@ pytestmark = [
 ]
 
 # what the step's object code may call: libm, and memcpy / memset the compiler emits
-ALLOWED = {"sqrt", "atan", "tan", "tanh", "sin", "cos", "sincos", "exp", "pow", "fmax", "fmin"}
+ALLOWED = {
+    "sqrt",
+    "atan",
+    "atan2",
+    "tan",
+    "tanh",
+    "sin",
+    "cos",
+    "sincos",
+    "exp",
+    "pow",
+    "fmax",
+    "fmin",
+}
 ALLOWED |= {"fabs", "log", "memcpy", "memset"}
 
 
@@ -30,7 +43,7 @@ ALLOWED |= {"fabs", "log", "memcpy", "memset"}
 def packages(car, tmp_path_factory):
     root = tmp_path_factory.mktemp("packages")
     built = {}
-    for target, tuning in (("sdre", "Q2"), ("plant", "default")):
+    for target, tuning in (("sdre", "Q2"), ("two_stage", "stability"), ("plant", "default")):
         out = root / target
         result = generate(car, target, tuning, out, SimulationSettings())
         assert result.written and result.steps > 400
@@ -39,18 +52,21 @@ def packages(car, tmp_path_factory):
     return built
 
 
-@pytest.mark.parametrize("target", ["sdre", "plant"])
-def test_package_replays_the_python_trace_within_tolerance(packages, target):
+# the SDRE and plant C is the Python's code: 1e-9; the two-stage C (qrqp) is held to the
+# Python controller on OSQP: 1e-5, the two solvers' agreement
+@pytest.mark.parametrize(("target", "tolerance"), [("sdre", 1e-9), ("two_stage", 1e-5),
+                                                   ("plant", 1e-9)])  # fmt: skip
+def test_package_replays_the_python_trace_within_tolerance(packages, target, tolerance):
     out = packages[target]
     flags = (out / "Makefile").read_text()
     assert "-std=c99 -Wall -Wextra -Werror -O2" in flags
     report = codegen.check(out)
     assert report["ok"], report
-    assert report["max_rel_error"] <= 1e-9
+    assert report["max_rel_error"] <= tolerance
     assert report["steps"] > 400
 
 
-@pytest.mark.parametrize("target", ["sdre", "plant"])
+@pytest.mark.parametrize("target", ["sdre", "two_stage", "plant"])
 def test_step_calls_nothing_but_libm(packages, target):
     library = packages[target] / f"libregen_{target}.a"
     symbols = subprocess.run(["nm", str(library)], capture_output=True, text=True, check=True)

@@ -64,7 +64,7 @@ def test_infeasible_demands_hold_the_bounds_and_leave_the_least_squares_residual
         assert cost(out.x) == pytest.approx(ref.fun, rel=1e-5, abs=1e-9)
 
 
-def test_osqp_and_clarabel_agree_on_a_closed_loop_trace(car, simulator):
+def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
     from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
     scenario = Scenario(name="s", steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
@@ -81,11 +81,15 @@ def test_osqp_and_clarabel_agree_on_a_closed_loop_trace(car, simulator):
     for i in range(1, len(tr) - 1, 20):
         controller.u_prev = commands[i - 1]
         z = tr.loc[i, list(Reduced.names())].to_numpy(dtype=float)
-        flat = controller._wheels(z, controller.u_prev, tr.delta[i], 0.3).full().ravel()
-        cap = R * np.sqrt(np.maximum((0.3 * flat[:4]) ** 2 - flat[4:8] ** 2, 0)) / 1000
-        demand = Demand(1.8 * tr.decel_cmd[i], tr.stat_M_z_demand[i] / 1000, flat[8] / 1000, cap)
+        args = (z, controller.u_prev, tr.delta[i], 0.3, tr.decel_cmd[i], tr.r_des[i],
+                tr.beta_ref[i], tr.P_charge_max[i])  # fmt: skip
+        F, M_z, limit, cap = (np.asarray(v).ravel() for v in controller._demand(*args))
+        assert M_z[0] * 1000 == pytest.approx(tr.stat_M_z_demand[i], rel=1e-9, abs=1e-9)
+        demand = Demand(float(F[0]), float(M_z[0]), float(limit[0]), cap)
         a, b = osqp.allocate(demand), clarabel.allocate(demand)
+        c = np.asarray(controller.law.allocation(F, M_z, limit, cap)).ravel()  # qrqp
         np.testing.assert_allclose(a.x, b.x, atol=1e-4)
+        np.testing.assert_allclose(c, a.x, atol=1e-6)
         compared += 1
     assert compared > 5
 

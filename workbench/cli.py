@@ -169,7 +169,7 @@ def codegen(
     harness that replays a trace recorded from Python. Build with `make -C OUT`, check with
     `make -C OUT check`."""
     from models.build import build_model
-    from workbench.deploy import generate
+    from workbench.deploy import DeployError, generate
     from workbench.simulator import SimulationSettings
 
     console = Console(stderr=True)
@@ -178,8 +178,8 @@ def codegen(
         result = generate(car, target, tuning, out, SimulationSettings())
     except ParameterError as exc:
         _fail(str(exc))
-    except KeyError as exc:
-        _fail(str(exc.args[0]))
+    except DeployError as exc:
+        _fail(str(exc))
     except OSError as exc:
         _fail(f"cannot write the package to {out}: {exc.strerror or exc}.")
     name = f"regen_{result.deployment.name}"

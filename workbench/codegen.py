@@ -260,6 +260,8 @@ def write_package(
             n_in=int(trace.args.shape[1]),
             n_out=int(trace.results.shape[1]),
             tolerance=f"{d.tolerance:.3g}",
+            n_ports=f.n_out(),
+            ports=", ".join(str(i) for i, n in enumerate(_sizes(f, "out")) for _ in range(n)),
         ),
         "Makefile": _template("Makefile", prefix=prefix, function=fn, cflags=CFLAGS),
         "CMakeLists.txt": _template("CMakeLists.txt", prefix=prefix, function=fn),

@@ -22,6 +22,12 @@ from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resol
 from workbench.simulator import SimulationSettings, Simulator
 
 PLANT = "plant"
+
+
+class DeployError(Exception):
+    """An unknown target or tuning; the message lists the known ones."""
+
+
 PLANT_DRIVER = "phased_regen"  # the plant's trace needs some controller: the cheapest
 
 
