@@ -33,6 +33,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning, motor_torque_limit
+from controllers.deployment import Deployment, Port
 from models.build import CarModel
 from models.integration import rk4_step
 from models.layout import Input, Reduced
@@ -166,31 +167,59 @@ class NMPC:
             self.qp = ca.conic("nmpc_qp", "qrqp", sparsity, qp_opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.sizes = (nz, nu, nk, ns, per, N)
+        self.prepare = self._prepare_function()
 
-    def _bounds(self, z0: np.ndarray, motor_limit: float) -> tuple[np.ndarray, np.ndarray]:
-        nz, nu, nk, ns, _, N = self.sizes
-        peak = float(self.car.vehicle.tyre.peak_slips(self.mu)[0]) / KAPPA_SCALE
-        friction = self.tuning.max_friction_torque / KN
-        block_lo = np.r_[np.zeros(nu), np.full(nk, -peak), np.zeros(ns), -np.inf * np.ones(nz)]
-        block_lo[nu + nk + ns] = 0.1 / Z_SCALE[0]  # the car keeps moving forward
-        block_hi = np.r_[np.full(4, friction), motor_limit / KN, np.full(nk, peak),
-                         np.full(ns, np.inf), np.full(nz, np.inf)]  # fmt: skip
-        z = z0 / Z_SCALE
-        return np.r_[z, np.tile(block_lo, N)], np.r_[z, np.tile(block_hi, N)]
+    def _prepare_function(self) -> ca.Function:
+        """``nmpc_prepare``: bounds, parameters and the initial guess for one sample.
+
+        The guess is the previous plan shifted one interval (z_1 becomes z_0, the last interval
+        repeated) or, before the first solve, the measured state held with zero inputs; x0 is
+        it within the bounds with the measured z_0 (ipopt's start), x0_rti keeps the predicted
+        z_0 (RTI linearises there; the measurement enters through the bounds)."""
+        car, tu = self.car, self.tuning
+        nz, nu, nk, ns, per, N = self.sizes
+        z, u_prev = ca.SX.sym("z", nz), ca.SX.sym("u_prev", nu)
+        delta, decel, r_des = ca.SX.sym("delta"), ca.SX.sym("decel"), ca.SX.sym("r_des")
+        beta_des, charge, mu = ca.SX.sym("beta_des"), ca.SX.sym("charge_limit"), ca.SX.sym("mu")
+        x_prev, initialised = ca.SX.sym("x_prev", nz + N * per), ca.SX.sym("initialised")
+        u_f = z[Reduced.u_f]
+        limit = motor_torque_limit(
+            car, u_f, car.powertrain.regen_limit(u_f / car.params.vehicle.R), charge
+        )
+        peak = car.vehicle.tyre.peak_slips(mu)[0] / KAPPA_SCALE
+        inf = ca.DM.inf
+        lo = ca.vertcat(ca.DM.zeros(nu), -peak * ca.DM.ones(nk), ca.DM.zeros(ns),
+                        0.1 / Z_SCALE[0], -inf(nz - 1))  # fmt: skip  # the car keeps moving
+        hi = ca.vertcat(ca.DM.ones(4) * tu.max_friction_torque / KN, limit / KN,
+                        peak * ca.DM.ones(nk), inf(ns), inf(nz))  # fmt: skip
+        z_scaled = z / ca.DM(Z_SCALE)
+        lbx = ca.vertcat(z_scaled, ca.repmat(lo, N, 1))
+        ubx = ca.vertcat(z_scaled, ca.repmat(hi, N, 1))
+        blocks = x_prev[nz:]
+        shifted = ca.vertcat(blocks[per - nz : per], blocks[per:], blocks[(N - 1) * per :])
+        cold = ca.vertcat(z_scaled, ca.repmat(ca.vertcat(ca.DM.zeros(per - nz), z_scaled), N, 1))
+        guess = ca.if_else(initialised > 0.5, shifted, cold)
+        x0 = ca.fmin(ca.fmax(guess, lbx), ubx)
+        x0_rti = ca.vertcat(guess[:nz], x0[nz:])
+        par = ca.vertcat(delta, decel, r_des, u_f * ca.tan(beta_des), mu, u_prev / KN)
+        names = ["z", "delta", "decel", "r_des", "beta_des", "charge_limit", "mu", "u_prev",
+                 "x_prev", "initialised"]  # fmt: skip
+        return ca.Function(
+            "nmpc_prepare",
+            [z, delta, decel, r_des, beta_des, charge, mu, u_prev, x_prev, initialised],
+            [x0, x0_rti, lbx, ubx, par, limit],
+            names,
+            ["x0", "x0_rti", "lbx", "ubx", "par", "limit"],
+        )
 
     def reset(self, context: ControlContext) -> None:
         self.mu = context.mu
+        self.last_call: tuple[list, list] | None = None
         self.x_prev: np.ndarray | None = None
         self.lam_x: np.ndarray | None = None
         self.lam_g: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
         self.failures = 0
-
-    def _shift(self, x: np.ndarray) -> np.ndarray:
-        """The plan one interval on: z_1 becomes z_0, the last interval is repeated."""
-        nz, _, _, _, per, _ = self.sizes
-        blocks = x[nz:].reshape(-1, per)
-        return np.r_[blocks[0, per - nz :], blocks[1:].ravel(), blocks[-1]]
 
     def _ipopt(self, x0, par, lbx, ubx):
         args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
@@ -233,34 +262,86 @@ class NMPC:
                 break
         return x, lam_x, lam_g, bool(np.all(np.isfinite(x))), iteration
 
+    def deployment(self) -> Deployment:
+        """The real-time iteration for code generation: ``nmpc_rti_step`` = prepare, the
+        Gauss-Newton QP data, one ``qrqp`` solve, the torques (needs ``solver: rti``)."""
+        if self.tuning.solver != "rti" or self.tuning.rti_iterations != 1:
+            raise ValueError("code generation is for the real-time iteration: solver rti, "
+                             "rti_iterations 1")  # fmt: skip
+        nz, nu, nk, _, per, N = self.sizes
+        f = self.prepare
+        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+        lam_x0 = ca.MX.sym("lam_x_prev", nz + N * per)
+        lam_g0 = ca.MX.sym("lam_g_prev", self.lbg.size)
+        _, x0, lbx, ubx, par, limit = f(*args)
+        H, grad, g, A = self.qp_data(x0, par)
+        sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g, lbx=lbx - x0,
+                      ubx=ubx - x0, lam_x0=lam_x0, lam_a0=lam_g0)  # fmt: skip
+        x = x0 + sol["x"]
+        upper = ca.vertcat(ca.DM.ones(4) * self.tuning.max_friction_torque, limit)
+        torques = ca.fmin(ca.fmax(x[nz : nz + nu] * KN, 0.0), upper)
+        names_in = [*f.name_in(), "lam_x_prev", "lam_g_prev"]
+        names_out = ["torques", "x", "lam_x", "lam_g", "initialised_next", "slack"]
+        step = ca.Function(
+            "nmpc_rti_step",
+            [*args, lam_x0, lam_g0],
+            [torques, x, sol["lam_x"], sol["lam_a"], ca.DM.ones(1), x[nz + nu + nk : nz + per]],
+            names_in,
+            names_out,
+        )
+        torque = f"N m, {', '.join(Input.names())}"
+        n_w = nz + N * per
+        plan = f"{n_w} (z_0, then per interval u, kappa, slacks, z_next; scaled)"
+        inputs = (
+            Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+            Port("delta", "rad", "front wheel steer angle"),
+            Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
+            Port("r_des", "rad/s", "reference yaw rate"),
+            Port("beta_des", "rad", "reference side slip"),
+            Port("charge_limit", "W", "battery charge-power limit"),
+            Port("mu", "-", "road friction coefficient"),
+            Port("u_prev", torque, "previous command (input-rate term)"),
+            Port("x_prev", "-", f"previous plan, {plan}"),
+            Port("initialised", "-", "0 before the first solve (cold start), else 1"),
+            Port("lam_x_prev", "-", "previous bound multipliers"),
+            Port("lam_g_prev", "-", "previous constraint multipliers"),
+        )
+        outputs = (
+            Port("torques", torque, "command, within the bounds"),
+            Port("x", "-", f"the plan after one SQP step, {plan}"),
+            Port("lam_x", "-", "bound multipliers"),
+            Port("lam_g", "-", "constraint multipliers"),
+            Port("initialised_next", "-", "1: feed back as initialised"),
+            Port("slack", "rad/s, m/s", "soft-envelope slacks (yaw-rate error, side slip)"),
+        )
+        memory = {"torques": "u_prev", "x": "x_prev", "lam_x": "lam_x_prev",
+                  "lam_g": "lam_g_prev", "initialised_next": "initialised"}  # fmt: skip
+        summary = (
+            f"NMPC real-time iteration, horizon {N} x {self.tuning.dt:g} s: one Gauss-Newton SQP "
+            "step on the shifted plan, its QP by CasADi's qrqp"
+        )
+        return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory)
+
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         start = time.perf_counter_ns()
         nz, nu, nk, ns, per, N = self.sizes
-        map_limit = float(
-            self.car.powertrain.regen_limit(z[Reduced.u_f] / self.car.params.vehicle.R)
+        initialised = self.x_prev is not None
+        sizes = (nz + N * per, nz + N * per, self.lbg.size)
+        memory = (
+            [self.x_prev, self.lam_x, self.lam_g] if initialised else list(map(np.zeros, sizes))
         )
-        limit = motor_torque_limit(
-            self.car, z[Reduced.u_f], map_limit, reference.charge_power_limit
-        )
-        lbx, ubx = self._bounds(z, limit)
-        v_des = z[Reduced.u_f] * np.tan(reference.beta_des)
-        par = np.r_[reference.delta, reference.decel_cmd, reference.r_des, v_des, self.mu,
-                    self.u_prev / KN]  # fmt: skip
-        if self.x_prev is None:
-            x0 = np.zeros(nz + N * per)
-            x0[:nz] = z / Z_SCALE
-            for k in range(N):
-                x0[nz + k * per + nu + nk + ns : nz + (k + 1) * per] = z / Z_SCALE
-        else:
-            x0 = self._shift(self.x_prev)
-        predicted = x0[:nz].copy()
-        x0 = np.clip(x0, lbx, ubx)
-        if self.tuning.solver == "rti":
-            x0[:nz] = predicted  # linearise at the prediction, feed the measurement back
+        ref = reference
+        args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
+                self.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
+        x0, x0_rti, lbx, ubx, par, limit = (np.asarray(v).ravel() for v in self.prepare(*args))
+        limit = float(limit[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
-        solve = self._ipopt if self.tuning.solver == "ipopt" else self._rti
-        x, lam_x, lam_g, ok, iterations = solve(x0, par, lbx, ubx)
+        if self.tuning.solver == "ipopt":
+            x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)
+        else:
+            x, lam_x, lam_g, ok, iterations = self._rti(x0_rti, par, lbx, ubx)
         status = "ok"
+        self.last_call = None
         if ok:
             self.x_prev = x
             self.lam_x, self.lam_g = lam_x, lam_g
@@ -268,14 +349,14 @@ class NMPC:
         else:
             self.failures += 1
             status = "fallback"
-            if self.x_prev is not None:
-                self.x_prev = self._shift(self.x_prev)
-                u = self.x_prev[nz : nz + nu] * KN
-            else:
-                u = self.u_prev
+            u = x0[nz : nz + nu] * KN if initialised else self.u_prev  # the shifted plan
+            self.x_prev = x0 if initialised else None
         u = np.clip(u, 0.0, np.r_[np.full(4, self.tuning.max_friction_torque), limit])
-        self.u_prev = u
         slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
+        if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:
+            self.last_call = (args + memory[1:],
+                              [u, x, lam_x, lam_g, np.ones(1), slack])  # fmt: skip
+        self.u_prev = u
         info = {
             "failures": float(self.failures),
             "slack_yaw": float(slack[0]),

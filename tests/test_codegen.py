@@ -21,7 +21,7 @@ pytestmark = [
     ),
 ]
 
-# what the step's object code may call: libm, and memcpy / memset the compiler emits
+# what the step's object code may call: libm, and the string.h copies (memcpy, memmove, memset)
 ALLOWED = {
     "sqrt",
     "atan",
@@ -36,14 +36,16 @@ ALLOWED = {
     "fmax",
     "fmin",
 }
-ALLOWED |= {"fabs", "log", "memcpy", "memset"}
+ALLOWED |= {"fabs", "log", "memcpy", "memmove", "memset"}
 
 
 @pytest.fixture(scope="module")
 def packages(car, tmp_path_factory):
     root = tmp_path_factory.mktemp("packages")
     built = {}
-    for target, tuning in (("sdre", "Q2"), ("two_stage", "stability"), ("plant", "default")):
+    targets = (("sdre", "Q2"), ("two_stage", "stability"), ("nmpc", "energy_rti"),
+               ("plant", "default"))  # fmt: skip
+    for target, tuning in targets:
         out = root / target
         result = generate(car, target, tuning, out, SimulationSettings())
         assert result.written and result.steps > 400
@@ -53,9 +55,10 @@ def packages(car, tmp_path_factory):
 
 
 # the SDRE and plant C is the Python's code: 1e-9; the two-stage C (qrqp) is held to the
-# Python controller on OSQP: 1e-5, the two solvers' agreement
+# Python controller on OSQP: 1e-5, the two solvers' agreement; the NMPC's QP by qrqp in C and
+# in CasADi's virtual machine: 1e-6
 @pytest.mark.parametrize(("target", "tolerance"), [("sdre", 1e-9), ("two_stage", 1e-5),
-                                                   ("plant", 1e-9)])  # fmt: skip
+                                                   ("nmpc", 1e-6), ("plant", 1e-9)])  # fmt: skip
 def test_package_replays_the_python_trace_within_tolerance(packages, target, tolerance):
     out = packages[target]
     flags = (out / "Makefile").read_text()
@@ -66,7 +69,7 @@ def test_package_replays_the_python_trace_within_tolerance(packages, target, tol
     assert report["steps"] > 400
 
 
-@pytest.mark.parametrize("target", ["sdre", "two_stage", "plant"])
+@pytest.mark.parametrize("target", ["sdre", "two_stage", "nmpc", "plant"])
 def test_step_calls_nothing_but_libm(packages, target):
     library = packages[target] / f"libregen_{target}.a"
     symbols = subprocess.run(["nm", str(library)], capture_output=True, text=True, check=True)

@@ -81,23 +81,23 @@ def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
 def generate(
     car: CarModel, target: str, tuning_name: str, out: Path, settings: SimulationSettings
 ) -> Generated:
-    """Record the trace, write the package (a no-op when unchanged). KeyError for an unknown
-    target or tuning (its message lists the known ones)."""
+    """Record the trace and write the package, or nothing when ``out`` already holds it.
+    DeployError for an unknown target or tuning, or a tuning the target cannot generate."""
     if target not in deployable():
-        raise KeyError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
-    simulator = Simulator(car, settings)
-    driver = resolve_driver(car, trace_scenario())
+        raise DeployError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
     spec = CONTROLLERS[PLANT_DRIVER if target == PLANT else target]
-    tuning = spec.preset("default" if target == PLANT else tuning_name)
+    try:
+        tuning = spec.preset("default" if target == PLANT else tuning_name)
+    except KeyError as exc:
+        raise DeployError(exc.args[0]) from None
     controller = spec.build(car, tuning)
-    if target == PLANT:
-        deployment = plant_deployment(car, settings)
-        trace = codegen.record_intervals(
-            lambda observer: simulator.run(driver, controller, observer)
-        )
-    else:
-        deployment = controller.deployment()
-        trace = codegen.record(controller, lambda c: simulator.run(driver, c))
+    try:
+        deployment = plant_deployment(car, settings) if target == PLANT else controller.deployment()
+    except ValueError as exc:  # a tuning this target cannot generate
+        known = ", ".join(spec.presets) or "none"
+        raise DeployError(
+            f"{target} tuning {tuning_name!r}: {exc}; named tunings: {known}"
+        ) from None
     config = {
         "target": target,
         "tuning": tuning.model_dump(mode="json") if target != PLANT else None,
@@ -106,8 +106,6 @@ def generate(
         "scenario": trace_scenario().model_dump(mode="json"),
         "package_version": importlib.metadata.version("regen-workbench"),
     }
-    controller = spec.build(car, tuning)
-    deployment = plant_deployment(car, settings) if target == PLANT else controller.deployment()
     if codegen.up_to_date(out, config):
         return Generated(out, False, 0, deployment)
     simulator = Simulator(car, settings)
