@@ -193,6 +193,29 @@ def codegen(
 
 
 @app.command()
+def bench(
+    out: Annotated[Path, typer.Option(help="Folder of bench.md / bench.json.")] = Path(
+        "results/bench"
+    ),
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+) -> None:
+    """Per-step cost of every controller, Python vs generated C, the simulation's real-time
+    factor and the paper study's wall time (a few minutes); writes OUT/bench.md."""
+    from models.build import build_model
+    from workbench.bench import run_bench, write
+
+    console = Console(stderr=True)
+    root = Path(__file__).resolve().parents[1]
+    figures = run_bench(build_model(), root, out, lambda name: console.print(f"bench: {name}"))
+    path = write(figures, out)
+    if as_json:
+        keep = ("controllers", "sim_realtime_factor", "paper_study_wall_s")
+        typer.echo(json.dumps({k: figures[k] for k in keep}, indent=2))
+    else:
+        console.print(f"wrote {path}")
+
+
+@app.command()
 def report(
     folder: Annotated[Path, typer.Argument(help="A study's output folder.")],
 ) -> None:

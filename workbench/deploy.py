@@ -13,6 +13,9 @@ import importlib.metadata
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from controllers.base import Tuning
 from controllers.deployment import Deployment, Port
 from controllers.registry import CONTROLLERS
 from models.build import CarModel
@@ -51,6 +54,7 @@ class Generated:
     written: bool  # False: the folder already held this package
     steps: int  # samples recorded (0 when nothing was written)
     deployment: Deployment
+    python_us: np.ndarray | None = None  # the Python step's wall time per recorded sample
 
 
 def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
@@ -79,17 +83,26 @@ def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
 
 
 def generate(
-    car: CarModel, target: str, tuning_name: str, out: Path, settings: SimulationSettings
+    car: CarModel,
+    target: str,
+    tuning: str | Tuning,
+    out: Path,
+    settings: SimulationSettings,
+    scenario: Scenario | None = None,
 ) -> Generated:
-    """Record the trace and write the package, or nothing when ``out`` already holds it.
-    DeployError for an unknown target or tuning, or a tuning the target cannot generate."""
+    """Record the trace (on ``scenario``, default :func:`trace_scenario`) and write the
+    package, or nothing when ``out`` already holds it. DeployError for an unknown target or
+    tuning, or a tuning the target cannot generate. ``tuning``: a named tuning or one given."""
+    scenario = scenario or trace_scenario()
+    tuning_name = tuning if isinstance(tuning, str) else "given"
     if target not in deployable():
         raise DeployError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
     spec = CONTROLLERS[PLANT_DRIVER if target == PLANT else target]
-    try:
-        tuning = spec.preset("default" if target == PLANT else tuning_name)
-    except KeyError as exc:
-        raise DeployError(exc.args[0]) from None
+    if isinstance(tuning, str):
+        try:
+            tuning = spec.preset("default" if target == PLANT else tuning)
+        except KeyError as exc:
+            raise DeployError(exc.args[0]) from None
     controller = spec.build(car, tuning)
     try:
         deployment = plant_deployment(car, settings) if target == PLANT else controller.deployment()
@@ -103,25 +116,27 @@ def generate(
         "tuning": tuning.model_dump(mode="json") if target != PLANT else None,
         "params_sha256": codegen.digest(car.params.model_dump()),
         "settings": settings.model_dump(mode="json"),
-        "scenario": trace_scenario().model_dump(mode="json"),
+        "scenario": scenario.model_dump(mode="json"),
         "package_version": importlib.metadata.version("regen-workbench"),
     }
     if codegen.up_to_date(out, config):
         return Generated(out, False, 0, deployment)
     simulator = Simulator(car, settings)
-    driver = resolve_driver(car, trace_scenario())
+    driver = resolve_driver(car, scenario)
+    runs = []
     if target == PLANT:
         trace = codegen.record_intervals(
-            lambda observer: simulator.run(driver, controller, observer)
+            lambda observer: runs.append(simulator.run(driver, controller, observer))
         )
     else:
-        trace = codegen.record(controller, lambda c: simulator.run(driver, c))
+        trace = codegen.record(controller, lambda c: runs.append(simulator.run(driver, c)))
+    python_us = runs[0].trace["solve_time_us"].dropna().to_numpy()
     meta = {
         "target": target,
         "tuning": tuning_name if target != PLANT else "-",
         "function": deployment.function.name(),
-        "trace": f"{trace_scenario().name}, {len(trace.args)} samples",
+        "trace": f"{scenario.name}, {len(trace.args)} samples",
         "fingerprint": codegen.fingerprint(config)[:16],
     }
     codegen.write_package(deployment, trace, out, config, meta)
-    return Generated(out, True, len(trace.args), deployment)
+    return Generated(out, True, len(trace.args), deployment, python_us)

@@ -1,0 +1,243 @@
+"""``workbench bench``: per-step cost of every controller, Python vs generated C, in one run.
+
+Each controller runs the paper's scenario 2 (1.18 m/s^2 while cornering, 20 s); its Python
+step times are the run's own (``Command.wall_time_ns``); the same run's steps are replayed
+through the controller's generated C package (``harness``, REPEATS times). ipopt to
+convergence runs the scenario at 20 Hz (one solve takes ~0.1 s) and has no C. Also: the
+simulation's real-time factor (scenario 2, phased_regen) and the paper study's wall time with
+two worker processes. Figures are measured here and now, never asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+
+from controllers.registry import CONTROLLERS
+from models.build import CarModel
+from workbench import codegen
+from workbench.deploy import generate
+from workbench.files import atomic_path
+from workbench.runner import run_all
+from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.simulator import SimulationSettings, Simulator
+from workbench.study import load_study
+
+REPEATS = 20
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One benchmarked controller: its name in the report, family, tuning, rate, C or not."""
+
+    name: str
+    controller: str
+    tuning: dict
+    rate_hz: float = 100.0
+    generated: bool = True
+    note: str = ""
+
+
+ENTRIES = (
+    Entry("sdre", "sdre", {"Q": [1.0, 0.01, 0.01, 0.001, 0.0]}, note="tuning Q2, Kleinman"),
+    Entry(
+        "sdre_scipy_care",
+        "sdre",
+        {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "riccati_solver": "scipy"},
+        generated=False,
+        note="tuning Q2, SciPy solve_continuous_are each step",
+    ),
+    Entry(
+        "two_stage",
+        "two_stage",
+        {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0},
+        note="stability; Python OSQP (persistent), C qrqp",
+    ),
+    Entry(
+        "two_stage_qrqp",
+        "two_stage",
+        {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "qrqp"},
+        generated=False,
+        note="stability; Python qrqp",
+    ),
+    Entry(
+        "nmpc_rti",
+        "nmpc",
+        {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
+        note="energy_rti, horizon 20 x 50 ms",
+    ),
+    Entry(
+        "nmpc_ipopt",
+        "nmpc",
+        {"solver": "ipopt", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
+        rate_hz=20.0,
+        generated=False,
+        note="as nmpc_rti, ipopt to convergence, 20 Hz",
+    ),
+)
+
+
+def paper_scenario_2() -> Scenario:
+    return Scenario(
+        name="s2_decel_1.18",
+        steering=SteeringProfile(t_start=3.0, ramp_s=1.0, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=14.0, ramp_s=0.5, decel=1.18),
+        duration=20.0,
+    )
+
+
+def percentiles(us: np.ndarray) -> dict[str, float]:
+    return {
+        "median": float(np.median(us)),
+        "p99": float(np.percentile(us, 99)),
+        "max": float(np.max(us)),
+    }
+
+
+def _python_run(car: CarModel, entry: Entry) -> np.ndarray:
+    spec = CONTROLLERS[entry.controller]
+    simulator = Simulator(car, SimulationSettings(controller_rate_hz=entry.rate_hz))
+    driver = resolve_driver(car, paper_scenario_2())
+    result = simulator.run(driver, spec.build(car, spec.tuning.model_validate(entry.tuning)))
+    return result.trace["solve_time_us"].dropna().to_numpy()
+
+
+def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
+    """Python and (if generated) C µs per step for one entry."""
+    if not entry.generated:
+        return {"python_us": percentiles(_python_run(car, entry)), "c_us": None}
+    tuning = CONTROLLERS[entry.controller].tuning.model_validate(entry.tuning)
+    out = folder / entry.name
+    result = generate(car, entry.controller, tuning, out, SimulationSettings(), paper_scenario_2())
+    codegen.build(out)
+    report = codegen.check(out, REPEATS)
+    python = result.python_us if result.python_us is not None else _python_run(car, entry)
+    return {
+        "python_us": percentiles(python),
+        "c_us": report["us"],
+        "c_max_rel_error": report["max_rel_error"],
+    }
+
+
+def _command(args: list[str]) -> str:
+    try:
+        return subprocess.run(args, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def machine() -> dict[str, str]:
+    cpu = platform.processor()
+    info = Path("/proc/cpuinfo")
+    if info.exists():
+        names = [ln for ln in info.read_text().splitlines() if ln.startswith("model name")]
+        cpu = names[0].split(":", 1)[1].strip() if names else cpu
+    libraries = ("casadi", "numpy", "scipy", "osqp", "clarabel", "control", "qpsolvers")
+    compiler = _command(["gcc", "--version"]).splitlines()
+    return {
+        "cpu": cpu,
+        "cores": str(len(os.sched_getaffinity(0))),
+        "compiler": compiler[0] if compiler else "none",
+        "cflags": codegen.CFLAGS,
+        "python": platform.python_version(),
+        **{name: version(name) for name in libraries},
+    }
+
+
+def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
+    spec = CONTROLLERS["phased_regen"]
+    simulator = Simulator(car, SimulationSettings())
+    driver = resolve_driver(car, paper_scenario_2())
+    walls = [simulator.run(driver, spec.build(car, spec.tuning())).wall_time_s for _ in range(3)]
+    factor = paper_scenario_2().duration / float(np.median(walls))
+    study = load_study(root / "studies" / "paper.yaml")
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        run_all(study.runs, Path(tmp), jobs=2)
+        wall = time.perf_counter() - start
+    return {"sim_realtime_factor": factor, "paper_study_wall_s": wall}
+
+
+def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:
+    """Every figure; the C packages are built under ``out / "packages"``."""
+    controllers = {}
+    for entry in ENTRIES:
+        if progress:
+            progress(entry.name)
+        controllers[entry.name] = controller_figures(car, entry, out / "packages")
+    if progress:
+        progress("simulation and paper study")
+    figures = {"controllers": controllers, **simulation_figures(car, root)}
+    return figures | {"machine": machine(), "notes": {e.name: e.note for e in ENTRIES}}
+
+
+TARGETS = (
+    ("SDRE step in C <= 10 µs", lambda f: f["controllers"]["sdre"]["c_us"]["median"] <= 10.0),
+    ("SDRE C >= 40x faster than the Python step with SciPy's ARE",
+     lambda f: _ratio(f, "sdre_scipy_care", "python_us", "sdre", "c_us") >= 40),
+    ("two-stage step in C <= 30 µs",
+     lambda f: f["controllers"]["two_stage"]["c_us"]["median"] <= 30.0),
+    ("NMPC RTI step in C (horizon 20) <= 1 ms",
+     lambda f: f["controllers"]["nmpc_rti"]["c_us"]["median"] <= 1000.0),
+    ("NMPC RTI C >= 20x faster than ipopt to convergence",
+     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us") >= 20),
+)  # fmt: skip
+
+
+def _ratio(figures: dict, slow: str, slow_kind: str, fast: str, fast_kind: str) -> float:
+    c = figures["controllers"]
+    return c[slow][slow_kind]["median"] / c[fast][fast_kind]["median"]
+
+
+def markdown(figures: dict) -> str:
+    def cell(p: dict | None) -> str:
+        return "-" if p is None else f"{p['median']:.1f} / {p['p99']:.1f} / {p['max']:.1f}"
+
+    lines = [
+        "# Benchmark: per-step cost, Python vs generated C",
+        "",
+        "Paper scenario 2 (1.18 m/s^2 while cornering on mu 0.3, 20 s, 100 Hz unless noted); "
+        f"Python: the run's own step times; C: the same steps replayed {REPEATS}x through the "
+        "generated package. µs per step, median / p99 / max.",
+        "",
+        "| controller | Python µs | C µs | speed-up (median) | C max rel. error | note |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, f in figures["controllers"].items():
+        c = f["c_us"]
+        ratio = f"{f['python_us']['median'] / c['median']:.0f}x" if c else "-"
+        error = f"{f['c_max_rel_error']:.1e}" if c else "-"
+        lines.append(f"| {name} | {cell(f['python_us'])} | {cell(c)} | {ratio} | {error} | "
+                     f"{figures['notes'][name]} |")  # fmt: skip
+    lines += [
+        "",
+        f"Simulation real-time factor (scenario 2, phased_regen, median of 3): "
+        f"{figures['sim_realtime_factor']:.0f}x. Paper study (15 runs, 2 workers): "
+        f"{figures['paper_study_wall_s']:.1f} s.",
+        "",
+        "## Targets (issue 7)",
+        "",
+    ]
+    for label, check in TARGETS:
+        lines.append(f"- {'met' if check(figures) else '**missed**'}: {label}")
+    lines += ["", "## Machine", ""]
+    lines += [f"- {k}: `{v}`" for k, v in figures["machine"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def write(figures: dict, out: Path) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "bench.json") as tmp:
+        tmp.write_text(json.dumps(figures, indent=2) + "\n")
+    with atomic_path(out / "bench.md") as tmp:
+        tmp.write_text(markdown(figures))
+    return out / "bench.md"
