@@ -77,6 +77,9 @@ class SDRETuning(Tuning):
     torque_unit: float = Field(default=1000.0, gt=0.0)  # N m per input unit of R
     # Newton-Kleinman steps per sample, a fixed count (what generated code runs)
     kleinman_iterations: int = Field(default=3, ge=1, le=50)
+    # Newton steps for the operating point's wheel slips, from the previous sample's slips
+    # (measured: 3 warm steps reproduce the paper study to 0.2 kJ; 10 cold ones cost 2.7x)
+    slip_newton_steps: int = Field(default=3, ge=1, le=20)
     # the ARE solver: the paper's Newton-Kleinman, or a reference (SciPy, python-control/SLICOT)
     riccati_solver: str = Field(default="kleinman", pattern="^(kleinman|scipy|care)$")
     angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
@@ -110,6 +113,7 @@ class SDRE:
         self.mu = context.mu
         self.P: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
+        self.kappa = np.zeros(4)  # the previous sample's operating-point slips
         # the arguments and results of the last step when the step Function made it (not on a
         # restart): what code generation records to replay through the generated C
         self.last_call: tuple[list, list] | None = None
@@ -120,6 +124,7 @@ class SDRE:
         inputs = (
             Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
             Port("u_prev", torque, "previous command (the SDC operating point)"),
+            Port("kappa_prev", "-", "previous operating-point wheel slips (Newton start)"),
             Port("P_prev", "-", "previous ARE solution, 5 x 5 column-major (warm start)"),
             Port("delta", "rad", "front wheel steer angle"),
             Port("mu", "-", "road friction coefficient"),
@@ -136,6 +141,7 @@ class SDRE:
                 f"ARE solution after {self.tuning.kleinman_iterations} "
                 "Newton-Kleinman steps, 5 x 5 column-major; feed back as P_prev",
             ),
+            Port("kappa", "-", "operating-point wheel slips fr1r, fr1l, fr2r, fr2l"),
             Port("residual", "-", "relative ARE residual; above 1e-6 restart P from P_init"),
             Port("clipped", "-", "number of inputs the hard bounds clipped"),
             Port("target_v", "m/s", "steady target's lateral velocity"),
@@ -151,15 +157,15 @@ class SDRE:
             f"{self.tuning.kleinman_iterations} warm-started Newton-Kleinman steps, steady "
             "target, u = u_s - K (z - z_s), clipped to the hard bounds",
             tolerance=1e-9,
-            memory={"P": "P_prev", "torques": "u_prev"},
+            memory={"P": "P_prev", "kappa": "kappa_prev", "torques": "u_prev"},
         )
 
     def operating_point(self, z: np.ndarray, reference: Reference) -> dict[str, np.ndarray]:
         """A, B (per torque unit), w, the penalised weights (diagonals q, r and Q = diag(q)), and
         the motor limit [N m] at z and the previous command."""
-        args = (z, self.u_prev, reference.delta, self.mu, reference.r_des,
+        args = (z, self.u_prev, self.kappa, reference.delta, self.mu, reference.r_des,
                 reference.charge_power_limit)  # fmt: skip
-        names = ("A", "B", "w", "q", "r", "limit")
+        names = ("A", "B", "w", "q", "r", "limit", "kappa")
         point = {k: np.asarray(v) for k, v in zip(names, self._point(*args), strict=True)}
         return point | {"Q": np.diag(point["q"].ravel())}
 
@@ -179,18 +185,20 @@ class SDRE:
         ref = (reference.decel_cmd, reference.r_des, reference.beta_des)
         self.last_call = None
         if self.tuning.riccati_solver == "kleinman" and self.P is not None:
-            args = [z, self.u_prev, self.P, reference.delta, self.mu, *ref,
+            args = [z, self.u_prev, self.kappa, self.P, reference.delta, self.mu, *ref,
                     reference.charge_power_limit]  # fmt: skip
             out = [np.asarray(v) for v in self._step(*args)]
-            torques, P, residual, *rest = out
+            torques, P, kappa, residual, *rest = out
             # the warm start must give a stabilising, converged P; else start again cold
             if residual.item() < RESTART_RESIDUAL and is_hurwitz(rest[-1]):
                 self.last_call = (args, out)
+                self.kappa = kappa.ravel()
                 return [torques, *rest], RiccatiSolution(
                     P, self.tuning.kleinman_iterations, residual.item(), False
                 )
             self.P = None
         _, sol, pt = self.gain(z, reference)
+        self.kappa = pt["kappa"].ravel()
         point = [pt[k] for k in ("A", "B", "w", "q", "r", "limit")]
         out = self._law(*point, sol.P, z, *ref)
         return [np.asarray(v) for v in out], sol

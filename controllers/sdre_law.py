@@ -2,14 +2,16 @@
 
 Three pieces, each an SX Function, and their composition (:class:`SDRELaw`):
 
-- ``point(z, u_prev, delta, mu, r_des, charge_limit)`` -> A, B (per torque unit), w, the
-  diagonals q, r of the augmented weights Q + W_z(z), R + W_u(u) (eqs 35-37) and the motor
-  torque limit;
+- ``point(z, u_prev, kappa_prev, delta, mu, r_des, charge_limit)`` -> A, B (per torque unit),
+  w, the diagonals q, r of the augmented weights Q + W_z(z), R + W_u(u) (eqs 35-37), the motor
+  torque limit and the operating point's wheel slips (``slip_newton_steps`` Newton steps from
+  the previous sample's);
 - ``law(A, B, w, q, r, limit, P, z, decel, r_des, beta_des)`` -> torques [N m], the number of
   clipped inputs, the steady target's v and r, and the closed-loop matrix A - B K;
-- ``step(z, u_prev, P_prev, delta, mu, decel, r_des, beta_des, charge_limit)`` -> torques, P,
-  the ARE residual, clipped, target v and r, A - B K: point, ``kleinman_iterations``
-  Newton-Kleinman steps from P_prev (:func:`controllers.riccati.kleinman_expression`), law.
+- ``step(z, u_prev, kappa_prev, P_prev, delta, mu, decel, r_des, beta_des, charge_limit)`` ->
+  torques, P, kappa, the ARE residual, clipped, target v and r, A - B K: point,
+  ``kleinman_iterations`` Newton-Kleinman steps from P_prev
+  (:func:`controllers.riccati.kleinman_expression`), law.
 
 The steady target's bounds are met by an active set with a fixed number of passes (one per
 input and one more), each a solve of one fixed-size KKT system in which a fixed input's row and
@@ -55,9 +57,12 @@ def base_weights(tuning) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(tuning.Q) / scale**2, np.asarray(tuning.R, dtype=float)
 
 
-def _point_expressions(car: CarModel, tuning, z, u_prev, delta, mu, r_des, charge_limit):
+def _point_expressions(
+    car: CarModel, tuning, z, u_prev, kappa_prev, delta, mu, r_des, charge_limit
+):
     unit = tuning.torque_unit
-    A, B, w, Fz, Fy = sdc_function(car.vehicle)(z, u_prev, delta, mu)
+    sdc = sdc_function(car.vehicle, tuning.slip_newton_steps)
+    A, B, w, Fz, Fy, kappa = sdc(z, u_prev, delta, mu, kappa_prev)
     omega = z[Reduced.u_f] / car.params.vehicle.R
     limit = motor_torque_limit(car, z[Reduced.u_f], car.powertrain.regen_limit(omega), charge_limit)
     q_base, r_base = base_weights(tuning)
@@ -75,7 +80,7 @@ def _point_expressions(car: CarModel, tuning, z, u_prev, delta, mu, r_des, charg
     q[Reduced.r] += _penalty(yp.rho, yp.sigma, yaw_margin)
     v_bound = math.tan(math.radians(tuning.sideslip_bound_deg)) * z[Reduced.u_f]
     q[Reduced.v] += _penalty(sp.rho, sp.sigma, v_bound - ca.fabs(z[Reduced.v]))
-    return A, B * unit, w, q, r, limit
+    return A, B * unit, w, q, r, limit, kappa
 
 
 def steady_target_expression(A, B, w, q, r, z, z_des, decel, upper) -> tuple[ca.SX, ca.SX]:
@@ -140,18 +145,21 @@ def sdre_law(car: CarModel, tuning) -> SDRELaw:
     """The three SX Functions of the SDRE step for ``tuning`` (an :class:`SDRETuning`)."""
     n, m = Reduced.size(), Input.size()
     z, u_prev = ca.SX.sym("z", n), ca.SX.sym("u_prev", m)
+    kappa_prev = ca.SX.sym("kappa_prev", 4)
     delta, mu, r_des = ca.SX.sym("delta"), ca.SX.sym("mu"), ca.SX.sym("r_des")
     decel, beta_des, charge = ca.SX.sym("decel"), ca.SX.sym("beta_des"), ca.SX.sym("charge_limit")
     reference = [decel, r_des, beta_des]
     reference_names = ["decel", "r_des", "beta_des"]
-    point_out = _point_expressions(car, tuning, z, u_prev, delta, mu, r_des, charge)
+    *point_out, kappa = _point_expressions(
+        car, tuning, z, u_prev, kappa_prev, delta, mu, r_des, charge
+    )
     point_names = ["A", "B", "w", "q", "r", "limit"]
     point = ca.Function(
         "sdre_point",
-        [z, u_prev, delta, mu, r_des, charge],
-        list(point_out),
-        ["z", "u_prev", "delta", "mu", "r_des", "charge_limit"],
-        point_names,
+        [z, u_prev, kappa_prev, delta, mu, r_des, charge],
+        [*point_out, kappa],
+        ["z", "u_prev", "kappa_prev", "delta", "mu", "r_des", "charge_limit"],
+        [*point_names, "kappa"],
     )
     symbols = [ca.SX.sym(k, *point.size_out(i)) for i, k in enumerate(point_names)]
     P = ca.SX.sym("P", n, n)
@@ -169,9 +177,9 @@ def sdre_law(car: CarModel, tuning) -> SDRELaw:
     out = _law_expressions(car, tuning, *point_out, P_new, z, *reference)
     step = ca.Function(
         "sdre_step",
-        [z, u_prev, P_prev, delta, mu, *reference, charge],
-        [out[0], P_new, residual, *out[1:]],
-        ["z", "u_prev", "P_prev", "delta", "mu", *reference_names, "charge_limit"],
-        [law_names[0], "P", "residual", *law_names[1:]],
+        [z, u_prev, kappa_prev, P_prev, delta, mu, *reference, charge],
+        [out[0], P_new, kappa, residual, *out[1:]],
+        ["z", "u_prev", "kappa_prev", "P_prev", "delta", "mu", *reference_names, "charge_limit"],
+        [law_names[0], "P", "kappa", "residual", *law_names[1:]],
     )
     return SDRELaw(point, law, step)

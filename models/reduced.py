@@ -27,14 +27,23 @@ NEWTON_STEPS = 10
 
 
 def quasi_static_slips(
-    model: VehicleModel, z: ca.SX, u: ca.SX, delta: Expr, mu: Expr, steps: int = NEWTON_STEPS
+    model: VehicleModel,
+    z: ca.SX,
+    u: ca.SX,
+    delta: Expr,
+    mu: Expr,
+    steps: int = NEWTON_STEPS,
+    kappa0: ca.SX | None = None,
 ) -> ca.SX:
-    """Wheel slips [4] at which the tyres carry the torques ``u`` quasi-statically."""
+    """Wheel slips [4] at which the tyres carry the torques ``u`` quasi-statically: ``steps``
+    projected Newton steps from ``kappa0`` (e.g. the previous sample's slips) or, by default,
+    from the linear tyre's slip at the static loads."""
     p = model.p
     M_br = model.wheel_torques(u)
     kappa_peak, _ = model.tyre.peak_slips(mu)
     K_x = model.tyre.lon.K_per_Fz
-    kappa = ca.fmax(ca.fmin(-M_br / (p.R * K_x * model.Fz_static), kappa_peak), -kappa_peak)
+    start = -M_br / (p.R * K_x * model.Fz_static) if kappa0 is None else kappa0
+    kappa = ca.fmax(ca.fmin(start, kappa_peak), -kappa_peak)
     for _ in range(steps):
         forces = model.tyre_forces(z, kappa, delta, mu)
         du = model.chassis_accelerations(z, forces)[0]

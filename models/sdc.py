@@ -34,10 +34,13 @@ from models.smooth import smooth_abs
 from models.vehicle import VehicleModel
 
 
-def sdc_function(model: VehicleModel) -> ca.Function:
+def sdc_function(model: VehicleModel, warm_start_steps: int | None = None) -> ca.Function:
     """``sdc(z, u_prev, delta, mu) -> (A, B, w, Fz, Fy)``, one SX Function (codegen-ready).
 
-    Fz and Fy [N, per wheel] are the loads and lateral forces at the operating point.
+    Fz and Fy [N, per wheel] are the loads and lateral forces at the operating point. With
+    ``warm_start_steps`` the operating point's slips take that many Newton steps from a guess:
+    ``sdc(z, u_prev, delta, mu, kappa_guess) -> (A, B, w, Fz, Fy, kappa)`` (a controller feeds
+    each sample's kappa back as the next guess: 3 steps then cost a third of 10 cold ones).
     """
     p = model.p
     z_bar = ca.SX.sym("z", Reduced.size())
@@ -47,7 +50,11 @@ def sdc_function(model: VehicleModel) -> ca.Function:
     u = ca.SX.sym("u_lin", Input.size())  # the input that multiplies B
     du = ca.SX.sym("du")  # du_f/dt inside the quasi-static wheel forces
 
-    kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu)
+    guess = ca.SX.sym("kappa_guess", 4) if warm_start_steps else None
+    if guess is None:
+        kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu)
+    else:
+        kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu, warm_start_steps, guess)
     at_op = model.tyre_forces(z_bar, kappa_bar, delta, mu)
     C_x1, C_x2, C_y1, C_y2 = model.tyre.sdc_coefficients(kappa_bar, at_op.alpha, at_op.Fz, mu)
 
@@ -68,13 +75,12 @@ def sdc_function(model: VehicleModel) -> ca.Function:
     A = ca.jacobian(f_lin, z)
     B = ca.jacobian(f_lin, u)
     w = ca.substitute(f_lin, ca.vertcat(z, u), ca.DM.zeros(10))
-    return ca.Function(
-        "sdc",
-        [z_bar, u_prev, delta, mu],
-        [A, B, w, at_op.Fz, at_op.Fy],
-        ["z", "u_prev", "delta", "mu"],
-        ["A", "B", "w", "Fz", "Fy"],
-    )
+    args, names_in = [z_bar, u_prev, delta, mu], ["z", "u_prev", "delta", "mu"]
+    results, names_out = [A, B, w, at_op.Fz, at_op.Fy], ["A", "B", "w", "Fz", "Fy"]
+    if guess is not None:
+        args, names_in = [*args, guess], [*names_in, "kappa_guess"]
+        results, names_out = [*results, kappa_bar], [*names_out, "kappa"]
+    return ca.Function("sdc", args, results, names_in, names_out)
 
 
 def absorb_w(A: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:

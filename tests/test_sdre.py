@@ -200,3 +200,35 @@ def test_steady_target_is_the_bounded_qp_optimum(car, tuning_Q, decel):
     np.testing.assert_allclose(u_s, y[4:], atol=1e-6)
     np.testing.assert_allclose(z_s[1:], y[:4], atol=1e-6)
     assert u_s[Input.M_rb] == pytest.approx(upper[Input.M_rb], abs=1e-9)
+
+
+def test_warm_started_slips_are_the_quasi_static_slips_along_a_run(car, simulator):
+    """The step's 3 Newton steps from the previous sample's slips land where 10 cold ones do."""
+    from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+
+    scenario = Scenario(
+        name="s3",
+        steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=1.5, ramp_s=0.5, decel=1.72),
+        duration=3.0,
+    )
+    sdre = SDRE(car, SDRETuning())
+    calls = []
+
+    class Probe:
+        def reset(self, context):
+            sdre.reset(context)
+
+        def step(self, t, z, reference):
+            command = sdre.step(t, z, reference)
+            if sdre.last_call is not None:
+                calls.append(sdre.last_call)
+            return command
+
+    assert simulator.run(resolve_driver(car, scenario), Probe()).status == "ok"
+    worst = 0.0
+    for args, out in calls[::10]:
+        z, u_prev = args[0], args[1]
+        cold = np.asarray(car.reduced.slips(z, u_prev, args[4], args[5])).ravel()
+        worst = max(worst, float(np.max(np.abs(out[2].ravel() - cold))))
+    assert len(calls) > 250 and worst < 1e-7, worst
