@@ -157,7 +157,9 @@ def _print_summary(summary) -> None:
 def codegen(
     target: Annotated[str, typer.Argument(help="Controller (sdre, ...) or plant.")],
     out: Annotated[Path, typer.Option(help="Folder of the C package.")],
-    tuning: Annotated[str, typer.Option(help="Named tuning (see `workbench list`).")] = "default",
+    tuning: Annotated[
+        str, typer.Option(help="Named tuning (`workbench list` shows them).")
+    ] = "default",
     params: Annotated[
         Path | None,
         typer.Option(
@@ -202,11 +204,12 @@ def bench(
     """Per-step cost of every controller, Python vs generated C, the simulation's real-time
     factor and the paper study's wall time (a few minutes); writes OUT/bench.md."""
     from models.build import build_model
-    from workbench.bench import run_bench, write
+    from workbench.bench import native_stdout_silenced, run_bench, write
 
     console = Console(stderr=True)
     root = Path(__file__).resolve().parents[1]
-    figures = run_bench(build_model(), root, out, lambda name: console.print(f"bench: {name}"))
+    with native_stdout_silenced():
+        figures = run_bench(build_model(), root, out, lambda n: console.print(f"bench: {n}"))
     path = write(figures, out)
     if as_json:
         keep = ("controllers", "sim_realtime_factor", "paper_study_wall_s")
@@ -236,11 +239,11 @@ def list_known(
 
     console = Console()
     table = Table(title="controllers", title_justify="left")
-    for name in ("name", "tuning fields (defaults)", "what it does"):
+    for name in ("name", "tuning fields (defaults)", "named tunings", "what it does"):
         table.add_column(name, overflow="fold")
     for spec in CONTROLLERS.values():
         fields = ", ".join(f"{k}={v.default!r}" for k, v in spec.tuning.model_fields.items())
-        table.add_row(spec.name, fields or "-", spec.summary)
+        table.add_row(spec.name, fields or "-", ", ".join(["default", *spec.presets]), spec.summary)
     console.print(table)
     table = Table(title=f"studies in {studies}/", title_justify="left")
     for name in ("file", "runs", "scenarios", "controllers / tunings"):
