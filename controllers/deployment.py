@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from models.layout import Input
+
 
 @dataclass(frozen=True)
 class Port:
@@ -46,6 +48,32 @@ class Deployment:
         names_out = [f.name_out(i) for i in range(f.n_out())]
         if [p.name for p in self.inputs] != names_in or [p.name for p in self.outputs] != names_out:
             raise ValueError(f"ports of {self.name} do not match {f.name()}'s arguments")
+
+
+TORQUES = f"N m, {', '.join(Input.names())}"
+
+# arguments the controllers' steps share, documented once
+COMMON_PORTS = {
+    port.name: port
+    for port in (
+        Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+        Port("delta", "rad", "front wheel steer angle"),
+        Port("mu", "-", "road friction coefficient"),
+        Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
+        Port("r_des", "rad/s", "reference yaw rate"),
+        Port("beta_des", "rad", "reference side slip"),
+        Port("charge_limit", "W", "battery charge-power limit"),
+    )
+}
+
+
+# the reference and context a step takes after its state and memory, in this order
+REFERENCE = ("delta", "mu", "decel", "r_des", "beta_des", "charge_limit")
+
+
+def ports(*items: str | Port) -> tuple[Port, ...]:
+    """Ports in order: a name is one of :data:`COMMON_PORTS`, a Port stands for itself."""
+    return tuple(COMMON_PORTS[item] if isinstance(item, str) else item for item in items)
 
 
 def flat(values: list) -> np.ndarray:

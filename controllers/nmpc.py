@@ -33,7 +33,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning, motor_torque_limit
-from controllers.deployment import Deployment, Port
+from controllers.deployment import TORQUES, Deployment, Port, ports
 from models.build import CarModel
 from models.integration import rk4_step
 from models.layout import Input, Reduced
@@ -289,17 +289,17 @@ class NMPC:
             names_in,
             names_out,
         )
-        torque = f"N m, {', '.join(Input.names())}"
+        torque = TORQUES
         n_w = nz + N * per
         plan = f"{n_w} (z_0, then per interval u, kappa, slacks, z_next; scaled)"
-        inputs = (
-            Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
-            Port("delta", "rad", "front wheel steer angle"),
-            Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
-            Port("r_des", "rad/s", "reference yaw rate"),
-            Port("beta_des", "rad", "reference side slip"),
-            Port("charge_limit", "W", "battery charge-power limit"),
-            Port("mu", "-", "road friction coefficient"),
+        inputs = ports(
+            "z",
+            "delta",
+            "decel",
+            "r_des",
+            "beta_des",
+            "charge_limit",
+            "mu",
             Port("u_prev", torque, "previous command (input-rate term)"),
             Port("x_prev", "-", f"previous plan, {plan}"),
             Port("initialised", "-", "0 before the first solve (cold start), else 1"),

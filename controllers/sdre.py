@@ -50,7 +50,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
-from controllers.deployment import Deployment, Port
+from controllers.deployment import REFERENCE, TORQUES, Deployment, Port, ports
 from controllers.riccati import RiccatiSolution, is_hurwitz, solve_are
 from controllers.sdre_law import base_weights, sdre_law
 from models.build import CarModel
@@ -120,18 +120,13 @@ class SDRE:
 
     def deployment(self) -> Deployment:
         """The step for code generation: the ``sdre_step`` Function this controller runs."""
-        torque = f"N m, {', '.join(Input.names())}"
-        inputs = (
-            Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+        torque = TORQUES
+        inputs = ports(
+            "z",
             Port("u_prev", torque, "previous command (the SDC operating point)"),
             Port("kappa_prev", "-", "previous operating-point wheel slips (Newton start)"),
             Port("P_prev", "-", "previous ARE solution, 5 x 5 column-major (warm start)"),
-            Port("delta", "rad", "front wheel steer angle"),
-            Port("mu", "-", "road friction coefficient"),
-            Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
-            Port("r_des", "rad/s", "reference yaw rate"),
-            Port("beta_des", "rad", "reference side slip"),
-            Port("charge_limit", "W", "battery charge-power limit"),
+            *REFERENCE,
         )
         outputs = (
             Port("torques", torque, "command, within 0 and the hard bounds"),

@@ -27,7 +27,7 @@ from pydantic import Field, field_validator, model_validator
 from controllers.allocation import Allocator, Demand
 from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.baselines import phased_torques
-from controllers.deployment import Deployment, Port
+from controllers.deployment import REFERENCE, TORQUES, Deployment, Port, ports
 from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
@@ -157,16 +157,11 @@ class TwoStage:
 
 
 def two_stage_ports() -> tuple[tuple[Port, ...], tuple[Port, ...]]:
-    torque = f"N m, {', '.join(Input.names())}"
-    inputs = (
-        Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+    torque = TORQUES
+    inputs = ports(
+        "z",
         Port("u_prev", torque, "previous command (wheel loads and lateral forces at it)"),
-        Port("delta", "rad", "front wheel steer angle"),
-        Port("mu", "-", "road friction coefficient"),
-        Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
-        Port("r_des", "rad/s", "reference yaw rate"),
-        Port("beta_des", "rad", "reference side slip"),
-        Port("charge_limit", "W", "battery charge-power limit"),
+        *REFERENCE,
     )
     outputs = (
         Port("torques", torque, "command: motor first, within the bounds and friction limits"),

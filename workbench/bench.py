@@ -27,10 +27,10 @@ import numpy as np
 from controllers.registry import CONTROLLERS
 from models.build import CarModel
 from workbench import codegen
-from workbench.deploy import generate
+from workbench.deploy import generate, paper_scenario_2
 from workbench.files import atomic_path
 from workbench.runner import run_all
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.scenarios import resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
 from workbench.study import load_study
 
@@ -86,15 +86,6 @@ ENTRIES = (
         note="as nmpc_rti, ipopt to convergence, 20 Hz",
     ),
 )
-
-
-def paper_scenario_2() -> Scenario:
-    return Scenario(
-        name="s2_decel_1.18",
-        steering=SteeringProfile(t_start=3.0, ramp_s=1.0, lateral_accel_fraction=0.6),
-        braking=BrakingProfile(t_start=14.0, ramp_s=0.5, decel=1.18),
-        duration=20.0,
-    )
 
 
 def percentiles(us: np.ndarray) -> dict[str, float]:

@@ -39,13 +39,21 @@ def deployable() -> list[str]:
     return [n for n, s in CONTROLLERS.items() if hasattr(s.build, "deployment")] + [PLANT]
 
 
-def trace_scenario() -> Scenario:
+def paper_scenario_2(shortened: bool = False) -> Scenario:
+    """The paper's scenario 2 (1.18 m/s^2 while cornering on mu 0.3, from 100 km/h): 20 s as
+    in studies/paper.yaml, or shortened to 5 s with the same phases (steer at 0.5 s, brake at
+    2 s)."""
+    steer, brake, duration = (0.5, 2.0, 5.0) if shortened else (3.0, 14.0, 20.0)
     return Scenario(
-        name="s2_short",
-        steering=SteeringProfile(t_start=0.5, ramp_s=1.0, lateral_accel_fraction=0.6),
-        braking=BrakingProfile(t_start=2.0, ramp_s=0.5, decel=1.18),
-        duration=5.0,
+        name="s2_short" if shortened else "s2_decel_1.18",
+        steering=SteeringProfile(t_start=steer, ramp_s=1.0, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=brake, ramp_s=0.5, decel=1.18),
+        duration=duration,
     )
+
+
+def trace_scenario() -> Scenario:
+    return paper_scenario_2(shortened=True)
 
 
 @dataclass(frozen=True)
