@@ -90,12 +90,16 @@ def run(
         Path | None, typer.Option(help="Output folder (default: the study's, results/<name>).")
     ] = None,
     jobs: Annotated[int, typer.Option(min=1, max=64, help="Parallel worker processes.")] = 2,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
+    ] = False,
 ) -> None:
-    """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots."""
+    """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots. Runs that
+    already have a result in the output folder are not run again."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from workbench.report import write_paper_values, write_report
-    from workbench.runner import run_all
+    from workbench.runner import estimated_wall_s, pending, run_all
 
     try:
         loaded = load_study(study)
@@ -104,7 +108,17 @@ def run(
         _fail(str(exc))
     out_dir = out or loaded.output
     console = Console(stderr=True)
-    console.print(f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}")
+    todo = pending(loaded.runs, out_dir / "runs")
+    estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs)
+    console.print(
+        f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}; "
+        f"{len(loaded.runs) - len(todo)} done already, {len(todo)} to run "
+        f"(estimate {estimate:.0f} s with {jobs} job{'s' if jobs > 1 else ''})"
+    )
+    if dry_run:
+        typer.echo(json.dumps({"runs": len(loaded.runs), "to_run": len(todo),
+                               "estimated_wall_s": round(estimate, 1)}))  # fmt: skip
+        return
     columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=False) as progress:
         task = progress.add_task("running", total=len(loaded.runs))

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.deployment import Deployment, flat
-from workbench.files import atomic_path
+from workbench.files import atomic_path, digest
 
 FORMAT_VERSION = 1  # bump when the package layout changes: every fingerprint changes with it
 CFLAGS = "-std=c99 -Wall -Wextra -Werror -O2"
@@ -82,18 +82,6 @@ def record_intervals(run) -> Trace:
 
     run(observer)
     return Trace(np.vstack(args), np.vstack(results))
-
-
-def _jsonable(value: object) -> object:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot fingerprint {type(value).__name__}")
-
-
-def digest(value: object) -> str:
-    """SHA-256 of ``value`` as canonical JSON (arrays as lists)."""
-    text = json.dumps(value, sort_keys=True, default=_jsonable)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def fingerprint(config: dict) -> str:

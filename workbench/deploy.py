@@ -21,6 +21,7 @@ from controllers.registry import CONTROLLERS
 from models.build import CarModel
 from workbench import codegen
 from workbench.closed_loop import OUTPUTS, Sim, interval_function
+from workbench.files import digest
 from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
 
@@ -122,7 +123,7 @@ def generate(
     config = {
         "target": target,
         "tuning": tuning.model_dump(mode="json") if target != PLANT else None,
-        "params_sha256": codegen.digest(car.params.model_dump()),
+        "params_sha256": digest(car.params.model_dump()),
         "settings": settings.model_dump(mode="json"),
         "scenario": scenario.model_dump(mode="json"),
         "package_version": importlib.metadata.version("regen-workbench"),

@@ -1,12 +1,16 @@
-"""Writing files so that an interrupted study never leaves a half-written one."""
+"""Writing files so that an interrupted study never leaves a half-written one; content hashes."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
 
 
 @contextmanager
@@ -21,3 +25,15 @@ def atomic_path(target: Path) -> Iterator[Path]:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _jsonable(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot hash {type(value).__name__}")
+
+
+def digest(value: object) -> str:
+    """SHA-256 of ``value`` as canonical JSON (keys sorted, arrays as lists)."""
+    text = json.dumps(value, sort_keys=True, default=_jsonable)
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -5,10 +5,16 @@ Each worker rebuilds the model, the closed loop and the controller from the run'
 runs. Every file is written under a temporary name and renamed, so an interrupted study never
 leaves a half-written file. A run that fails, for whatever reason, is a ``failed`` row with its
 reason; the others carry on.
+
+Runs are content addressed (:attr:`workbench.study.RunSpec.run_id`): a run's time series
+``runs/<run_id>.parquet`` and then its summary row ``runs/<run_id>.json`` land when it ends, so
+running a study again runs only what has no row yet (a killed study loses the runs in flight),
+and ``summary.csv`` / ``summary.parquet`` are rebuilt from the rows of the study's runs.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
 import traceback
@@ -16,6 +22,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from controllers.registry import CONTROLLERS
@@ -62,8 +69,33 @@ def _failed_row(spec: RunSpec, reason: str) -> dict[str, object]:
     return _row(spec, "failed", reason) | {name: math.nan for name in DEFINITIONS}
 
 
+def _scalar(value: object) -> object:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not a summary value: {type(value).__name__}")
+
+
+def _finish(spec: RunSpec, runs_dir: Path, row: dict[str, object]) -> dict[str, object]:
+    """Write the run's summary row (its 'done' mark) and return it."""
+    with atomic_path(runs_dir / f"{spec.run_id}.json") as tmp:
+        tmp.write_text(json.dumps(row, default=_scalar) + "\n")
+    return row
+
+
+def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
+    """The stored summary row of a run that has ended (with its time series if it has one)."""
+    path = runs_dir / f"{spec.run_id}.json"
+    if not path.is_file():
+        return None
+    row = json.loads(path.read_text())
+    if row.get("status") == "ok" and not (runs_dir / f"{spec.run_id}.parquet").is_file():
+        return None
+    # the labels are the study's, not the run's: the same run may be in another study
+    return row | _row(spec, str(row["status"]), str(row["reason"]))
+
+
 def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
-    """Run one spec; write ``runs_dir/<run_id>.parquet``; return its summary row."""
+    """Run one spec; write ``runs_dir/<run_id>.parquet`` and ``.json``; return its row."""
     try:
         car, simulator = _simulator(spec.params_path, spec.simulation)
         driver = resolve_driver(car, spec.scenario)
@@ -73,7 +105,8 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     except Exception as exc:  # a broken run is a failed row, not a broken study
         reason = f"{type(exc).__name__}: {exc}"
         last = traceback.extract_tb(exc.__traceback__)[-1]
-        return _failed_row(spec, f"{reason} ({Path(last.filename).name}:{last.lineno})")
+        where = f"{Path(last.filename).name}:{last.lineno}"
+        return _finish(spec, runs_dir, _failed_row(spec, f"{reason} ({where})"))
     trace = with_deviation(result.trace, spec.simulation.sample_time)
     trace["controller_status"] = [
         *result.controller_status,
@@ -82,7 +115,8 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     with atomic_path(runs_dir / f"{spec.run_id}.parquet") as tmp:
         trace.to_parquet(tmp, index=False)
     metrics = run_metrics(trace, driver.braking_start, spec.simulation.sample_time)
-    return _row(spec, result.status, result.reason) | metrics | {"wall_time_s": result.wall_time_s}
+    row = _row(spec, result.status, result.reason) | metrics
+    return _finish(spec, runs_dir, row | {"wall_time_s": result.wall_time_s})
 
 
 def _results(specs: list[RunSpec], runs_dir: Path, jobs: int) -> Iterator[tuple[int, dict]]:
@@ -102,15 +136,48 @@ def _results(specs: list[RunSpec], runs_dir: Path, jobs: int) -> Iterator[tuple[
                 yield i, _failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
 
 
+# µs per controller step, measured by `workbench bench` / benchmarks/nmpc_step.py on a 2-core
+# Xeon (issue 7's note); the closed loop's own cost per 10 ms sample is ~130 µs
+SAMPLE_US = 130.0
+STEP_US = {"friction_only": 2.0, "phased_regen": 15.0, "sdre": 170.0, "two_stage": 250.0}
+NMPC_STEP_US = {"rti": 4000.0, "ipopt": 120000.0}  # horizon 20; roughly linear in the horizon
+WORKER_START_S = 3.0  # spawn, imports, model build
+
+
+def estimated_wall_s(specs: list[RunSpec], jobs: int) -> float:
+    """A rough wall time for ``specs`` on ``jobs`` workers, from typical per-step costs."""
+    total = 0.0
+    for spec in specs:
+        steps = spec.scenario.duration * spec.simulation.controller_rate_hz
+        plant = SAMPLE_US * spec.simulation.sample_time / 0.01
+        if spec.controller == "nmpc":
+            step = NMPC_STEP_US[spec.tuning["solver"]] * spec.tuning["horizon"] / 20
+        else:
+            step = STEP_US.get(spec.controller, 200.0)
+        total += steps * (plant + step) * 1e-6
+    workers = max(1, min(jobs, len(specs)))
+    return total / workers + WORKER_START_S * (workers > 1)
+
+
+def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
+    """Indices of the specs without a stored result."""
+    return [i for i, spec in enumerate(specs) if finished_row(spec, runs_dir) is None]
+
+
 def run_all(
     specs: list[RunSpec], out_dir: Path, jobs: int, on_done: Callable[[dict], None] | None = None
 ) -> pd.DataFrame:
-    """Run every spec (``jobs`` processes; 1 runs in this process); write ``summary.csv``."""
+    """Run every spec without a stored result (``jobs`` processes; 1 runs in this process);
+    write ``summary.csv`` and ``summary.parquet`` from all the specs' rows, in spec order."""
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, object] | None] = [None] * len(specs)
-    for i, row in _results(specs, runs_dir, jobs):
-        rows[i] = row
+    rows: list[dict[str, object] | None] = [finished_row(spec, runs_dir) for spec in specs]
+    todo = [i for i, row in enumerate(rows) if row is None]
+    for row in rows:
+        if row is not None and on_done:
+            on_done(row)
+    for k, row in _results([specs[i] for i in todo], runs_dir, jobs):
+        rows[todo[k]] = row
         if on_done:
             on_done(row)
     summary = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
@@ -121,3 +188,5 @@ def run_all(
 def write_summary(summary: pd.DataFrame, out_dir: Path) -> None:
     with atomic_path(out_dir / "summary.csv") as tmp:
         summary.to_csv(tmp, index=False)
+    with atomic_path(out_dir / "summary.parquet") as tmp:
+        summary.to_parquet(tmp, index=False)

@@ -15,9 +15,8 @@ and what is allowed.
 
 from __future__ import annotations
 
-import hashlib
+import importlib.metadata
 import itertools
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -27,9 +26,12 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.registry import CONTROLLERS
-from models.parameters import validation_detail
+from models.parameters import ParameterError, load_params, validation_detail
+from workbench.files import digest
 from workbench.scenarios import Scenario, Strict
 from workbench.simulator import SimulationSettings
+
+PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 
 
 class StudyError(ValueError):
@@ -147,21 +149,23 @@ class RunSpec:
     tuning: dict[str, Any]
     simulation: SimulationSettings
     params_path: str | None
+    params_sha256: str  # of the resolved model parameters, whatever file they came from
+    package_version: str
 
     @property
     def run_id(self) -> str:
-        """A hash of the run's resolved configuration (deterministic)."""
-        payload = json.dumps(
+        """Content address: a hash of the run's fully resolved configuration, the model
+        parameters and the package version (the study's name and labels are not in it)."""
+        return digest(
             {
                 "scenario": self.scenario.model_dump(mode="json"),
                 "controller": self.controller,
                 "tuning": self.tuning,
                 "simulation": self.simulation.model_dump(mode="json"),
-                "params": self.params_path,
-            },
-            sort_keys=True,
-        )
-        return hashlib.sha256(payload.encode()).hexdigest()[:12]
+                "params": self.params_sha256,
+                "package": self.package_version,
+            }
+        )[:16]
 
 
 @dataclass(frozen=True)
@@ -211,7 +215,7 @@ def _tuning_label(name: str, applied: dict[str, Any]) -> str:
     return f"{name}[{values}]"
 
 
-def _expand(study: Study, label: str, params_path: str | None) -> list[RunSpec]:
+def _expand(study: Study, label: str, params_path: str | None, params_sha256: str) -> list[RunSpec]:
     """Every run: scenarios x controllers x tunings x sweep points, duplicates dropped."""
     points = study.sweep.points() if study.sweep else [{}]
     runs: list[RunSpec] = []
@@ -243,6 +247,8 @@ def _expand(study: Study, label: str, params_path: str | None) -> list[RunSpec]:
                 tuning=tuning.model_dump(mode="json"),
                 simulation=study.simulation,
                 params_path=params_path,
+                params_sha256=params_sha256,
+                package_version=PACKAGE_VERSION,
             )
             if (tuning_name, run.run_id) not in seen:  # an axis that does not apply adds none
                 seen.add((tuning_name, run.run_id))
@@ -274,4 +280,9 @@ def load_study(path: Path | str) -> LoadedStudy:
         if not resolved.is_file():
             raise StudyError(f"{label}: 'params' = {study.params!r}: no such file ({resolved}).")
         params_path = str(resolved)
-    return LoadedStudy(study=study, path=path, runs=_expand(study, label, params_path))
+    try:
+        params_sha256 = digest(load_params(params_path).model_dump())
+    except ParameterError as exc:
+        raise StudyError(f"{label}: 'params': {exc}") from None
+    runs = _expand(study, label, params_path, params_sha256)
+    return LoadedStudy(study=study, path=path, runs=runs)
