@@ -93,3 +93,21 @@ def test_one_tuning_value_changes_exactly_its_runs_ids(tmp_path):
     assert len(moved) == 3  # Q2 in each of the three sweep points
     renamed = load_study(_study(tmp_path, STUDY.replace("name: resume", "name: other"), "o.yaml"))
     assert sorted(r.run_id for r in renamed.runs) == sorted(ids_before.values())
+
+
+def test_a_dask_local_cluster_gives_the_local_summary(tmp_path):
+    from workbench.runner import run_all
+
+    loaded = load_study(_study(tmp_path, STUDY.replace("duration: 8.0", "duration: 3.0")))
+    local = run_all(loaded.runs, tmp_path / "local", jobs=1)
+    dask = run_all(loaded.runs, tmp_path / "dask", jobs=2, executor="dask")
+    assert set(local.status) == {"ok"}
+    pd.testing.assert_frame_equal(local.drop(columns=TIMING_COLUMNS),
+                                  dask.drop(columns=TIMING_COLUMNS))  # fmt: skip
+    for run_id in local.run_id:  # the time series too, bit for bit
+        a, b = (
+            pd.read_parquet(tmp_path / d / "runs" / f"{run_id}.parquet") for d in ("local", "dask")
+        )
+        pd.testing.assert_frame_equal(
+            a.drop(columns="solve_time_us"), b.drop(columns="solve_time_us")
+        )

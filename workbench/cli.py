@@ -93,6 +93,13 @@ def run(
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
     ] = False,
+    executor: Annotated[
+        str, typer.Option(help="local (process pool) or dask (a Dask cluster).")
+    ] = "local",
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Dask scheduler address; default: a LocalCluster of --jobs workers."),
+    ] = None,
 ) -> None:
     """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots. Runs that
     already have a result in the output folder are not run again."""
@@ -101,9 +108,12 @@ def run(
     from workbench.report import write_paper_values, write_report
     from workbench.runner import estimated_wall_s, pending, run_all
 
+    if executor not in ("local", "dask"):
+        _fail(f"--executor {executor!r}: allowed are 'local' and 'dask'.")
+    if scheduler is not None and executor != "dask":
+        _fail("--scheduler needs --executor dask.")
     try:
         loaded = load_study(study)
-        load_params(loaded.runs[0].params_path if loaded.runs else None)
     except (StudyError, ParameterError) as exc:
         _fail(str(exc))
     out_dir = out or loaded.output
@@ -126,7 +136,10 @@ def run(
         def done(row: dict) -> None:
             progress.advance(task)
 
-        summary = run_all(loaded.runs, out_dir, jobs=jobs, on_done=done)
+        try:
+            summary = run_all(loaded.runs, out_dir, jobs, done, executor, scheduler)
+        except OSError as exc:  # e.g. no scheduler at that address
+            _fail(f"--scheduler {scheduler}: {exc}")
     write_paper_values(loaded.study.paper_values, out_dir)
     report = write_report(out_dir)
     _print_summary(summary)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import multiprocessing
+import tempfile
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -119,8 +120,52 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     return _finish(spec, runs_dir, row | {"wall_time_s": result.wall_time_s})
 
 
-def _results(specs: list[RunSpec], runs_dir: Path, jobs: int) -> Iterator[tuple[int, dict]]:
+def _dask_results(
+    specs: list[RunSpec], runs_dir: Path, jobs: int, scheduler: str | None
+) -> Iterator[tuple[int, dict]]:
+    """(index, row) from a Dask cluster: the one at ``scheduler``, else a LocalCluster of
+    ``jobs`` single-threaded worker processes. Workers rebuild everything from the RunSpec
+    and write into ``runs_dir``, which must be their file system too."""
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=jobs,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            local_directory=tempfile.gettempdir(),  # not dask-scratch-space in the cwd
+        )
+    client = Client(cluster if cluster is not None else scheduler, timeout="10s")
+    try:
+        futures = {
+            client.submit(execute, spec, runs_dir, key=f"run-{spec.run_id}", pure=False): i
+            for i, spec in enumerate(specs)
+        }
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                yield i, future.result()
+            except Exception as exc:  # the worker itself died
+                yield i, _failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _results(
+    specs: list[RunSpec],
+    runs_dir: Path,
+    jobs: int,
+    executor: str = "local",
+    scheduler: str | None = None,
+) -> Iterator[tuple[int, dict]]:
     """(index, summary row) for every spec, in completion order."""
+    if executor == "dask":
+        yield from _dask_results(specs, runs_dir, jobs, scheduler)
+        return
     if jobs <= 1:
         for i, spec in enumerate(specs):
             yield i, execute(spec, runs_dir)
@@ -165,10 +210,17 @@ def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
 
 
 def run_all(
-    specs: list[RunSpec], out_dir: Path, jobs: int, on_done: Callable[[dict], None] | None = None
+    specs: list[RunSpec],
+    out_dir: Path,
+    jobs: int,
+    on_done: Callable[[dict], None] | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
 ) -> pd.DataFrame:
-    """Run every spec without a stored result (``jobs`` processes; 1 runs in this process);
-    write ``summary.csv`` and ``summary.parquet`` from all the specs' rows, in spec order."""
+    """Run every spec without a stored result (``executor`` local: ``jobs`` processes, 1 runs
+    in this process; dask: a LocalCluster of ``jobs`` workers or the cluster at
+    ``scheduler``); write ``summary.csv`` and ``summary.parquet`` from all the specs' rows, in
+    spec order."""
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, object] | None] = [finished_row(spec, runs_dir) for spec in specs]
@@ -176,7 +228,7 @@ def run_all(
     for row in rows:
         if row is not None and on_done:
             on_done(row)
-    for k, row in _results([specs[i] for i in todo], runs_dir, jobs):
+    for k, row in _results([specs[i] for i in todo], runs_dir, jobs, executor, scheduler):
         rows[todo[k]] = row
         if on_done:
             on_done(row)
