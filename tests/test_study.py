@@ -228,3 +228,26 @@ def test_paper_study_report_puts_the_paper_beside_ours(tmp_path):
     assert "share of the kinetic energy lost" in report
     table = [line for line in report.splitlines() if line.startswith("| s") and "| Q" in line]
     assert len(table) == 12  # 6 beside the paper + 6 in the allocation evidence
+
+
+def test_a_sweep_axis_can_set_one_element_of_a_vector_tuning(tmp_path):
+    study = write(tmp_path, """\
+        name: vec
+        scenarios:
+          - name: a
+            steering: {t_start: 0.5, lateral_accel_fraction: 0.6}
+            braking: {t_start: 1.5, decel: 1.0}
+            duration: 3
+        controllers:
+          - name: sdre
+            tunings: {Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}, defaults: {}}  # equal Q
+          - name: phased_regen
+        sweep:
+          axes: {tuning.Q.2: {logspace: [-2, 0, 3]}}
+        """)  # fmt: skip
+    runs = load_study(study).runs
+    sdre = [r for r in runs if r.controller == "sdre"]
+    assert [r.tuning["Q"][2] for r in sdre] == pytest.approx([0.01, 0.1, 1.0] * 2)
+    assert {tuple(r.tuning["Q"][:2]) for r in sdre} == {(1.0, 0.01)}  # the rest is kept
+    assert sdre[1].tuning_name == "Q2[Q.2=0.1]"
+    assert [r.controller for r in runs].count("phased_regen") == 1  # the axis does not apply

@@ -224,7 +224,11 @@ def run_all(
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, object] | None] = [finished_row(spec, runs_dir) for spec in specs]
-    todo = [i for i, row in enumerate(rows) if row is None]
+    first: dict[str, int] = {}
+    for i, spec in enumerate(specs):
+        first.setdefault(spec.run_id, i)
+    # one execution per content address: two tunings that resolve alike share a run
+    todo = [i for i, row in enumerate(rows) if row is None and first[specs[i].run_id] == i]
     for row in rows:
         if row is not None and on_done:
             on_done(row)
@@ -232,6 +236,12 @@ def run_all(
         rows[todo[k]] = row
         if on_done:
             on_done(row)
+    for i, spec in enumerate(specs):
+        if rows[i] is None:  # a duplicate of a run above: its row, under this spec's labels
+            source = rows[first[spec.run_id]]
+            rows[i] = source | _row(spec, str(source["status"]), str(source["reason"]))
+            if on_done:
+                on_done(rows[i])
     summary = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
     write_summary(summary, out_dir)
     return summary

@@ -5,7 +5,8 @@ A study YAML holds ``name``, optional ``description``, ``output`` (default
 ``simulation`` (:class:`~workbench.simulator.SimulationSettings`), ``scenarios``
 (:class:`~workbench.scenarios.Scenario`), ``controllers`` (a name from the registry and named
 tunings) and an optional ``sweep``: ``axes`` mapping a field path (``scenario.mu``,
-``scenario.braking.decel``, ``tuning.<field>``) to a list of values or a
+``scenario.braking.decel``, ``tuning.<field>``, ``tuning.Q.2`` for one element of a vector
+field) to a list of values or a
 ``{linspace: [start, stop, n]}`` / ``{logspace: [start_exp, stop_exp, n]}`` spec; the runs are
 the cartesian product (``mode: product``) or the element-wise zip (``mode: zip``) of the axes.
 
@@ -184,25 +185,34 @@ def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "
     return f"{label}: {validation_detail(exc, data, prefix)}"
 
 
-def _set_path(data: dict[str, Any], path: list[str], value: Any) -> dict[str, Any]:
-    out = dict(data)
+def _set_path(data: Any, path: list[str], value: Any) -> Any:
+    """``data`` with the field at ``path`` set; a numeric key indexes a list (``Q.2``)."""
     head, *rest = path
-    out[head] = _set_path(dict(out.get(head) or {}), rest, value) if rest else value
+    if isinstance(data, list | tuple):
+        index = int(head)
+        out_list = list(data)
+        out_list[index] = _set_path(out_list[index], rest, value) if rest else value
+        return out_list
+    out = dict(data or {})
+    out[head] = _set_path(out.get(head), rest, value) if rest else value
     return out
 
 
 def _apply(
-    point: dict[str, Any], scenario: dict[str, Any], tuning: dict[str, Any], fields: set[str]
+    point: dict[str, Any], scenario: dict[str, Any], tuning: dict[str, Any], defaults: dict
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """Scenario and tuning with one sweep point's values set; the tuning values that applied."""
     applied: dict[str, Any] = {}
+    fields = set(defaults)
     for path, value in point.items():
         head, *rest = path.split(".")
         if head == "scenario":
             scenario = _set_path(scenario, rest, value)
         elif rest[0] in fields:  # a tuning axis applies only where the field exists
+            if rest[0] not in tuning and len(rest) > 1:  # indexing a default: start from it
+                tuning = dict(tuning, **{rest[0]: defaults[rest[0]]})
             tuning = _set_path(tuning, rest, value)
-            applied[rest[-1]] = value
+            applied[".".join(rest)] = value
     return scenario, tuning, applied
 
 
@@ -227,7 +237,7 @@ def _expand(study: Study, label: str, params_path: str | None, params_sha256: st
                 point,
                 scenario.model_dump(exclude_none=True),
                 dict(values),
-                set(spec.tuning.model_fields),
+                spec.tuning().model_dump(mode="json"),
             )
             try:
                 scenario_run = Scenario.model_validate(scen)
