@@ -22,6 +22,7 @@ from models.tyre import MagicFormulaTyre
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
 from workbench.paper import paper_trends
+from workbench.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -263,6 +264,27 @@ def _allocation(runs: list[tuple[pd.Series, pd.DataFrame]], params: ModelParams)
     ]
 
 
+MAX_PLOTTED_RUNS = 16  # time-series plots of more runs than this are unreadable
+
+
+def _tradeoffs(summary: pd.DataFrame, folder: Path) -> list[str]:
+    """The Pareto section (tuning sweeps) and the friction-sweep plot, when the study has them."""
+    lines = []
+    groups = tradeoff_groups(summary)
+    if groups:
+        lines += ["## Energy vs deviation: Pareto fronts", "",
+                  "Each controller family's tunings in the same conditions; the line joins the "
+                  "runs no other tuning of the family beats on both recuperated energy and "
+                  "maximum deviation; stars mark the paper's Q1 and Q2.", ""]  # fmt: skip
+        for k, (key, group) in enumerate(groups):
+            name = f"pareto_{k}.png"
+            lines += tradeoff_figure(key, group, folder / name, _save)
+            lines += ["", f"![{name}](figures/{name})", ""]
+    if friction_sweep_figure(summary, folder / "friction_sweep.png", _save):
+        lines += ["## Friction sweep", "", "![friction_sweep.png](figures/friction_sweep.png)", ""]
+    return lines
+
+
 def write_report(out_dir: Path) -> Path:
     """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
     summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
@@ -278,6 +300,7 @@ def write_report(out_dir: Path) -> Path:
         if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
     }
     lines += _paper_comparison(summary, out_dir, traces)
+    lines += _tradeoffs(summary, folder)
     for scenario, group in summary.groupby("scenario", sort=False):
         mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
         lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]
@@ -292,7 +315,10 @@ def write_report(out_dir: Path) -> Path:
             if row.run_id in traces:
                 runs.append((_label(row), traces[row.run_id]))
         lines.append("")
-        if runs:
+        if len(runs) > MAX_PLOTTED_RUNS:
+            lines += [f"({len(runs)} runs: time-series plots are drawn for at most "
+                      f"{MAX_PLOTTED_RUNS} per scenario.)", ""]  # fmt: skip
+        elif runs:
             for name in _plots(str(scenario), runs, folder):
                 lines += [f"![{name}](figures/{name})", ""]
     failed = summary[summary["status"] != "ok"]
