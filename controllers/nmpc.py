@@ -43,6 +43,24 @@ Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for 
 KAPPA_SCALE = 0.05
 
 
+def stage_functions(car: CarModel, dt: float) -> tuple[ca.Function, ca.Function]:
+    """The optimal-control problem's building blocks on the shared reduced model, torques u in
+    kN m: ``step(z, kappa, delta, mu)`` -> z after ``dt`` (RK4, slips held) and
+    ``point(z, u, kappa, delta, mu)`` -> (quasi-static wheel residuals [kN m], du_f/dt,
+    electrical power of the motor [W], > 0 into the battery while braking)."""
+    p = car.params.vehicle
+    z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
+    kappa, delta, mu = ca.SX.sym("kappa", 4), ca.SX.sym("delta"), ca.SX.sym("mu")
+    step = rk4_step(car.reduced.from_slips, dt)
+    du = car.reduced.from_slips(z, kappa, delta, mu)[Reduced.u_f]
+    forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
+    torques = car.vehicle.wheel_torques(u * KN)
+    quasi_static = (p.R * forces.Fx + torques + p.I_w * du / p.R) / KN
+    power = car.powertrain.motor_power(u[Input.M_rb] * KN, z[Reduced.u_f] / p.R)
+    point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power])
+    return step, point
+
+
 class NMPCTuning(Tuning):
     """Horizon, weights, envelopes and the solver of the NMPC."""
 
@@ -75,23 +93,9 @@ class NMPC:
         self.car, self.tuning = car, tuning
         self._build()
 
-    def _stage_functions(self) -> tuple[ca.Function, ca.Function]:
-        car, tu = self.car, self.tuning
-        p = car.params.vehicle
-        z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
-        kappa, delta, mu = ca.SX.sym("kappa", 4), ca.SX.sym("delta"), ca.SX.sym("mu")
-        step = rk4_step(car.reduced.from_slips, tu.dt)  # (z, kappa, delta, mu) -> z_next
-        du = car.reduced.from_slips(z, kappa, delta, mu)[Reduced.u_f]
-        forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
-        torques = car.vehicle.wheel_torques(u * KN)
-        quasi_static = (p.R * forces.Fx + torques + p.I_w * du / p.R) / KN
-        power = car.powertrain.motor_power(u[Input.M_rb] * KN, z[Reduced.u_f] / p.R)
-        point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power])
-        return step, point
-
     def _build(self) -> None:
         tu = self.tuning
-        step, point = self._stage_functions()
+        step, point = stage_functions(self.car, tu.dt)
         N = tu.horizon
         nz, nu, nk, ns = 5, 5, 4, 2
         per = nu + nk + ns + nz  # one interval's block: u_k, kappa_k, slacks, z_{k+1}

@@ -2,7 +2,9 @@
 # different braking scenarios"; here each family's tunings span energy-first to line-first on
 # the paper's scenario 2, the paper's Q1 and Q2 among them.
 name: tuning
-description: Scenario 2 (1.18 m/s^2 in the mu 0.3 turn) x weight sweeps of SDRE, two-stage and NMPC.
+description: Scenario 2 (1.18 m/s^2 in the mu 0.3 turn) x weight sweeps of SDRE, two-stage and NMPC, with the clairvoyant bound.
+# every run also gets the most energy any controller could recover at its deviation
+bound: true
 scenarios:
   - name: s2_decel_1.18
     steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}

@@ -38,6 +38,17 @@ TABLE_COLUMNS = {
     "solve_time_median_us": ("solve median [µs]", 1.0, "{:.1f}"),
     "solve_time_p99_us": ("solve p99 [µs]", 1.0, "{:.1f}"),
 }
+BOUND_DEFINITIONS = {
+    "energy_bound_J": "the clairvoyant bound: the most electrical energy any controller could "
+    "recover over the braking phase at the run's own speed profile and within its maximum "
+    "deviation, from one full-horizon optimal-control problem (ipopt on the shared reduced "
+    "model, the same actuator and tyre limits; workbench/bound.py)",
+    "energy_pct_of_bound": "recuperated_energy_J as a percentage of energy_bound_J",
+}
+BOUND_TABLE_COLUMNS = {  # studies with ``bound: true``
+    "energy_bound_J": ("clairvoyant bound [kJ]", 1e-3, "{:.1f}"),
+    "energy_pct_of_bound": ("of bound [%]", 1.0, "{:.1f}"),
+}
 WHEEL_NAMES = {"1r": "front right", "1l": "front left", "2r": "rear right", "2l": "rear left"}
 TORQUES = {
     "M_fr1r": "friction front right",
@@ -301,15 +312,18 @@ def write_report(out_dir: Path) -> Path:
     }
     lines += _paper_comparison(summary, out_dir, traces)
     lines += _tradeoffs(summary, folder)
+    table = dict(TABLE_COLUMNS)
+    if "energy_bound_J" in summary.columns:
+        table |= BOUND_TABLE_COLUMNS
     for scenario, group in summary.groupby("scenario", sort=False):
         mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
         lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]
-        header = ["controller", "status", *(v[0] for v in TABLE_COLUMNS.values())]
+        header = ["controller", "status", *(v[0] for v in table.values())]
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         runs = []
         for _, row in group.iterrows():
             cells = [_label(row), row.status] + [
-                _cell(row[col], scale, fmt) for col, (_, scale, fmt) in TABLE_COLUMNS.items()
+                _cell(row[col], scale, fmt) for col, (_, scale, fmt) in table.items()
             ]
             lines.append("| " + " | ".join(str(c) for c in cells) + " |")
             if row.run_id in traces:
@@ -329,6 +343,8 @@ def write_report(out_dir: Path) -> Path:
         lines.append("")
     lines += ["## Definitions", ""]
     lines += [f"- `{name}`: {text}." for name, text in DEFINITIONS.items()]
+    if "energy_bound_J" in summary.columns:
+        lines += [f"- `{name}`: {text}." for name, text in BOUND_DEFINITIONS.items()]
     with atomic_path(out_dir / "report.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return out_dir / "report.md"

@@ -29,6 +29,7 @@ import pandas as pd
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
 from models.parameters import load_params
+from workbench.bound import energy_bound
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS, run_metrics, with_deviation
 from workbench.scenarios import resolve_driver
@@ -40,6 +41,7 @@ SUMMARY_COLUMNS = [
     *DEFINITIONS,
 ]  # fmt: skip
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
+BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
 _WORKER_CACHE: dict[tuple[str | None, str], tuple[CarModel, Simulator]] = {}
 
@@ -95,6 +97,18 @@ def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
     return row | _row(spec, str(row["status"]), str(row["reason"]))
 
 
+def _bound_columns(car, trace, braking_start, spec, metrics) -> dict[str, float]:
+    """The run's clairvoyant bound at its own deviation and speed profile (NaN if the run
+    failed or ipopt did not converge)."""
+    if trace["t"].iloc[-1] <= braking_start or not math.isfinite(metrics["max_deviation_m"]):
+        return {name: math.nan for name in BOUND_COLUMNS}
+    bound = energy_bound(car, trace, braking_start, spec.scenario.mu, metrics["max_deviation_m"])
+    if bound.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        return {name: math.nan for name in BOUND_COLUMNS}
+    share = 100.0 * metrics["recuperated_energy_J"] / bound.energy_J if bound.energy_J else math.nan
+    return {"energy_bound_J": bound.energy_J, "energy_pct_of_bound": share}
+
+
 def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     """Run one spec; write ``runs_dir/<run_id>.parquet`` and ``.json``; return its row."""
     try:
@@ -117,6 +131,8 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         trace.to_parquet(tmp, index=False)
     metrics = run_metrics(trace, driver.braking_start, spec.simulation.sample_time)
     row = _row(spec, result.status, result.reason) | metrics
+    if spec.bound and result.status == "ok":
+        row |= _bound_columns(car, trace, driver.braking_start, spec, metrics)
     return _finish(spec, runs_dir, row | {"wall_time_s": result.wall_time_s})
 
 
@@ -242,7 +258,8 @@ def run_all(
             rows[i] = source | _row(spec, str(source["status"]), str(source["reason"]))
             if on_done:
                 on_done(rows[i])
-    summary = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    columns = SUMMARY_COLUMNS + (BOUND_COLUMNS if any(s.bound for s in specs) else [])
+    summary = pd.DataFrame(rows, columns=columns)
     write_summary(summary, out_dir)
     return summary
 

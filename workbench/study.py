@@ -129,6 +129,8 @@ class Study(Strict):
     controllers: list[ControllerEntry] = Field(min_length=1)
     sweep: Sweep | None = None
     paper_values: list[PaperValue] = Field(default_factory=list)
+    # the clairvoyant energy bound for every run (workbench.bound; one ipopt solve per run)
+    bound: bool = False
 
     @field_validator("scenarios")
     @classmethod
@@ -152,6 +154,7 @@ class RunSpec:
     params_path: str | None
     params_sha256: str  # of the resolved model parameters, whatever file they came from
     package_version: str
+    bound: bool = False  # also compute the clairvoyant energy bound of this run
 
     @property
     def run_id(self) -> str:
@@ -165,6 +168,7 @@ class RunSpec:
                 "simulation": self.simulation.model_dump(mode="json"),
                 "params": self.params_sha256,
                 "package": self.package_version,
+                "bound": self.bound,
             }
         )[:16]
 
@@ -259,6 +263,7 @@ def _expand(study: Study, label: str, params_path: str | None, params_sha256: st
                 params_path=params_path,
                 params_sha256=params_sha256,
                 package_version=PACKAGE_VERSION,
+                bound=study.bound,
             )
             if (tuning_name, run.run_id) not in seen:  # an axis that does not apply adds none
                 seen.add((tuning_name, run.run_id))
