@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python benchmarks/two_stage_step.py``. Records one paper run (scenario 2,
 stability tuning), then replays its states through fresh controllers with OSQP and Clarabel,
 each through ``qpsolvers.solve_qp`` (set up every call) and through the solver's persistent
-API. Prints median / p99 / max µs per whole step. Figures are measurements, not asserted.
+API, and with CasADi's qrqp inside the step Function (what ``workbench codegen`` emits). Prints
+median / p99 / max µs per whole step. Figures are measurements, not asserted.
 """
 
 from __future__ import annotations
@@ -37,17 +38,17 @@ def main() -> None:
     refs = [Reference(r.t, r.delta, r.decel_cmd, r.r_des, r.beta_ref) for r in trace.itertuples()]
     print(f"replaying {len(states)} steps of {run.scenario.name} / two_stage stability")
     print(f"{'solver / api':24s} {'median':>8s} {'p99':>8s} {'max':>8s}  µs per step, fallbacks")
-    for solver in ("osqp", "clarabel"):
-        for api in ("qpsolvers", "direct"):
-            controller = TwoStage(car, tuning.model_copy(update={"solver": solver, "api": api}))
-            controller.reset(ControlContext(0.01, run.scenario.mu))
-            us = [
-                controller.step(ref.t, z, ref).wall_time_ns / 1e3
-                for z, ref in zip(states, refs, strict=True)
-            ]
-            a = np.asarray(us)
-            print(f"{solver + ' / ' + api:24s} {np.median(a):8.1f} {np.percentile(a, 99):8.1f} "
-                  f"{a.max():8.1f}  {controller.fallbacks}")  # fmt: skip
+    pairs = [(s, api) for s in ("osqp", "clarabel") for api in ("qpsolvers", "direct")]
+    for solver, api in [*pairs, ("qrqp", "direct")]:  # qrqp: the step Function, generated C
+        controller = TwoStage(car, tuning.model_copy(update={"solver": solver, "api": api}))
+        controller.reset(ControlContext(0.01, run.scenario.mu))
+        us = [
+            controller.step(ref.t, z, ref).wall_time_ns / 1e3
+            for z, ref in zip(states, refs, strict=True)
+        ]
+        a = np.asarray(us)
+        print(f"{solver + ' / ' + api:24s} {np.median(a):8.1f} {np.percentile(a, 99):8.1f} "
+              f"{a.max():8.1f}  {controller.fallbacks}")  # fmt: skip
 
 
 if __name__ == "__main__":
