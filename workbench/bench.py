@@ -10,12 +10,10 @@ two worker processes. Figures are measured here and now, never asserted.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import platform
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -158,22 +156,6 @@ def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
         run_all(study.runs, Path(tmp), jobs=2)
         wall = time.perf_counter() - start
     return {"sim_realtime_factor": factor, "paper_study_wall_s": wall}
-
-
-@contextlib.contextmanager
-def native_stdout_silenced():
-    """File descriptor 1 to /dev/null: OSQP's C code prints "Polishing not needed" even with
-    verbose off, which would corrupt ``--json``."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
-        try:
-            yield
-        finally:
-            sys.stdout.flush()
-            os.dup2(saved, 1)
-            os.close(saved)
 
 
 def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:

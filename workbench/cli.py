@@ -231,7 +231,8 @@ def bench(
     """Per-step cost of every controller, Python vs generated C, the simulation's real-time
     factor and the paper study's wall time (a few minutes); writes OUT/bench.md."""
     from models.build import build_model
-    from workbench.bench import native_stdout_silenced, run_bench, write
+    from workbench.bench import run_bench, write
+    from workbench.runner import native_stdout_silenced
 
     console = Console(stderr=True)
     root = Path(__file__).resolve().parents[1]

@@ -14,9 +14,12 @@ and ``summary.csv`` / ``summary.parquet`` are rebuilt from the rows of the study
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing
+import os
+import sys
 import tempfile
 import traceback
 from collections.abc import Callable, Iterator
@@ -72,6 +75,22 @@ def _failed_row(spec: RunSpec, reason: str) -> dict[str, object]:
     return _row(spec, "failed", reason) | {name: math.nan for name in DEFINITIONS}
 
 
+@contextlib.contextmanager
+def native_stdout_silenced():
+    """File descriptor 1 to /dev/null: OSQP's C code prints "Polishing not needed" at every
+    solve even with verbose off (hundreds of lines a run, and it would corrupt ``--json``)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 def _scalar(value: object) -> object:
     if isinstance(value, np.generic):
         return value.item()
@@ -116,7 +135,8 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         driver = resolve_driver(car, spec.scenario)
         controller_spec = CONTROLLERS[spec.controller]
         controller = controller_spec.build(car, controller_spec.tuning.model_validate(spec.tuning))
-        result = simulator.run(driver, controller)
+        with native_stdout_silenced():
+            result = simulator.run(driver, controller)
     except Exception as exc:  # a broken run is a failed row, not a broken study
         reason = f"{type(exc).__name__}: {exc}"
         last = traceback.extract_tb(exc.__traceback__)[-1]
