@@ -117,13 +117,18 @@ def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
 
 
 def _bound_columns(car, trace, braking_start, spec, metrics) -> dict[str, float]:
-    """The run's clairvoyant bound at its own deviation and speed profile (NaN if the run
-    failed or ipopt did not converge)."""
+    """The run's clairvoyant bound at its own deviation and speed profile (NaN where there is
+    no braking phase or ipopt did not converge: the run's own results stand)."""
+    missing = {name: math.nan for name in BOUND_COLUMNS}
     if trace["t"].iloc[-1] <= braking_start or not math.isfinite(metrics["max_deviation_m"]):
-        return {name: math.nan for name in BOUND_COLUMNS}
-    bound = energy_bound(car, trace, braking_start, spec.scenario.mu, metrics["max_deviation_m"])
+        return missing
+    budget = metrics["max_deviation_m"]
+    try:
+        bound = energy_bound(car, trace, braking_start, spec.scenario.mu, budget)
+    except RuntimeError:  # CasADi / ipopt errors
+        return missing
     if bound.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-        return {name: math.nan for name in BOUND_COLUMNS}
+        return missing
     share = 100.0 * metrics["recuperated_energy_J"] / bound.energy_J if bound.energy_J else math.nan
     return {"energy_bound_J": bound.energy_J, "energy_pct_of_bound": share}
 
