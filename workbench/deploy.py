@@ -26,13 +26,11 @@ from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resol
 from workbench.simulator import SimulationSettings, Simulator
 
 PLANT = "plant"
+PLANT_DRIVER = "phased_regen"  # the plant's trace needs some controller: the cheapest
 
 
 class DeployError(Exception):
     """An unknown target or tuning; the message lists the known ones."""
-
-
-PLANT_DRIVER = "phased_regen"  # the plant's trace needs some controller: the cheapest
 
 
 def deployable() -> list[str]:
