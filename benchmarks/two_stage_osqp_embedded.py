@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from controllers.allocation import BIG, Demand
 from controllers.two_stage import TwoStage, TwoStageTuning
 from models.build import build_model
+from models.layout import Input
 from workbench import codegen
 from workbench.codegen import GENERATED_PRAGMA
 from workbench.deploy import generate, paper_scenario_2
@@ -96,22 +97,11 @@ def main() -> None:
     car = build_model()
     tuning = TwoStageTuning(Q_beta=10.0, Q_r=100.0, w_M=10.0, solver="osqp")
     controller = TwoStage(car, tuning)
-    rows = []
-
-    class Recorder:
-        def reset(self, context):
-            controller.reset(context)
-
-        def step(self, t, z, reference):
-            command = controller.step(t, z, reference)
-            args, results = controller.last_call
-            rows.append(np.concatenate([np.ravel(a) for a in args] + [results[0]]))
-            return command
-
     simulator = Simulator(car, SimulationSettings())
+    driver = resolve_driver(car, paper_scenario_2())
     with native_stdout_silenced():
-        simulator.run(resolve_driver(car, paper_scenario_2()), Recorder())
-    data = np.vstack(rows)
+        trace = codegen.record(controller, lambda c: simulator.run(driver, c))
+    data = np.hstack([trace.args, trace.results[:, : Input.size()]])  # arguments, torques
     allocator = controller.allocator
     demand = Demand(1.0, 0.1, 0.5, np.full(4, 0.5))
     with tempfile.TemporaryDirectory() as tmp:
@@ -140,9 +130,9 @@ def main() -> None:
         ]
         subprocess.run(["gcc", "-std=c99", "-O2", *includes, "-o", str(folder / "run"),
                         *map(str, sources), "-lm"], check=True)  # fmt: skip
-        trace = folder / "trace.bin"
-        np.concatenate([[len(data), data.shape[1]], data.ravel()]).astype("<f8").tofile(trace)
-        out = subprocess.run([str(folder / "run"), str(trace)], capture_output=True, text=True)
+        replay = folder / "trace.bin"
+        np.concatenate([[len(data), data.shape[1]], data.ravel()]).astype("<f8").tofile(replay)
+        out = subprocess.run([str(folder / "run"), str(replay)], capture_output=True, text=True)
         package = folder / "qrqp"
         with native_stdout_silenced():
             generate(car, "two_stage", tuning, package, SimulationSettings(), paper_scenario_2())

@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
+from controllers.base import motor_torque_limit
 from controllers.nmpc import stage_functions
 from models.build import CarModel
 from models.layout import Input, Reduced
@@ -83,10 +84,8 @@ def energy_bound(
         energy += DT * power
         if k > 0:  # a whisper of input-rate cost keeps the optimum unique
             J += 1e-6 * ca.sumsqr(u_k - w[base - per : base - per + nu])
-        omega = z_k[Reduced.u_f] / p.R
-        limit = ca.fmin(
-            car.powertrain.regen_limit(omega), at["P_charge_max"][k] / ca.fmax(omega, 1.0)
-        )
+        map_limit = car.powertrain.regen_limit(z_k[Reduced.u_f] / p.R)
+        limit = motor_torque_limit(car, z_k[Reduced.u_f], map_limit, at["P_charge_max"][k])
         speed = ca.vertcat(z_k[Reduced.u_f], z_next[Reduced.u_f])
         r, v = z_next[Reduced.r], z_next[Reduced.v]
         heading = pos_k[2] + 0.5 * DT * (z_k[Reduced.r] + r)
