@@ -41,14 +41,14 @@ def main() -> None:
     tr = result.trace.iloc[:-1]
     states = tr[list(Reduced.names())].to_numpy()
     refs = [
-        Reference(row.t, row.delta, row.decel_cmd, row.r_des, row.beta_ref)
+        Reference(row.t, row.delta, row.decel_cmd, row.r_des, row.beta_ref, mu=row.mu_used)
         for row in tr.itertuples()
     ]
     print(f"replaying {len(states)} steps of {run.scenario.name} / sdre Q2")
     print(f"{'':34s} {'median':>8s} {'p99':>8s} {'max':>8s}  µs")
     for solver in ("kleinman", "scipy", "care"):
         controller = SDRE(car, tuning.model_copy(update={"riccati_solver": solver}))
-        controller.reset(ControlContext(0.01, run.scenario.mu))
+        controller.reset(ControlContext(0.01))
         sdc_us, are_us, step_us = [], [], []
         for z, ref in zip(states, refs, strict=True):
             t0 = time.perf_counter_ns()

@@ -35,13 +35,16 @@ def main() -> None:
     trace = Simulator(car, study.study.simulation).run(driver, TwoStage(car, tuning)).trace
     trace = trace.iloc[:-1]
     states = trace[list(Reduced.names())].to_numpy()
-    refs = [Reference(r.t, r.delta, r.decel_cmd, r.r_des, r.beta_ref) for r in trace.itertuples()]
+    refs = [
+        Reference(r.t, r.delta, r.decel_cmd, r.r_des, r.beta_ref, mu=r.mu_used)
+        for r in trace.itertuples()
+    ]
     print(f"replaying {len(states)} steps of {run.scenario.name} / two_stage stability")
     print(f"{'solver / api':24s} {'median':>8s} {'p99':>8s} {'max':>8s}  µs per step, fallbacks")
     pairs = [(s, api) for s in ("osqp", "clarabel") for api in ("qpsolvers", "direct")]
     for solver, api in [*pairs, ("qrqp", "direct")]:  # qrqp: the step Function, generated C
         controller = TwoStage(car, tuning.model_copy(update={"solver": solver, "api": api}))
-        controller.reset(ControlContext(0.01, run.scenario.mu))
+        controller.reset(ControlContext(0.01))
         us = [
             controller.step(ref.t, z, ref).wall_time_ns / 1e3
             for z, ref in zip(states, refs, strict=True)

@@ -1,10 +1,11 @@
 """The controller interface: what every braking controller receives and returns.
 
 A controller is a plain object built from (model, tuning). The simulator calls ``reset`` once per
-run and ``step`` at every sample; it knows nothing of how a controller works inside. Controllers
-see the true reduced state z = [u_f, v, r, phi, dphi] (the paper assumes a state estimator) and
-the reference; never the simulator's internals. Units SI; torques are magnitudes >= 0 in
-:class:`models.layout.Input` order.
+run and ``step`` at every sample; it knows nothing of how a controller works inside. At every
+sample a controller gets what the car knows then: the reduced state z = [u_f, v, r, phi, dphi]
+(true, or the Vehicle State Estimator's estimate) and the supervisor's :class:`Reference` with
+the friction the car believes (true, estimated or assumed); never the simulator's internals.
+Units SI; torques are magnitudes >= 0 in :class:`models.layout.Input` order.
 """
 
 from __future__ import annotations
@@ -31,12 +32,12 @@ class ControlContext:
     """What a controller may know about the run before it starts."""
 
     sample_time: float  # controller period [s]
-    mu: float  # road friction, as the paper's vehicle state estimator provides it [-]
 
 
 @dataclass(frozen=True)
 class Reference:
-    """The driver's demand and the reference model's targets at one sample."""
+    """What the supervisor hands the controller at one sample: the driver's demand, the
+    reference model's targets and the friction, all as the car knows them."""
 
     t: float  # time [s]
     delta: float  # front wheel steer angle [rad]
@@ -44,6 +45,9 @@ class Reference:
     r_des: float  # desired yaw rate [rad/s]
     beta_des: float = 0.0  # desired side slip [rad]: the reference model's steady side slip
     charge_power_limit: float = float("inf")  # battery's charge-power limit now [W] (supervisor)
+    # road friction the car believes now [-]: one value for the four wheels (the SDC form, the
+    # allocation rows and the NMPC's stage model take one mu)
+    mu: float = field(kw_only=True)
 
 
 @dataclass(frozen=True)

@@ -68,13 +68,14 @@ class PhasedRegen:
         self.tuning = tuning
 
     def reset(self, context: ControlContext) -> None:
-        p = self.car.params.vehicle
-        front_load = float(self.car.vehicle.Fz_static[:2].sum())
-        self.front_capacity = self.tuning.front_capacity_fraction * context.mu * front_load * p.R
+        self.context = context
 
     @timed
     def step(self, t: float, z: np.ndarray, reference: Reference):
         R = self.car.params.vehicle.R
+        front_load = float(self.car.vehicle.Fz_static[:2].sum())
+        # the front axle's capacity at the friction the car believes now
+        front_capacity = self.tuning.front_capacity_fraction * reference.mu * front_load * R
         total = braking_force_demand(self.car, reference.decel_cmd) * R
         limit = float(self.car.powertrain.regen_limit(z[Reduced.u_f] / R))
-        return phased_torques(total, limit, self.front_capacity), 0, "ok", {}
+        return phased_torques(total, limit, front_capacity), 0, "ok", {}

@@ -58,7 +58,7 @@ COMMON_PORTS = {
     for port in (
         Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
         Port("delta", "rad", "front wheel steer angle"),
-        Port("mu", "-", "road friction coefficient"),
+        Port("mu", "-", "road friction coefficient the car believes (true, estimated or assumed)"),
         Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),
         Port("r_des", "rad/s", "reference yaw rate"),
         Port("beta_des", "rad", "reference side slip"),

@@ -217,7 +217,6 @@ class NMPC:
         )
 
     def reset(self, context: ControlContext) -> None:
-        self.mu = context.mu
         self.last_call: tuple[list, list] | None = None
         self.x_prev: np.ndarray | None = None
         self.lam_x: np.ndarray | None = None
@@ -336,7 +335,7 @@ class NMPC:
         )
         ref = reference
         args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
-                self.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
+                ref.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
         x0, x0_rti, lbx, ubx, par, limit = (np.asarray(v).ravel() for v in self.prepare(*args))
         limit = float(limit[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)

@@ -110,7 +110,6 @@ class SDRE:
         self.Q, self.R = (np.diag(d) for d in base_weights(tuning))  # before the penalties
 
     def reset(self, context: ControlContext) -> None:
-        self.mu = context.mu
         self.P: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
         self.kappa = np.zeros(4)  # the previous sample's operating-point slips
@@ -158,7 +157,7 @@ class SDRE:
     def operating_point(self, z: np.ndarray, reference: Reference) -> dict[str, np.ndarray]:
         """A, B (per torque unit), w, the penalised weights (diagonals q, r and Q = diag(q)), and
         the motor limit [N m] at z and the previous command."""
-        args = (z, self.u_prev, self.kappa, reference.delta, self.mu, reference.r_des,
+        args = (z, self.u_prev, self.kappa, reference.delta, reference.mu, reference.r_des,
                 reference.charge_power_limit)  # fmt: skip
         names = ("A", "B", "w", "q", "r", "limit", "kappa")
         point = {k: np.asarray(v) for k, v in zip(names, self._point(*args), strict=True)}
@@ -180,7 +179,7 @@ class SDRE:
         ref = (reference.decel_cmd, reference.r_des, reference.beta_des)
         self.last_call = None
         if self.tuning.riccati_solver == "kleinman" and self.P is not None:
-            args = [z, self.u_prev, self.kappa, self.P, reference.delta, self.mu, *ref,
+            args = [z, self.u_prev, self.kappa, self.P, reference.delta, reference.mu, *ref,
                     reference.charge_power_limit]  # fmt: skip
             out = [np.asarray(v) for v in self._step(*args)]
             torques, P, kappa, residual, *rest = out

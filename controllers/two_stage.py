@@ -109,7 +109,6 @@ class TwoStage:
         return np.asarray(self._gain(speed)).ravel()
 
     def reset(self, context: ControlContext) -> None:
-        self.mu = context.mu
         self.u_prev = np.zeros(Input.size())
         self.fallbacks = 0
         self.last_call: tuple[list, list] | None = None
@@ -129,7 +128,7 @@ class TwoStage:
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         start = time.perf_counter_ns()
         p = self.car.params.vehicle
-        args = [z, self.u_prev, reference.delta, self.mu, reference.decel_cmd, reference.r_des,
+        args = [z, self.u_prev, reference.delta, reference.mu, reference.decel_cmd, reference.r_des,
                 reference.beta_des, reference.charge_power_limit]  # fmt: skip
         status = "ok"
         if self._step is not None:

@@ -196,6 +196,31 @@ class ModelParams(_Frozen):
     battery: BatteryParams
 
 
+class SensorSpec(_Frozen):
+    """One measured signal: sample rate, noise, bias, quantisation and latency (signal units)."""
+
+    rate_hz: Annotated[float, Field(gt=0.0, le=10000.0)]
+    noise: Annotated[float, Field(ge=0.0)]  # 1-sigma white noise
+    bias: Annotated[float, Field(ge=0.0)]  # 1-sigma of the run's constant offset
+    resolution: Annotated[float, Field(ge=0.0)]  # quantisation step, 0 = none
+    latency_s: Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+class SensorSet(_Frozen):
+    """The car's sensors, see ``params/sensors.yaml``: the IMU's specific force, yaw rate, the
+    four wheel speeds (one spec), the steer angle, motor speed and torque, battery V and I."""
+
+    a_x: SensorSpec
+    a_y: SensorSpec
+    r: SensorSpec
+    omega: SensorSpec
+    delta: SensorSpec
+    omega_m: SensorSpec
+    M_m: SensorSpec
+    V_batt: SensorSpec
+    I_batt: SensorSpec
+
+
 def _read_yaml(path: Path | resources.abc.Traversable, label: str) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text())
@@ -393,3 +418,18 @@ def load_params(override: Path | str | None = None) -> ModelParams:
         sources("battery"),
     )
     return ModelParams(vehicle=vehicle, tyre=tyre, motor=motor, battery=battery)
+
+
+def load_sensors(override: Path | str | None = None) -> SensorSet:
+    """The sensor set of ``params/sensors.yaml``, optionally overridden key by key (any signal's
+    ``rate_hz``, ``noise``, ``bias``, ``resolution``, ``latency_s``) from one YAML file.
+    Raises :class:`ParameterError`."""
+    label = "models/params/sensors.yaml"
+    defaults = _read_yaml(resources.files(PARAMS_PACKAGE) / "params" / "sensors.yaml", label)
+    sources: list[tuple[str, dict]] = [(label, defaults)]
+    data = defaults
+    if override is not None:
+        over = _read_yaml(Path(override), str(override))
+        sources.append((str(override), over))
+        data = _merge(defaults, over)
+    return _validate(SensorSet, "sensors", data, sources)

@@ -97,6 +97,10 @@ class Battery:
         """Power into the cells after the resistance loss, U_oc I [W]."""
         return self.voc(soc) * self.current(P, soc)
 
+    def terminal_voltage(self, P: Expr, soc: Expr) -> Expr:
+        """Terminal voltage [V] at terminal power P [W] (> 0 charging): U_oc + R I."""
+        return self.voc(soc) + self.resistance(P, soc) * self.current(P, soc)
+
     def max_charge_power(self, soc: Expr) -> Expr:
         """Terminal power [W] at which the terminal voltage reaches the pack's v_max."""
         return self.p.v_max * (self.p.v_max - self.voc(soc)) / self.r_chg(soc)
@@ -109,7 +113,8 @@ class PowertrainFunctions:
     regen_limit: ca.Function  # (omega_front_mean) -> M_rb_max [N m at the wheels]
     motor_power: ca.Function  # (M_rb, omega_front_mean) -> P_elec [W]
     efficiency: ca.Function  # (omega_m, T_m) -> eta [-]
-    battery: ca.Function  # (P, soc) -> I [A], dsoc [1/s], P_stored [W], P_charge_max [W]
+    # (P, soc) -> I [A], dsoc [1/s], P_stored [W], P_charge_max [W], terminal voltage V [V]
+    battery: ca.Function
 
 
 def powertrain_functions(params: ModelParams) -> PowertrainFunctions:
@@ -142,8 +147,9 @@ def powertrain_functions(params: ModelParams) -> PowertrainFunctions:
                 battery.soc_rate(P, soc),
                 battery.stored_power(P, soc),
                 battery.max_charge_power(soc),
+                battery.terminal_voltage(P, soc),
             ],
             ["P", "soc"],
-            ["I", "dsoc", "P_stored", "P_charge_max"],
+            ["I", "dsoc", "P_stored", "P_charge_max", "V"],
         ),
     )

@@ -15,7 +15,10 @@ import numpy as np
 from scipy.optimize import brentq, root
 
 from models.layout import WHEEL_SPEEDS, State
+from models.smooth import Expr, smooth_abs
 from models.vehicle import PlantFunctions, VehicleModel
+
+R_DES_FRICTION_FRACTION = 0.85  # |r_des| <= 0.85 mu g / u_f (usual for yaw control, Rajamani)
 
 
 class SteadyStateError(RuntimeError):
@@ -50,6 +53,19 @@ def linear_bicycle(model: VehicleModel, mu: float) -> LinearBicycle:
     C_f = 2.0 * K_per_Fz * float(model.Fz_static[0])
     C_r = 2.0 * K_per_Fz * float(model.Fz_static[2])
     return LinearBicycle(p.L, C_f, C_r, p.m / p.L * (p.b / C_f - p.a / C_r))
+
+
+def reference_model(model: VehicleModel, u_f: Expr, delta: Expr, mu: Expr) -> tuple[Expr, Expr]:
+    """The yaw-control reference (r_des [rad/s], beta_ref [rad]) at speed ``u_f`` [m/s], steer
+    ``delta`` [rad] and friction ``mu``: the steady linear bicycle's yaw rate
+    u_f delta / (L + K_us u_f^2), bounded by 0.85 mu g / u_f, and its steady side slip at r_des
+    (rear axle force m a_y a / L). CasADi expressions or floats."""
+    p = model.p
+    bicycle = linear_bicycle(model, 0.5)  # independent of mu (stiffness per load)
+    u_d = smooth_abs(u_f, p.v_eps)
+    r_bound = R_DES_FRICTION_FRACTION * mu * p.g / u_d
+    r_des = ca.fmin(ca.fmax(u_f * delta / (p.L + bicycle.K_us * u_f**2), -r_bound), r_bound)
+    return r_des, bicycle.steady_sideslip(u_d, r_des, p.a, p.b, p.m)
 
 
 @dataclass(frozen=True)

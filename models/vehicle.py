@@ -177,6 +177,18 @@ class VehicleModel:
         acc = self.chassis_accelerations(z, forces)
         return ca.vertcat(acc[0], acc[1], acc[2], z[Reduced.dphi], acc[3])
 
+    def imu_specific_force(self, z: ca.SX, forces: TyreForces) -> tuple[ca.SX, ca.SX]:
+        """What an accelerometer at the CG on the rolling body measures [m/s^2]: the specific
+        force of the car (tyre-force sums over the mass, vehicle axes) and, in y, the gravity
+        component of the body's roll: f_y = (sum F_Y / m) cos(phi) - g sin(phi) (phi > 0 leans
+        left, so the outward roll of a left turn adds to the reading). No pitch (the model has
+        none), so f_x = sum F_X / m."""
+        p = self.p
+        phi = z[Reduced.phi]
+        f_x = ca.sum1(forces.F_X) / p.m
+        f_y = ca.sum1(forces.F_Y) / p.m * ca.cos(phi) - p.g * ca.sin(phi)
+        return f_x, f_y
+
     @staticmethod
     def wheel_torques(u: ca.SX) -> ca.SX:
         """Total braking torque per wheel, eqs (9)-(12): motor split equally to the front wheels."""

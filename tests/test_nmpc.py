@@ -13,7 +13,7 @@ from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resol
 from workbench.simulator import SimulationSettings, Simulator
 
 Z = np.array([27.0, -0.35, 0.0636, -0.03, 0.0])
-REF = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126)
+REF = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126, mu=0.3)
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +23,7 @@ def sim20(car):
 
 def solve_once(car, **tuning):
     nmpc = NMPC(car, NMPCTuning(horizon=5, **tuning))
-    nmpc.reset(ControlContext(0.05, 0.3))
+    nmpc.reset(ControlContext(0.05))
     command = nmpc.step(REF.t, Z, REF)
     return command, nmpc
 

@@ -61,12 +61,13 @@ def test_electrical_power_is_less_than_mechanical(params, pt):
 @settings(max_examples=100, deadline=None)
 def test_battery_current_solves_the_rint_equation(params, pt, P, soc):
     battery = Battery(params.battery)
-    I, dsoc, P_stored, _ = (float(v) for v in pt.battery(P, soc))
+    I, dsoc, P_stored, _, V = (float(v) for v in pt.battery(P, soc))
     voc = float(battery.voc(soc))
     R = float(battery.resistance(P, soc))
     assert (voc + R * I) * I == pytest.approx(P, rel=1e-10, abs=1e-6)
     assert np.sign(I) == np.sign(P) or abs(P) < 1e-6
     assert P_stored == pytest.approx(voc * I, rel=1e-12)
+    assert pytest.approx(P, rel=1e-10, abs=1e-6) == V * I  # the terminals carry P
     assert P_stored <= P + 1e-9  # the resistance only takes
     if abs(P) > 10 * params.battery.P_eps:  # outside the smooth charge/discharge blend
         eta = params.battery.coulombic_eff if P > 0 else 1.0

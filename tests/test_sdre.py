@@ -105,8 +105,8 @@ def test_near_the_linear_operating_point_sdre_gain_is_the_lqr_gain(car):
                         yaw_penalty={"rho": 0.0, "sigma": 1.0},
                         sideslip_penalty={"rho": 0.0, "sigma": 1.0})  # fmt: skip
     sdre = SDRE(car, tuning)
-    sdre.reset(ControlContext(0.01, 0.3))
-    K, _, point = sdre.gain(z0, Reference(0.0, 0.0, 0.0, 0.0))
+    sdre.reset(ControlContext(0.01))
+    K, _, point = sdre.gain(z0, Reference(0.0, 0.0, 0.0, 0.0, mu=0.3))
     np.testing.assert_allclose(point["A"], A_lin, rtol=1e-9, atol=1e-12)
     K_lqr, _, _ = control.lqr(A_lin, B_lin * 1000.0, sdre.Q, sdre.R)
     np.testing.assert_allclose(K, K_lqr, rtol=1e-6, atol=1e-9)
@@ -115,11 +115,11 @@ def test_near_the_linear_operating_point_sdre_gain_is_the_lqr_gain(car):
 def test_motor_near_its_limit_shifts_braking_to_friction(car):
     sdre = SDRE(car, SDRETuning())
     z = Reduced.vector(u_f=27.0, v=-0.35, r=0.0636, phi=-0.03)
-    reference = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126)
+    reference = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126, mu=0.3)
     limit = float(car.powertrain.regen_limit(27.0 / car.params.vehicle.R))
     shares = []
     for fraction in (0.5, 0.8, 0.9, 0.95, 0.99, 1.0):
-        sdre.reset(ControlContext(0.01, 0.3))
+        sdre.reset(ControlContext(0.01))
         sdre.u_prev = np.r_[20.0, 20.0, 20.0, 20.0, fraction * limit]
         torques = sdre.step(15.0, z, reference).torques
         assert np.all(torques >= 0) and torques[Input.M_rb] <= limit * (1 + 1e-12)
@@ -150,12 +150,12 @@ def test_closed_loop_is_hurwitz_and_bounds_hold_along_a_paper_run(car, simulator
     assert np.all(tr.M_rb_cmd.dropna() <= tr.motor_limit[tr.M_rb_cmd.notna()] * (1 + 1e-9))
     assert np.all(tr[[f"{n}_cmd" for n in Input.names()]].dropna().to_numpy() >= 0)
     probe = SDRE(car, SDRETuning(kleinman_iterations=20))
-    probe.reset(ControlContext(0.01, 0.3))
+    probe.reset(ControlContext(0.01))
     for i in range(0, len(tr) - 1, 25):
         row = tr.iloc[i]
         z = row[list(Reduced.names())].to_numpy(dtype=float)
         probe.u_prev = row[[f"{n}_cmd" for n in Input.names()]].to_numpy(dtype=float)
-        reference = Reference(row.t, row.delta, row.decel_cmd, row.r_des, row.beta_ref)
+        reference = Reference(row.t, row.delta, row.decel_cmd, row.r_des, row.beta_ref, mu=0.3)
         K, sol, point = probe.gain(z, reference)
         probe.P = sol.P
         assert is_hurwitz(point["A"] - point["B"] @ K)
@@ -174,10 +174,10 @@ def test_steady_target_is_the_bounded_qp_optimum(car, tuning_Q, decel):
     from controllers.sdre_law import steady_target_expression
 
     sdre = SDRE(car, SDRETuning(Q=tuning_Q))
-    sdre.reset(ControlContext(0.01, 0.3))
+    sdre.reset(ControlContext(0.01))
     sdre.u_prev = np.r_[50.0, 50.0, 60.0, 60.0, 300.0]
     z = Reduced.vector(u_f=27.0, v=-0.35, r=0.0636, phi=-0.03)
-    pt = sdre.operating_point(z, Reference(15.0, 0.0062, decel, 0.0636, -0.0126))
+    pt = sdre.operating_point(z, Reference(15.0, 0.0062, decel, 0.0636, -0.0126, mu=0.3))
     z_des = np.r_[27.0, -0.34, 0.0636, -0.03, 0.0]
     upper = np.r_[0.3, 0.3, 0.3, 0.3, 0.25]  # kN m: low, so that bounds become active
     args = [pt[k] for k in ("A", "B", "w", "q", "r")] + [z, z_des, decel, upper]

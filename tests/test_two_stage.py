@@ -76,7 +76,7 @@ def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
     clarabel = Allocator(R, L, 1.0, 10.0, "clarabel", "direct")
     osqp = Allocator(R, L, 1.0, 10.0, "osqp", "direct")
     commands = tr[[f"{n}_cmd" for n in Input.names()]].to_numpy()
-    controller.reset(ControlContext(0.01, 0.3))
+    controller.reset(ControlContext(0.01))
     compared = 0
     for i in range(1, len(tr) - 1, 20):
         controller.u_prev = commands[i - 1]
@@ -107,8 +107,8 @@ def test_lqr_gain_is_python_controls_and_the_moment_turns_into_the_curve(car):
     # the yaw moment enters the yaw acceleration as about 1/I_z (roll coupling aside)
     assert B[1, 0] == pytest.approx(1000.0 / car.params.vehicle.I_z, rel=0.05)
     # understeer in a left turn: r below r_des -> a moment to the left (positive)
-    two_stage.reset(ControlContext(0.01, 0.3))
+    two_stage.reset(ControlContext(0.01))
     z = Reduced.vector(u_f=25.0, r=0.05)
-    command = two_stage.step(0.0, z, Reference(0.0, 0.005, 0.0, 0.07, 0.0))
+    command = two_stage.step(0.0, z, Reference(0.0, 0.005, 0.0, 0.07, 0.0, mu=0.3))
     assert command.stats["M_z_demand"] > 0
     assert command.torques[Input.M_fr2l] > command.torques[Input.M_fr2r]

@@ -24,12 +24,8 @@ import casadi as ca
 from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
-from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, State
-from models.smooth import smooth_abs
-from models.steady_state import linear_bicycle
-
-R_DES_FRICTION_FRACTION = 0.85  # NOTES.md: |r_des| <= 0.85 mu g / u_f
-
+from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, Reduced, State
+from models.steady_state import reference_model
 
 # Simulation state: the plant's State first, then the augmenting signals: the applied torques
 # after the actuator lag [N m], the front wheel steer angle [rad], the battery SoC, the nominal
@@ -58,6 +54,10 @@ OUTPUTS = [
     f"{q}_{w}" for q in ("Fx", "Fy", "Fz", "kappa", "alpha", "util") for w in WHEEL_LABELS
 ] + ["a_x", "a_y", "r_des", "beta_ref", "P_motor", "P_batt", "P_stored", "P_charge_max"]
 OUTPUTS += ["motor_limit"]
+# what the car's sensors measure, before noise: the IMU's specific force [m/s^2], the motor's
+# speed [rad/s] and torque at its shaft [N m, > 0 braking], the battery's terminal voltage [V]
+# and current [A, > 0 charging]
+OUTPUTS += ["f_x", "f_y", "omega_m", "M_m", "V_batt", "I_batt"]
 
 
 @dataclass(frozen=True)
@@ -78,17 +78,13 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
     omega = x[WHEEL_SPEEDS]
     omega_front = 0.5 * (omega[0] + omega[1])
     P_motor = car.powertrain.motor_power(M_app[Input.M_rb], omega_front)
-    _, dsoc, P_stored, P_charge_max = car.powertrain.battery(P_motor, s[Sim.soc])
+    I_batt, dsoc, P_stored, P_charge_max, V_batt = car.powertrain.battery(P_motor, s[Sim.soc])
     P_braking = ca.dot(car.vehicle.wheel_torques(M_app) * ca.tanh(omega / p.omega_eps), omega)
 
     u_f, v = x[State.u_f], x[State.v]
-    bicycle = linear_bicycle(car.vehicle, 0.5)  # independent of mu (stiffness per load)
-    u_d = smooth_abs(u_f, p.v_eps)
-    r_bound = R_DES_FRICTION_FRACTION * mu * p.g / u_d
-    r_des = ca.fmin(ca.fmax(u_f * delta / (p.L + bicycle.K_us * u_f**2), -r_bound), r_bound)
     # the reference moves along its own course psi_ref + beta_ref: the bicycle's steady side
-    # slip at r_des (rear axle force m a_y a / L), so a car that holds r_des holds the path
-    beta_ref = bicycle.steady_sideslip(u_d, r_des, p.a, p.b, p.m)
+    # slip at r_des, so a car that holds r_des holds the path
+    r_des, beta_ref = reference_model(car.vehicle, u_f, delta, mu)
     speed = ca.sqrt(u_f**2 + v**2)
     course_ref = s[Sim.psi_ref] + beta_ref
     ds = ca.vertcat(
@@ -111,6 +107,8 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
         ["ds"],
     )
     util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu * forces.Fz)
+    f_x, f_y = car.vehicle.imu_specific_force(x[: Reduced.size()], forces)
+    gear = car.params.motor.gear_ratio
     outputs = ca.vertcat(
         forces.Fx,
         forces.Fy,
@@ -132,6 +130,12 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
             car.powertrain.regen_limit(omega_front),
             P_charge_max / ca.fmax(omega_front, 1.0),
         ),
+        f_x,
+        f_y,
+        gear * omega_front,
+        M_app[Input.M_rb] / gear,
+        V_batt,
+        I_batt,
     )
     if outputs.numel() != len(OUTPUTS):
         raise AssertionError(f"{outputs.numel()} outputs for {len(OUTPUTS)} names")

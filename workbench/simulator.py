@@ -28,15 +28,19 @@ import numpy as np
 import pandas as pd
 from pydantic import Field
 
-from controllers.base import ControlContext, Controller, Reference
+from controllers.base import ControlContext, Controller
+from controllers.vse import VSETuning
 from models.build import CarModel
-from models.layout import Input, Reduced, State
+from models.layout import Input, State
+from models.parameters import load_sensors
 from models.vehicle import free_rolling_state
 from workbench.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
+from workbench.information import INFO_COLUMNS, Information, InformationChain
 from workbench.scenarios import Driver, Strict
 
 COMMANDED = [f"{name}_cmd" for name in Input.names()]
 COLUMNS = ["t", *Sim.names(), *OUTPUTS, *COMMANDED, "decel_cmd", "solve_time_us", "iterations"]
+COLUMNS += INFO_COLUMNS
 COL = {name: i for i, name in enumerate(COLUMNS)}
 _OUT = {name: i for i, name in enumerate(OUTPUTS)}
 
@@ -74,6 +78,15 @@ class Simulator:
         self.car = car
         self.settings = settings
         self.loop: ClosedLoop = closed_loop(car, settings.sample_time, settings.plant_step_s)
+        self._truth: InformationChain | None = None
+
+    def truth_chain(self) -> InformationChain:
+        """The default information: the true state and friction, the plant's own model."""
+        if self._truth is None:
+            self._truth = InformationChain(
+                Information(), self.car, load_sensors(), VSETuning(), self.settings.sample_time
+            )
+        return self._truth
 
     def initial_state(self, driver: Driver) -> np.ndarray:
         s = np.zeros(Sim.size())
@@ -102,9 +115,13 @@ class Simulator:
         driver: Driver,
         controller: Controller,
         observer: Callable[[list, list], None] | None = None,
+        information: InformationChain | None = None,
+        seed: int = 0,
     ) -> RunResult:
-        """Simulate ``driver``'s scenario with ``controller``; ``observer``, if given, sees the
-        arguments and results of every sample interval (what the plant's C package replays)."""
+        """Simulate ``driver``'s scenario with ``controller``, which knows what ``information``
+        hands it (default: the truth); sensor noise from ``seed``. ``observer``, if given, sees
+        the arguments and results of every sample interval (what the plant's C package
+        replays)."""
         start = time.perf_counter()
         cfg, loop = self.settings, self.loop
         mu, Ts = driver.scenario.mu, cfg.sample_time
@@ -123,21 +140,17 @@ class Simulator:
 
         s = self.initial_state(driver)
         out = np.asarray(loop.outputs(s, mu)).ravel()
-        controller.reset(ControlContext(sample_time=Ts, mu=mu))
+        chain = information or self.truth_chain()
+        chain.start(n, seed, mu)
+        controller.reset(ControlContext(sample_time=Ts))
         last = n
         for k in range(n):
             t = k * Ts
             record(k, s, out)
-            reference = Reference(
-                t=t,
-                delta=s[Sim.delta],
-                decel_cmd=driver.decel(t),
-                r_des=out[_OUT["r_des"]],
-                beta_des=out[_OUT["beta_ref"]],
-                charge_power_limit=out[_OUT["P_charge_max"]],
-            )
+            known = chain.observe(k, s, out, driver.decel(t))
+            log[k, COL[INFO_COLUMNS[0]] :] = known.log
             try:
-                command = controller.step(t, s[: Reduced.size()].copy(), reference)
+                command = controller.step(t, known.z, known.reference)
                 torques = np.asarray(command.torques, dtype=float).reshape(Input.size())
             except Exception as exc:  # a controller's bug ends its run, not the study
                 reason = f"controller raised {type(exc).__name__} at t = {t:.2f} s: {exc}"
@@ -148,6 +161,7 @@ class Simulator:
                 status, last = "failed", k
                 break
             log[k, COL["M_fr1r_cmd"] : COL["M_rb_cmd"] + 1] = torques
+            chain.commanded(torques)
             log[k, COL["solve_time_us"]] = command.wall_time_ns / 1e3
             log[k, COL["iterations"]] = command.iterations
             statuses.append(command.status)
