@@ -26,9 +26,15 @@ mu becomes observable only where the tyres work towards their peak: steady corne
 part of the friction, braking slips of a percent or more. Which of those a run provides depends
 on the controller and on what it believes: an estimate is only as good as the excitation.
 
-**Gating.** Each measurement's innovation is compared with its predicted spread
-sqrt(S_ii); beyond ``gate`` it is rejected (counted): a locked or nearly locked wheel leaves the
-quasi-static wheel model, whose predicted speed is then far off.
+**Gating and locked wheels.** Each measurement's innovation is compared with its predicted
+spread sqrt(S_ii); beyond ``gate`` it is rejected (counted). A locked or nearly locked wheel
+leaves the quasi-static wheel model, whose predicted speed is then far off: its row is
+rejected, and the wheel is marked locked, so that its tyre forces (in the IMU rows' model and
+the next prediction) are taken at the slip of its measured speed instead of the quasi-static
+slip, which would credit it with its peak force. A wheel whose quasi-static slip sits at the
+peak-slip bound (the model's torque exceeds what its tyre carries at the estimated mu) is
+treated the same way: there the model's wheel speed says nothing about the wheel, and using it
+would pin mu to the value whose peak slip equals the measured slip.
 
 Measurements are processed one at a time (R is diagonal, so this equals the batch update) with
 the Joseph form, which keeps P symmetric positive definite; no matrix inverse is generated.
@@ -38,6 +44,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import Annotated
 
 import casadi as ca
 import numpy as np
@@ -54,6 +61,9 @@ from models.smooth import smooth_abs
 ESTIMATED = (*Reduced.names(), "mu")
 MEASUREMENTS = ("a_x", "a_y", "r", "omega_1r", "omega_1l", "omega_2r", "omega_2l")
 NX, NY = len(ESTIMATED), len(MEASUREMENTS)
+Density = Annotated[float, Field(ge=0.0)]
+Sigma = Annotated[float, Field(gt=0.0)]
+PEAK_FRACTION = 0.999  # a quasi-static slip this close to the peak slip is at its bound
 
 
 class VSETuning(Tuning):
@@ -68,23 +78,31 @@ class VSETuning(Tuning):
 
     # ASSUMED: per 10 ms about 1 cm/s of u_f, 0.5 cm/s of v, 0.002 rad/s of r, 1e-4 rad of
     # roll, 0.005 rad/s of roll rate; mu may move 0.1 in a second (a change of road).
-    q: tuple[float, float, float, float, float, float] = (1e-2, 2.5e-3, 4e-4, 1e-6, 2.5e-3, 1e-2)
+    q: tuple[Density, Density, Density, Density, Density, Density] = (
+        1e-2,
+        2.5e-3,
+        4e-4,
+        1e-6,
+        2.5e-3,
+        1e-2,
+    )
     # ASSUMED: sensor noise and bias of models/params/sensors.yaml plus the model's error
-    r: tuple[float, float, float, float] = (0.15, 0.15, 0.005, 0.1)
+    r: tuple[Sigma, Sigma, Sigma, Sigma] = (0.15, 0.15, 0.005, 0.1)
     gate: float = Field(default=4.0, gt=0.0)  # reject |innovation| > gate sqrt(S_ii)
     mu_prior: float = Field(default=0.5, gt=0.0, le=1.5)  # ASSUMED: between ice and dry
     mu_prior_std: float = Field(default=0.3, gt=0.0)
     mu_min: float = Field(default=0.05, gt=0.0)
     mu_max: float = Field(default=1.5, gt=0.0)
     # initial 1-sigma of [u_f, v, r, phi, dphi]: u_f comes from the wheel speeds
-    z0_std: tuple[float, float, float, float, float] = (0.3, 0.2, 0.01, 0.005, 0.01)
+    z0_std: tuple[Sigma, Sigma, Sigma, Sigma, Sigma] = (0.3, 0.2, 0.01, 0.005, 0.01)
     # ASSUMED: the ECU's model of its actuators, the simulator's default lag
     actuator_tau_s: float = Field(default=0.1, gt=0.0)
 
 
 @dataclass(frozen=True)
 class VSEFunctions:
-    """The filter's model and its step (SX Functions)."""
+    """The filter's model and its step (SX Functions). ``predict`` and ``measure`` are the
+    model with every wheel quasi-static (what a twin experiment simulates)."""
 
     predict: ca.Function  # (x[6], u[5], delta) -> x after one sample
     measure: ca.Function  # (x[6], u[5], delta) -> y[7]
@@ -94,72 +112,99 @@ class VSEFunctions:
 def vse_functions(car: CarModel, tuning: VSETuning, sample_time: float, latency: int):
     """The EKF's predict, measure and step Functions for ``latency`` samples of delay.
 
-    ``vse_step(x, P, u_interval, u_point, delta, y, available, q, r, u_ahead, delta_ahead)``
-    -> ``(x_post, P_post, x_now, nis, used, rejected)``: predict the posterior of the previous
-    measurement instant over one interval (estimated applied torques ``u_interval``, steer
-    ``delta``), update with ``y`` (``available`` 0/1 per row; ``u_point`` the torques at the
-    instant), then predict ``x_now`` over the ``latency`` intervals to the present
-    (``u_ahead`` 5 x latency, ``delta_ahead``).
+    ``vse_step(x, P, locked, u_interval, u_point, delta, y, available, q, r, u_ahead,
+    delta_ahead)`` -> ``(x_post, P_post, x_now, nis, used, rejected, locked_now)``: predict the
+    posterior of the previous measurement instant over one interval (estimated applied torques
+    ``u_interval``, steer ``delta``), update with ``y`` (``available`` 0/1 per row; ``u_point``
+    the torques at the instant), then predict ``x_now`` over the ``latency`` intervals to the
+    present (``u_ahead`` 5 x latency, ``delta_ahead``). A wheel whose speed the gate rejects
+    is ``locked``: the quasi-static model cannot hold it, so its tyre forces are taken at the
+    slip of its measured speed, in this update and the next prediction.
     """
     p = car.params.vehicle
     x, u, delta = ca.SX.sym("x", NX), ca.SX.sym("u", Input.size()), ca.SX.sym("delta")
+    omega_meas, locked = ca.SX.sym("omega_meas", 4), ca.SX.sym("locked", 4)
     z, mu = x[: Reduced.size()], x[Reduced.size()]
-    kappa = car.reduced.slips(z, u, delta, mu)
+    kappa_qs = car.reduced.slips(z, u, delta, mu)
+    kappa_meas = car.vehicle.slips_from_wheel_speeds(z, omega_meas, delta)
+    kappa = locked * kappa_meas + (1 - locked) * kappa_qs
     z_next = rk4_step(car.reduced.from_slips, sample_time)(z, kappa, delta, mu)
-    predict = ca.Function(
-        "vse_predict", [x, u, delta], [ca.vertcat(z_next, mu)], ["x", "u", "delta"], ["x_next"]
-    )
     forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
     f_x, f_y = car.vehicle.imu_specific_force(z, forces)
     u_w = car.vehicle.wheel_centre_speeds(z, delta)
-    omega = (u_w + kappa * smooth_abs(u_w, p.v_eps)) / p.R
-    y_model = ca.vertcat(f_x, f_y, z[Reduced.r], omega)
-    measure = ca.Function("vse_measure", [x, u, delta], [y_model], ["x", "u", "delta"], ["y"])
-    jac_f = ca.Function("vse_F", [x, u, delta], [ca.jacobian(predict(x, u, delta), x)])
-    jac_h = ca.Function("vse_H", [x, u, delta], [ca.jacobian(y_model, x)])
+    omega = (u_w + kappa_qs * smooth_abs(u_w, p.v_eps)) / p.R
+    # the quasi-static solve stops at the peak slip when the torque exceeds what the tyre
+    # carries there: beyond that the model cannot say where the wheel is
+    at_peak = ca.fabs(kappa_qs) > PEAK_FRACTION * car.vehicle.tyre.peak_slips(mu)[0]
+    wheel_args = [x, u, delta, omega_meas, locked]
+    mixed_predict = ca.Function("vse_predict_mixed", wheel_args, [ca.vertcat(z_next, mu)])
+    imu = ca.Function("vse_imu", wheel_args, [ca.vertcat(f_x, f_y, z[Reduced.r])])
+    wheels = ca.Function("vse_wheels", [x, u, delta], [omega, at_peak])
+    free = [ca.DM.zeros(4), ca.DM.zeros(4)]
+    predict = ca.Function(
+        "vse_predict", [x, u, delta], [mixed_predict(x, u, delta, *free)], ["x", "u", "delta"],
+        ["x_next"],
+    )  # fmt: skip
+    measure = ca.Function(
+        "vse_measure", [x, u, delta], [ca.vertcat(imu(x, u, delta, *free), wheels(x, u, delta)[0])],
+        ["x", "u", "delta"], ["y"],
+    )  # fmt: skip
+    jac_f = ca.Function("vse_F", wheel_args, [ca.jacobian(mixed_predict(*wheel_args), x)])
+    jac_imu = ca.Function("vse_H_imu", wheel_args, [ca.jacobian(imu(*wheel_args), x)])
+    jac_wheels = ca.Function("vse_H_wheels", [x, u, delta], [ca.jacobian(omega, x)])
 
     xs, P = ca.SX.sym("x", NX), ca.SX.sym("P", NX, NX)
+    locked_prev = ca.SX.sym("locked", 4)
     u_int, u_pt = ca.SX.sym("u_interval", Input.size()), ca.SX.sym("u_point", Input.size())
     y, avail = ca.SX.sym("y", NY), ca.SX.sym("available", NY)
     q, r_std = ca.SX.sym("q", NX), ca.SX.sym("r", NY)
     u_ahead = ca.SX.sym("u_ahead", Input.size(), latency)
     d_ahead = ca.SX.sym("delta_ahead", latency)
+    y_omega = y[3:]
 
-    xp = predict(xs, u_int, delta)
-    F = jac_f(xs, u_int, delta)
+    xp = mixed_predict(xs, u_int, delta, y_omega, locked_prev)
+    F = jac_f(xs, u_int, delta, y_omega, locked_prev)
     Pp = F @ P @ F.T + ca.diag(q) * sample_time
-    y_pred = measure(xp, u_pt, delta)
-    H = jac_h(xp, u_pt, delta)
-    innovation = y - y_pred
     R2 = r_std**2
-    # gate on the innovation's predicted spread before any update
-    spread = ca.sum2((H @ Pp) * H) + R2
-    accept = avail * (innovation**2 < tuning.gate**2 * spread)
+    # the wheel rows first: a wheel the gate rejects is locked for the IMU rows' model
+    H_w = jac_wheels(xp, u_pt, delta)
+    omega_qs, saturated = wheels(xp, u_pt, delta)
+    e_w = y_omega - omega_qs
+    gate_w = e_w**2 < tuning.gate**2 * (ca.sum2((H_w @ Pp) * H_w) + R2[3:])
+    accept_w = avail[3:] * gate_w * (1 - saturated)
+    locked_now = avail[3:] * (1 - accept_w)
+    H_i = jac_imu(xp, u_pt, delta, y_omega, locked_now)
+    e_i = y[:3] - imu(xp, u_pt, delta, y_omega, locked_now)
+    accept_i = avail[:3] * (e_i**2 < tuning.gate**2 * (ca.sum2((H_i @ Pp) * H_i) + R2[:3]))
+    H = ca.vertcat(H_i, H_w)
+    innovation = ca.vertcat(e_i, e_w)
+    accept = ca.vertcat(accept_i, accept_w)
     x_post, P_post, nis = xp, Pp, ca.SX(0)
     for i in range(NY):
         h_i = H[i, :]
-        e_i = innovation[i] - h_i @ (x_post - xp)  # the linearised innovation after rows < i
+        e = innovation[i] - h_i @ (x_post - xp)  # the linearised innovation after rows < i
         s_i = h_i @ P_post @ h_i.T + R2[i]
         k_i = accept[i] * (P_post @ h_i.T) / s_i
-        x_post = x_post + k_i * e_i
+        x_post = x_post + k_i * e
         I_KH = ca.SX.eye(NX) - k_i @ h_i
         P_post = I_KH @ P_post @ I_KH.T + R2[i] * (k_i @ k_i.T)
-        nis = nis + accept[i] * e_i**2 / s_i
+        nis = nis + accept[i] * e**2 / s_i
     mu_post = ca.fmin(ca.fmax(x_post[NX - 1], tuning.mu_min), tuning.mu_max)
     x_post = ca.vertcat(x_post[: NX - 1], mu_post)
     P_post = 0.5 * (P_post + P_post.T)
     x_now = x_post
-    for j in range(latency):
-        x_now = predict(x_now, u_ahead[:, j], d_ahead[j])
-    names_in = ["x", "P", "u_interval", "u_point", "delta", "y", "available", "q", "r"]
-    names_in += ["u_ahead", "delta_ahead"]
+    for j in range(latency):  # the newest wheel readings for a locked wheel's slip
+        x_now = mixed_predict(x_now, u_ahead[:, j], d_ahead[j], y_omega, locked_now)
+    names_in = ["x", "P", "locked", "u_interval", "u_point", "delta", "y", "available", "q"]
+    names_in += ["r", "u_ahead", "delta_ahead"]
     step = ca.Function(
         "vse_step",
-        [xs, P, u_int, u_pt, delta, y, avail, q, r_std, u_ahead, d_ahead],
-        [x_post, P_post, x_now, nis, ca.sum1(accept), ca.sum1(avail) - ca.sum1(accept)],
+        [xs, P, locked_prev, u_int, u_pt, delta, y, avail, q, r_std, u_ahead, d_ahead],
+        [x_post, P_post, x_now, nis, ca.sum1(accept), ca.sum1(avail) - ca.sum1(accept),
+         locked_now],
         names_in,
-        ["x_post", "P_post", "x_now", "nis", "used", "rejected"],
-    )
+        ["x_post", "P_post", "x_now", "nis", "used", "rejected", "locked_now"],
+    )  # fmt: skip
     return VSEFunctions(predict, measure, step)
 
 
@@ -203,6 +248,7 @@ class VSE:
         if mu_known is not None:
             self.q[-1] = 0.0
         self.u_applied = np.zeros(Input.size())  # the actuator model's state
+        self.locked = np.zeros(4)
         # per interval j (newest last): (average applied torque, torque at its start, steer)
         self.history: deque[tuple[np.ndarray, np.ndarray, float]] = deque(maxlen=self.latency + 1)
         self.steps = 0
@@ -215,18 +261,17 @@ class VSE:
         delta_m: float,
         delta_now: float,
         u_cmd_prev: np.ndarray,
+        mu_known: float | None = None,
     ) -> Estimate:
         """One sample: ``y``/``available`` taken ``latency`` samples ago at steer ``delta_m``,
         the newest steer reading ``delta_now``, and the command applied since the last sample
-        (zeros at the first)."""
+        (zeros at the first); ``mu_known`` the friction the car is told now, when it is."""
         u0 = self.u_applied
-        # the first-order lag over one interval: its average and its end value
-        average = u_cmd_prev + (u0 - u_cmd_prev) * self.lag * self.tuning.actuator_tau_s / (
-            self.sample_time
-        )
+        average, self.u_applied = self.actuators(u0, u_cmd_prev)
         self.history.append((average, u0.copy(), delta_now))
-        self.u_applied = u0 + self.lag * (u_cmd_prev - u0)
         self.steps += 1
+        if mu_known is not None:
+            self.x[-1] = mu_known
         if self.steps <= self.latency:  # nothing measured yet: the prior, held
             return Estimate(self.x.copy(), np.sqrt(np.diag(self.P)), np.nan, 0, 0,
                             self.x.copy(), self.P.copy())  # fmt: skip
@@ -236,10 +281,10 @@ class VSE:
         u_ahead = np.array([a for a, _, _ in ahead]).reshape(-1, Input.size()).T
         d_ahead = np.array([d for _, _, d in ahead])
         mask = np.where(np.isfinite(y), available, 0.0)
-        out = self._step(self.x, self.P, u_interval, u_point, delta_m, np.nan_to_num(y), mask,
-                         self.q, self.r_rows, u_ahead, d_ahead)  # fmt: skip
-        x_post, P_post, x_now, nis, used, rejected = (np.asarray(v) for v in out)
-        self.x, self.P = x_post.ravel(), P_post
+        out = self._step(self.x, self.P, self.locked, u_interval, u_point, delta_m,
+                         np.nan_to_num(y), mask, self.q, self.r_rows, u_ahead, d_ahead)  # fmt: skip
+        x_post, P_post, x_now, nis, used, rejected, locked = (np.asarray(v) for v in out)
+        self.x, self.P, self.locked = x_post.ravel(), P_post, locked.ravel()
         self.x_now = x_now.ravel()
         used_rows = int(used.item())
         return Estimate(
@@ -252,6 +297,14 @@ class VSE:
             self.P.copy(),
         )
 
+    def actuators(self, u_applied: np.ndarray, u_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The ECU's first-order actuator model over one sample from the applied torques
+        ``u_applied`` towards the command ``u_cmd`` held: (average over the sample, end)."""
+        average = u_cmd + (u_applied - u_cmd) * self.lag * self.tuning.actuator_tau_s / (
+            self.sample_time
+        )
+        return average, u_applied + self.lag * (u_cmd - u_applied)
+
     def deployment(self) -> Deployment:
         """The filter step for code generation."""
         torque = "N m, " + ", ".join(Input.names())
@@ -259,6 +312,7 @@ class VSE:
         inputs = (
             Port("x", state, "posterior at the previous measurement instant"),
             Port("P", "SI", "its covariance, 6 x 6 column-major"),
+            Port("locked", "-", "wheels the last update found locked (1), fr1r ... 2l"),
             Port("u_interval", torque, "estimated applied torques, average over the interval"),
             Port("u_point", torque, "estimated applied torques at the measurement instant"),
             Port("delta", "rad", "measured front wheel steer angle at the measurement instant"),
@@ -276,6 +330,7 @@ class VSE:
             Port("nis", "-", "normalised innovation squared of the rows used"),
             Port("used", "-", "measurement rows used"),
             Port("rejected", "-", "rows the innovation gate rejected"),
+            Port("locked_now", "-", "wheels found locked; feed back as locked"),
         )
         return Deployment(
             "vse",
@@ -286,5 +341,5 @@ class VSE:
             f"measurements applied at their own instants ({self.latency} samples of latency), "
             "innovation gate, Joseph-form sequential update",
             tolerance=1e-9,
-            memory={"x_post": "x", "P_post": "P"},
+            memory={"x_post": "x", "P_post": "P", "locked_now": "locked"},
         )

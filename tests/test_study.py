@@ -114,9 +114,11 @@ def test_same_study_twice_gives_identical_summary(tmp_path):
             ta.drop(columns="solve_time_us"), tb.drop(columns="solve_time_us")
         )
     contract = """run_id, study, scenario, controller, tuning, mu, decel_cmd, status, reason,
+        information, info_state, info_mu, mu_believed, controller_params, seed,
         recuperated_energy_J, stored_energy_J, braking_energy_J, regen_efficiency, deviation_20s_m,
         max_deviation_m, max_sideslip_deg, yaw_rate_rms_error, max_tyre_utilisation,
-        front_saturated_s, solve_time_median_us, solve_time_p99_us, solve_time_max_us,
+        front_saturated_s, sideslip_est_rms_deg, yaw_rate_est_rms, mu_est_end, mean_nees,
+        vse_rejected, solve_time_median_us, solve_time_p99_us, solve_time_max_us,
         wall_time_s"""
     assert a.splitlines()[0].split(",") == [c.strip() for c in contract.split(",")]
 
@@ -251,3 +253,52 @@ def test_a_sweep_axis_can_set_one_element_of_a_vector_tuning(tmp_path):
     assert {tuple(r.tuning["Q"][:2]) for r in sdre} == {(1.0, 0.01)}  # the rest is kept
     assert sdre[1].tuning_name == "Q2[Q.2=0.1]"
     assert [r.controller for r in runs].count("phased_regen") == 1  # the axis does not apply
+
+
+INFORMATION = """\
+information:
+  truth: {}
+  seen: {state: estimated, mu: estimated}
+  told: {mu: believed, mu_believed_factor: 1.2}
+"""
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        ("information: {odd: {state: guessed}}\n",
+         ["information.odd.state", "'guessed'", "'truth' or 'estimated'"]),
+        ("information: {odd: {mu: believed}}\n", ["information.odd", "exactly one of"]),
+        ("information: {odd: {controller_params: nowhere.yaml}}\n",
+         ["information.odd.controller_params", "nowhere.yaml", "no such file"]),
+        ("estimator: {q: [0.01, 0.01, 0.01, -1.0, 0.01, 0.01]}\n",
+         ["estimator.q.3", "-1.0", "greater than or equal to 0"]),
+        ("sensors: noisy.yaml\n", ["sensors.r.noise", "-0.1", "greater than or equal to 0"]),
+        ("seed: -3\n", ["seed", "-3", "greater than or equal to 0"]),
+    ],
+)  # fmt: skip
+def test_bad_information_input_is_one_paragraph_nothing_written(tmp_path, extra, expected):
+    (tmp_path / "noisy.yaml").write_text("r: {noise: -0.1}\n")
+    path = write(tmp_path, STUDY + extra)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    text = " ".join(result.output.split())
+    assert "Traceback" not in text
+    for part in expected:
+        assert part in text, text
+    assert not out.exists()
+
+
+def test_conditions_expand_and_only_estimator_runs_depend_on_the_seed(tmp_path):
+    path = write(tmp_path, STUDY + INFORMATION + "sweep: {axes: {seed: [1, 2]}}\n")
+    runs = load_study(path).runs
+    per = {name: [r for r in runs if r.information_name == name] for name in ("truth", "seen")}
+    # 3 controller tunings; the truth and believed runs are the same for every seed: once
+    assert len(per["truth"]) == 3 and len(per["seen"]) == 6
+    assert len(runs) == 3 + 6 + 3
+    assert {r.seed for r in per["seen"]} == {1, 2}
+    assert len({r.run_id for r in runs}) == len(runs)
+    # a truth run's id is what it was before information conditions existed
+    plain = load_study(write(tmp_path, STUDY, "plain.yaml")).runs
+    assert {r.run_id for r in plain} == {r.run_id for r in per["truth"]}

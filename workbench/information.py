@@ -116,22 +116,26 @@ class InformationChain:
             self.vse = VSE(ecu, estimator, sample_time, latency)
 
     def start(self, samples: int, seed: int, road_mu: float) -> None:
-        """Prepare a run of ``samples`` samples; noise from ``seed``."""
+        """Prepare a run of ``samples`` samples from friction ``road_mu``; noise from ``seed``."""
         self.sensors = Sensors(self.sensor_set, self.sample_time, samples, seed)
-        self.road_mu = road_mu
-        self.mu_known = self.information.mu_known(road_mu)
+        # a believed friction is fixed at the start (a factor applies to the starting road)
+        self.mu_told = self.information.mu_known(road_mu)
         self.truth: list[np.ndarray] = []
         self.u_prev = np.zeros(5)
 
-    def observe(self, k: int, s: np.ndarray, out: np.ndarray, decel_cmd: float) -> Knowledge:
-        """What the controller knows at sample ``k`` from the plant's state ``s`` and outputs."""
+    def observe(
+        self, k: int, s: np.ndarray, out: np.ndarray, decel_cmd: float, road_mu: float
+    ) -> Knowledge:
+        """What the controller knows at sample ``k`` from the plant's state ``s``, its outputs
+        and the road's friction now."""
+        self.mu_known = road_mu if self.information.mu == "truth" else self.mu_told
         self.sensors.measure(k, true_signals(s, out))
         held = self.sensors.latest(k)
         z_true = s[: Reduced.size()].copy()
         z, delta = z_true, float(s[Sim.delta])
         estimates = np.full(len(ESTIMATED) + 4, np.nan)
         if self.vse is not None:
-            estimate = self._estimate(k, z_true, held)
+            estimate = self._estimate(k, z_true, held, road_mu)
             x, std = estimate.x, estimate.std
             estimates = np.r_[x, std[-1], self._nees(estimate, k), estimate.nis,
                               estimate.rejected]  # fmt: skip
@@ -148,9 +152,9 @@ class InformationChain:
         """The command the controller sent at this sample (the VSE's input at the next)."""
         self.u_prev = np.asarray(torques, dtype=float).copy()
 
-    def _estimate(self, k: int, z_true: np.ndarray, held: np.ndarray):
+    def _estimate(self, k: int, z_true: np.ndarray, held: np.ndarray, road_mu: float):
         vse = self.vse
-        self.truth.append(z_true)
+        self.truth.append(np.r_[z_true, road_mu])
         delta_index = MEASURED.index("delta")
         if k == 0:
             speeds = held[[MEASURED.index(n) for n in MEASUREMENTS[3:]]]
@@ -164,14 +168,14 @@ class InformationChain:
         available = self.sensors.taken(m)[_ROWS]
         delta_m = taken[delta_index] if np.isfinite(taken[delta_index]) else held[delta_index]
         return vse.step(taken[_ROWS], available, float(delta_m), float(held[delta_index]),
-                        self.u_prev)  # fmt: skip
+                        self.u_prev, self.mu_known)  # fmt: skip
 
     def _nees(self, estimate, k: int) -> float:
         """NEES of the posterior of the measurement instant over the estimated states."""
         m = k - self.vse.latency
         if m < 0 or not np.isfinite(estimate.nis):
             return np.nan
-        truth = np.r_[self.truth[m], self.road_mu]
+        truth = self.truth[m]
         dims = len(ESTIMATED) if self.mu_known is None else Reduced.size()
         error = (estimate.x_post - truth)[:dims]
         return float(error @ np.linalg.solve(estimate.P_post[:dims, :dims], error))

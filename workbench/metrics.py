@@ -14,6 +14,8 @@ SATURATION_LEVEL = 0.95
 DEVIATION_TIME = 20.0
 DEVIATION_WINDOW_S = 3.0
 
+ESTIMATION_METRICS = ("sideslip_est_rms_deg", "yaw_rate_est_rms", "mu_est_end", "mean_nees",
+                      "vse_rejected")  # fmt: skip
 DEFINITIONS: dict[str, str] = {
     "recuperated_energy_J": "electrical energy into the battery terminals (motor efficiency map "
     "applied) over the braking phase, from the braking command's start to the end of the run",
@@ -31,6 +33,13 @@ DEFINITIONS: dict[str, str] = {
     "yaw_rate_rms_error": "root mean square of r - r_des over the braking phase [rad/s]",
     "max_tyre_utilisation": "largest sqrt(Fx^2 + Fy^2) / (mu Fz) over wheels and time",
     "front_saturated_s": f"time either front tyre spends above {SATURATION_LEVEL} utilisation",
+    "sideslip_est_rms_deg": "root mean square of the VSE's side-slip error atan(v_est / u_f_est) "
+    "- atan(v / u_f) over the run [deg] (empty when the condition runs no estimator)",
+    "yaw_rate_est_rms": "root mean square of r_est - r over the run [rad/s]",
+    "mu_est_end": "the VSE's friction estimate at the end of the run (= of braking)",
+    "mean_nees": "mean normalised estimation error squared of the VSE's posterior over the "
+    "estimated states (6 with mu estimated, else 5; a consistent filter averages that many)",
+    "vse_rejected": "measurement rows the VSE's innovation gate rejected over the run",
     "solve_time_median_us": "median wall time of the controller's step (perf_counter_ns)",
     "solve_time_p99_us": "99th percentile of the controller's step wall time",
     "solve_time_max_us": "largest controller step wall time",
@@ -94,6 +103,7 @@ def run_metrics(trace: pd.DataFrame, braking_start: float, sample_time: float) -
         return float(a.max()) if a.size else math.nan
 
     return {
+        **_estimation_metrics(trace),
         "recuperated_energy_J": recuperated,
         "stored_energy_J": stored,
         "braking_energy_J": braking,
@@ -107,6 +117,26 @@ def run_metrics(trace: pd.DataFrame, braking_start: float, sample_time: float) -
         "solve_time_median_us": float(np.median(solve)) if solve.size else math.nan,
         "solve_time_p99_us": float(np.percentile(solve, 99)) if solve.size else math.nan,
         "solve_time_max_us": float(solve.max()) if solve.size else math.nan,
+    }
+
+
+def _estimation_metrics(trace: pd.DataFrame) -> dict[str, float]:
+    """The VSE's errors and consistency (NaN when the run has no estimate)."""
+    if "u_f_est" not in trace or not trace["u_f_est"].notna().any():
+        return {name: math.nan for name in ESTIMATION_METRICS}
+    beta = np.arctan2(trace["v"].to_numpy(), trace["u_f"].to_numpy())
+    beta_est = np.arctan2(trace["v_est"].to_numpy(), trace["u_f_est"].to_numpy())
+    mu_est = trace["mu_est"].dropna().to_numpy()
+
+    def rms(a: np.ndarray) -> float:
+        return float(np.sqrt(np.nanmean(a**2)))
+
+    return {
+        "sideslip_est_rms_deg": rms(np.degrees(beta_est - beta)),
+        "yaw_rate_est_rms": rms(trace["r_est"].to_numpy() - trace["r"].to_numpy()),
+        "mu_est_end": float(mu_est[-1]) if mu_est.size else math.nan,
+        "mean_nees": float(trace["nees"].mean()),
+        "vse_rejected": float(trace["vse_rejected"].sum()),
     }
 
 

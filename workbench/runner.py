@@ -31,30 +31,65 @@ import pandas as pd
 
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
-from models.parameters import load_params
+from models.parameters import load_params, load_sensors
 from workbench.bound import energy_bound
 from workbench.files import atomic_path
+from workbench.information import InformationChain
 from workbench.metrics import DEFINITIONS, run_metrics, with_deviation
 from workbench.scenarios import resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
 from workbench.study import RunSpec
 
+INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
+                       "seed"]  # fmt: skip
 SUMMARY_COLUMNS = [
     "run_id", "study", "scenario", "controller", "tuning", "mu", "decel_cmd", "status", "reason",
-    *DEFINITIONS,
+    *INFORMATION_COLUMNS, *DEFINITIONS,
 ]  # fmt: skip
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
 _WORKER_CACHE: dict[tuple[str | None, str], tuple[CarModel, Simulator]] = {}
+_CARS: dict[str | None, CarModel] = {}
+_CHAINS: dict[str, InformationChain] = {}
+
+
+def _car(params_path: str | None) -> CarModel:
+    if params_path not in _CARS:
+        _CARS[params_path] = build_model(load_params(params_path))
+    return _CARS[params_path]
 
 
 def _simulator(params_path: str | None, settings: SimulationSettings) -> tuple[CarModel, Simulator]:
     key = (params_path, settings.model_dump_json())
     if key not in _WORKER_CACHE:
-        car = build_model(load_params(params_path))
+        car = _car(params_path)
         _WORKER_CACHE[key] = (car, Simulator(car, settings))
     return _WORKER_CACHE[key]
+
+
+def _ecu(spec: RunSpec) -> CarModel:
+    """The ECU's own model: the plant's unless the condition names controller_params."""
+    return _car(spec.information.controller_params or spec.params_path)
+
+
+def _chain(spec: RunSpec) -> InformationChain:
+    """The run's sensors, VSE and supervisor (built once per worker and condition)."""
+    key = "|".join(
+        [
+            spec.information.model_dump_json(),
+            str(spec.params_path),
+            (spec.sensors or load_sensors()).model_dump_json(),
+            spec.estimator.model_dump_json(),
+            spec.simulation.model_dump_json(),
+        ]
+    )
+    if key not in _CHAINS:
+        sensors = spec.sensors or load_sensors()
+        _CHAINS[key] = InformationChain(
+            spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
+        )
+    return _CHAINS[key]
 
 
 def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
@@ -68,6 +103,16 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
         "decel_cmd": spec.scenario.braking.decel,
         "status": status,
         "reason": reason,
+        "information": spec.information_name,
+        "info_state": spec.information.state,
+        "info_mu": spec.information.mu,
+        "mu_believed": spec.information.mu_known(spec.scenario.mu)
+        if spec.information.mu == "believed"
+        else math.nan,
+        "controller_params": Path(spec.information.controller_params).name
+        if spec.information.controller_params
+        else "",
+        "seed": spec.seed,
     }
 
 
@@ -139,9 +184,10 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         car, simulator = _simulator(spec.params_path, spec.simulation)
         driver = resolve_driver(car, spec.scenario)
         controller_spec = CONTROLLERS[spec.controller]
-        controller = controller_spec.build(car, controller_spec.tuning.model_validate(spec.tuning))
+        tuning = controller_spec.tuning.model_validate(spec.tuning)
+        controller = controller_spec.build(_ecu(spec), tuning)
         with native_stdout_silenced():
-            result = simulator.run(driver, controller)
+            result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
     except Exception as exc:  # a broken run is a failed row, not a broken study
         reason = f"{type(exc).__name__}: {exc}"
         last = traceback.extract_tb(exc.__traceback__)[-1]

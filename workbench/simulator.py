@@ -40,7 +40,7 @@ from workbench.scenarios import Driver, Strict
 
 COMMANDED = [f"{name}_cmd" for name in Input.names()]
 COLUMNS = ["t", *Sim.names(), *OUTPUTS, *COMMANDED, "decel_cmd", "solve_time_us", "iterations"]
-COLUMNS += INFO_COLUMNS
+COLUMNS += ["mu_road", *INFO_COLUMNS]
 COL = {name: i for i, name in enumerate(COLUMNS)}
 _OUT = {name: i for i, name in enumerate(OUTPUTS)}
 
@@ -117,14 +117,18 @@ class Simulator:
         observer: Callable[[list, list], None] | None = None,
         information: InformationChain | None = None,
         seed: int = 0,
+        road_mu: Callable[[float], float] | None = None,
     ) -> RunResult:
         """Simulate ``driver``'s scenario with ``controller``, which knows what ``information``
-        hands it (default: the truth); sensor noise from ``seed``. ``observer``, if given, sees
-        the arguments and results of every sample interval (what the plant's C package
-        replays)."""
+        hands it (default: the truth); sensor noise from ``seed``. ``road_mu(t)``, if given,
+        is the road's friction over time (held over each sample), else the scenario's mu.
+        ``observer``, if given, sees the arguments and results of every sample interval (what
+        the plant's C package replays)."""
         start = time.perf_counter()
         cfg, loop = self.settings, self.loop
-        mu, Ts = driver.scenario.mu, cfg.sample_time
+        Ts = cfg.sample_time
+        friction = road_mu or (lambda t: driver.scenario.mu)
+        mu = friction(0.0)
         n = round(driver.scenario.duration / Ts)
         log = np.full((n + 1, len(COLUMNS)), np.nan)
         statuses: list[str] = []
@@ -137,6 +141,7 @@ class Simulator:
             log[k, 1 : 1 + Sim.size()] = s
             log[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
             log[k, COL["decel_cmd"]] = driver.decel(t)
+            log[k, COL["mu_road"]] = mu
 
         s = self.initial_state(driver)
         out = np.asarray(loop.outputs(s, mu)).ravel()
@@ -146,8 +151,9 @@ class Simulator:
         last = n
         for k in range(n):
             t = k * Ts
+            mu = friction(t)
             record(k, s, out)
-            known = chain.observe(k, s, out, driver.decel(t))
+            known = chain.observe(k, s, out, driver.decel(t), mu)
             log[k, COL[INFO_COLUMNS[0]] :] = known.log
             try:
                 command = controller.step(t, known.z, known.reference)

@@ -7,8 +7,15 @@ A study YAML holds ``name``, optional ``description``, ``output`` (default
 tunings) and an optional ``sweep``: ``axes`` mapping a field path (``scenario.mu``,
 ``scenario.braking.decel``, ``tuning.<field>``, ``tuning.Q.2`` for one element of a vector
 field) to a list of values or a
-``{linspace: [start, stop, n]}`` / ``{logspace: [start_exp, stop_exp, n]}`` spec; the runs are
-the cartesian product (``mode: product``) or the element-wise zip (``mode: zip``) of the axes.
+``{linspace: [start, stop, n]}`` / ``{logspace: [start_exp, stop_exp, n]}`` spec (the axis
+``seed`` sweeps the sensor-noise seed); the runs are the cartesian product (``mode: product``)
+or the element-wise zip (``mode: zip``) of the axes.
+
+What the controllers know (:mod:`workbench.information`): ``information`` maps a condition name
+to :class:`~workbench.information.Information` (default ``{truth: {}}``), every condition runs
+every scenario x controller x tuning; ``seed`` (default 0) seeds the sensor noise, ``sensors`` is
+an override file for ``models/params/sensors.yaml`` and ``estimator`` the VSE's tuning
+(:class:`~controllers.vse.VSETuning`).
 
 A bad file raises :class:`StudyError`: one paragraph naming the file, the key path, the value
 and what is allowed.
@@ -18,7 +25,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -27,8 +34,16 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.registry import CONTROLLERS
-from models.parameters import ParameterError, load_params, validation_detail
+from controllers.vse import VSETuning
+from models.parameters import (
+    ParameterError,
+    SensorSet,
+    load_params,
+    load_sensors,
+    validation_detail,
+)
 from workbench.files import digest
+from workbench.information import Information
 from workbench.scenarios import Scenario, Strict
 from workbench.simulator import SimulationSettings
 
@@ -88,9 +103,10 @@ class Sweep(Strict):
     def _paths(cls, axes: dict[str, Any]) -> dict[str, Any]:
         for path in axes:
             head = path.split(".", 1)[0]
-            if head not in ("scenario", "tuning") or "." not in path:
+            if path != "seed" and (head not in ("scenario", "tuning") or "." not in path):
                 raise ValueError(
-                    f"axis '{path}' must start with 'scenario.' or 'tuning.' and name a field"
+                    f"axis '{path}' must be 'seed' or start with 'scenario.' or 'tuning.' and "
+                    "name a field"
                 )
         return axes
 
@@ -131,6 +147,17 @@ class Study(Strict):
     paper_values: list[PaperValue] = Field(default_factory=list)
     # the clairvoyant energy bound for every run (workbench.bound; one ipopt solve per run)
     bound: bool = False
+    information: dict[str, Information] = Field(default_factory=lambda: {"truth": Information()})
+    seed: int = Field(default=0, ge=0)
+    sensors: str | None = None
+    estimator: VSETuning = Field(default_factory=VSETuning)
+
+    @field_validator("information")
+    @classmethod
+    def _conditions(cls, information: dict[str, Information]) -> dict[str, Information]:
+        if not information:
+            raise ValueError("give at least one condition (truth: {} is the default)")
+        return information
 
     @field_validator("scenarios")
     @classmethod
@@ -155,22 +182,40 @@ class RunSpec:
     params_sha256: str  # of the resolved model parameters, whatever file they came from
     package_version: str
     bound: bool = False  # also compute the clairvoyant energy bound of this run
+    information_name: str = "truth"
+    # controller_params resolved to an absolute path
+    information: Information = field(default_factory=Information)
+    controller_params_sha256: str | None = None  # of the ECU model's resolved parameters
+    seed: int = 0
+    sensors: SensorSet | None = None  # None: models/params/sensors.yaml
+    estimator: VSETuning = field(default_factory=VSETuning)
 
     @property
     def run_id(self) -> str:
         """Content address: a hash of the run's fully resolved configuration, the model
-        parameters and the package version (the study's name and labels are not in it)."""
-        return digest(
-            {
-                "scenario": self.scenario.model_dump(mode="json"),
-                "controller": self.controller,
-                "tuning": self.tuning,
-                "simulation": self.simulation.model_dump(mode="json"),
-                "params": self.params_sha256,
-                "package": self.package_version,
-                "bound": self.bound,
-            }
-        )[:16]
+        parameters and the package version (the study's name and labels are not in it); of the
+        information condition only what differs from the truth (so truth runs keep their ids),
+        and the seed, sensors and estimator only where a VSE runs (elsewhere they change
+        nothing, and runs that differ only by them execute once)."""
+        config: dict[str, object] = {
+            "scenario": self.scenario.model_dump(mode="json"),
+            "controller": self.controller,
+            "tuning": self.tuning,
+            "simulation": self.simulation.model_dump(mode="json"),
+            "params": self.params_sha256,
+            "package": self.package_version,
+            "bound": self.bound,
+        }
+        info = self.information.model_dump(mode="json", exclude_defaults=True)
+        if self.controller_params_sha256 is not None:
+            info["controller_params"] = self.controller_params_sha256
+        if info:
+            config["information"] = info
+        if self.information.uses_estimator:
+            config["seed"] = self.seed
+            config["sensors"] = (self.sensors or load_sensors()).model_dump(mode="json")
+            config["estimator"] = self.estimator.model_dump(mode="json")
+        return digest(config)[:16]
 
 
 @dataclass(frozen=True)
@@ -210,6 +255,8 @@ def _apply(
     fields = set(defaults)
     for path, value in point.items():
         head, *rest = path.split(".")
+        if head == "seed":
+            continue
         if head == "scenario":
             scenario = _set_path(scenario, rest, value)
         elif rest[0] in fields:  # a tuning axis applies only where the field exists
@@ -229,12 +276,21 @@ def _tuning_label(name: str, applied: dict[str, Any]) -> str:
     return f"{name}[{values}]"
 
 
-def _expand(study: Study, label: str, params_path: str | None, params_sha256: str) -> list[RunSpec]:
-    """Every run: scenarios x controllers x tunings x sweep points, duplicates dropped."""
+def _expand(
+    study: Study,
+    label: str,
+    params_path: str | None,
+    params_sha256: str,
+    conditions: dict[str, tuple[Information, str | None]],
+    sensors: SensorSet | None,
+) -> list[RunSpec]:
+    """Every run: scenarios x controllers x tunings x conditions x sweep points, duplicates
+    dropped. ``conditions``: name -> (resolved condition, its ECU parameters' sha256)."""
     points = study.sweep.points() if study.sweep else [{}]
     runs: list[RunSpec] = []
     seen: set[tuple[str, str]] = set()
-    for scenario, entry in itertools.product(study.scenarios, study.controllers):
+    combos = itertools.product(study.scenarios, study.controllers, conditions.items())
+    for scenario, entry, (info_name, (info, ecu_sha256)) in combos:
         spec = CONTROLLERS[entry.name]
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
             scen, tun, applied = _apply(
@@ -264,6 +320,12 @@ def _expand(study: Study, label: str, params_path: str | None, params_sha256: st
                 params_sha256=params_sha256,
                 package_version=PACKAGE_VERSION,
                 bound=study.bound,
+                information_name=info_name,
+                information=info,
+                controller_params_sha256=ecu_sha256,
+                seed=int(point.get("seed", study.seed)),
+                sensors=sensors,
+                estimator=study.estimator,
             )
             if (tuning_name, run.run_id) not in seen:  # an axis that does not apply adds none
                 seen.add((tuning_name, run.run_id))
@@ -289,15 +351,38 @@ def load_study(path: Path | str) -> LoadedStudy:
         study = Study.model_validate(data)
     except ValidationError as exc:
         raise StudyError(_describe_error(label, exc, data)) from None
-    params_path = None
-    if study.params:
-        resolved = (path.parent / study.params).resolve()
-        if not resolved.is_file():
-            raise StudyError(f"{label}: 'params' = {study.params!r}: no such file ({resolved}).")
-        params_path = str(resolved)
+    params_path = _file(path, label, "params", study.params)
     try:
         params_sha256 = digest(load_params(params_path).model_dump())
     except ParameterError as exc:
         raise StudyError(f"{label}: 'params': {exc}") from None
-    runs = _expand(study, label, params_path, params_sha256)
+    conditions = {}
+    for name, info in study.information.items():
+        key = f"information.{name}.controller_params"
+        ecu_path = _file(path, label, key, info.controller_params)
+        ecu_sha256 = None
+        if ecu_path is not None:
+            try:
+                ecu_sha256 = digest(load_params(ecu_path).model_dump())
+            except ParameterError as exc:
+                raise StudyError(f"{label}: '{key}': {exc}") from None
+        conditions[name] = (info.model_copy(update={"controller_params": ecu_path}), ecu_sha256)
+    sensors = None
+    sensors_path = _file(path, label, "sensors", study.sensors)
+    if sensors_path is not None:
+        try:
+            sensors = load_sensors(sensors_path)
+        except ParameterError as exc:
+            raise StudyError(f"{label}: 'sensors': {exc}") from None
+    runs = _expand(study, label, params_path, params_sha256, conditions, sensors)
     return LoadedStudy(study=study, path=path, runs=runs)
+
+
+def _file(study_path: Path, label: str, key: str, value: str | None) -> str | None:
+    """The absolute path of a file a study names (relative to the study file), or None."""
+    if value is None:
+        return None
+    resolved = (study_path.parent / value).resolve()
+    if not resolved.is_file():
+        raise StudyError(f"{label}: '{key}' = {value!r}: no such file ({resolved}).")
+    return str(resolved)
