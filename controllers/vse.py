@@ -253,6 +253,8 @@ class VSE:
         self.history: deque[tuple[np.ndarray, np.ndarray, float]] = deque(maxlen=self.latency + 1)
         self.steps = 0
         self.x_now = self.x.copy()
+        # the arguments and results of the last step Function call (what codegen replays)
+        self.last_call: tuple[list, list] | None = None
 
     def step(
         self,
@@ -266,6 +268,7 @@ class VSE:
         """One sample: ``y``/``available`` taken ``latency`` samples ago at steer ``delta_m``,
         the newest steer reading ``delta_now``, and the command applied since the last sample
         (zeros at the first); ``mu_known`` the friction the car is told now, when it is."""
+        self.last_call = None
         u0 = self.u_applied
         average, self.u_applied = self.actuators(u0, u_cmd_prev)
         self.history.append((average, u0.copy(), delta_now))
@@ -281,9 +284,11 @@ class VSE:
         u_ahead = np.array([a for a, _, _ in ahead]).reshape(-1, Input.size()).T
         d_ahead = np.array([d for _, _, d in ahead])
         mask = np.where(np.isfinite(y), available, 0.0)
-        out = self._step(self.x, self.P, self.locked, u_interval, u_point, delta_m,
-                         np.nan_to_num(y), mask, self.q, self.r_rows, u_ahead, d_ahead)  # fmt: skip
-        x_post, P_post, x_now, nis, used, rejected, locked = (np.asarray(v) for v in out)
+        args = [self.x, self.P, self.locked, u_interval, u_point, delta_m, np.nan_to_num(y), mask,
+                self.q, self.r_rows, u_ahead, d_ahead]  # fmt: skip
+        out = [np.asarray(v) for v in self._step(*args)]
+        self.last_call = (args, out)
+        x_post, P_post, x_now, nis, used, rejected, locked = out
         self.x, self.P, self.locked = x_post.ravel(), P_post, locked.ravel()
         self.x_now = x_now.ravel()
         used_rows = int(used.item())

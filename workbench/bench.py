@@ -25,7 +25,14 @@ import numpy as np
 from controllers.registry import CONTROLLERS
 from models.build import CarModel
 from workbench import codegen
-from workbench.deploy import generate, paper_scenario_2
+from workbench.deploy import (
+    PLANT_DRIVER,
+    VSE_TARGET,
+    estimating_chain,
+    generate,
+    paper_scenario_2,
+    vse_recording,
+)
 from workbench.files import atomic_path
 from workbench.runner import run_all
 from workbench.scenarios import resolve_driver
@@ -76,6 +83,12 @@ ENTRIES = (
         note="energy_rti, horizon 20 x 50 ms",
     ),
     Entry(
+        "vse",
+        "vse",
+        {},
+        note="VSE (EKF) step, state and friction estimated, phased_regen braking",
+    ),
+    Entry(
         "nmpc_ipopt",
         "nmpc",
         {"solver": "ipopt", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
@@ -95,9 +108,14 @@ def percentiles(us: np.ndarray) -> dict[str, float]:
 
 
 def _python_run(car: CarModel, entry: Entry) -> np.ndarray:
-    spec = CONTROLLERS[entry.controller]
-    simulator = Simulator(car, SimulationSettings(controller_rate_hz=entry.rate_hz))
+    settings = SimulationSettings(controller_rate_hz=entry.rate_hz)
+    simulator = Simulator(car, settings)
     driver = resolve_driver(car, paper_scenario_2())
+    if entry.controller == VSE_TARGET:
+        spec = CONTROLLERS[PLANT_DRIVER]
+        chain = estimating_chain(car, settings)
+        return vse_recording(chain, spec.build(car, spec.tuning()), simulator, driver).step_us
+    spec = CONTROLLERS[entry.controller]
     result = simulator.run(driver, spec.build(car, spec.tuning.model_validate(entry.tuning)))
     return result.trace["solve_time_us"].dropna().to_numpy()
 
@@ -106,7 +124,11 @@ def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
     """Python and (if generated) C µs per step for one entry."""
     if not entry.generated:
         return {"python_us": percentiles(_python_run(car, entry)), "c_us": None}
-    tuning = CONTROLLERS[entry.controller].tuning.model_validate(entry.tuning)
+    tuning = (
+        "default"
+        if entry.controller == VSE_TARGET
+        else CONTROLLERS[entry.controller].tuning.model_validate(entry.tuning)
+    )
     out = folder / entry.name
     result = generate(car, entry.controller, tuning, out, SimulationSettings(), paper_scenario_2())
     codegen.build(out)
@@ -181,6 +203,8 @@ TARGETS = (
      lambda f: f["controllers"]["nmpc_rti"]["c_us"]["median"] <= 1000.0),
     ("NMPC RTI C >= 20x faster than ipopt to convergence",
      lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us") >= 20),
+    ("VSE step in C <= 20 µs (issue 15's target)",
+     lambda f: f["controllers"]["vse"]["c_us"]["median"] <= 20.0),
 )  # fmt: skip
 
 
@@ -215,7 +239,7 @@ def markdown(figures: dict) -> str:
         f"{figures['sim_realtime_factor']:.0f}x. Paper study (15 runs, 2 workers): "
         f"{figures['paper_study_wall_s']:.1f} s.",
         "",
-        "## Targets (issue 7)",
+        "## Targets (issues 7 and 15)",
         "",
     ]
     for label, check in TARGETS:

@@ -182,7 +182,7 @@ def _print_summary(summary) -> None:
 
 @app.command()
 def codegen(
-    target: Annotated[str, typer.Argument(help="Controller (sdre, ...) or plant.")],
+    target: Annotated[str, typer.Argument(help="Controller (sdre, ...), vse or plant.")],
     out: Annotated[Path, typer.Option(help="Folder of the C package.")],
     tuning: Annotated[
         str, typer.Option(help="Named tuning (`workbench list` shows them).")

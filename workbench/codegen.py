@@ -25,6 +25,7 @@ import json
 import string
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,29 +48,35 @@ class Trace:
 
     args: np.ndarray  # (steps, total argument size)
     results: np.ndarray  # (steps, total result size)
+    step_us: np.ndarray | None = None  # wall time of each recorded Python step [µs]
 
 
-def record(controller, run) -> Trace:
-    """Run ``run(recording_controller)`` and keep every (arguments, results) of the step
-    Function the controller reports in ``last_call`` (steps it made otherwise are skipped)."""
-    args, results = [], []
+def record(stepper, run) -> Trace:
+    """Run ``run(recorder)`` and keep every (arguments, results) of the step Function the
+    ``stepper`` (a controller, or the VSE) reports in ``last_call`` after each ``step`` (steps
+    it made otherwise are skipped). The recorder stands in for the stepper: it passes every
+    other attribute through."""
+    args, results, step_us = [], [], []
 
     class Recorder:
-        def reset(self, context):
-            controller.reset(context)
+        def __getattr__(self, name):
+            return getattr(stepper, name)
 
-        def step(self, t, z, reference):
-            command = controller.step(t, z, reference)
-            if controller.last_call is not None:
-                a, r = controller.last_call
+        def step(self, *step_args, **kwargs):
+            start = time.perf_counter_ns()
+            out = stepper.step(*step_args, **kwargs)
+            elapsed = time.perf_counter_ns() - start
+            if stepper.last_call is not None:
+                a, r = stepper.last_call
                 args.append(flat(a))
                 results.append(flat(r))
-            return command
+                step_us.append(elapsed / 1e3)
+            return out
 
     run(Recorder())
     if not args:
         raise ValueError("the run recorded no step of the deployed Function")
-    return Trace(np.vstack(args), np.vstack(results))
+    return Trace(np.vstack(args), np.vstack(results), np.array(step_us))
 
 
 def record_intervals(run) -> Trace:

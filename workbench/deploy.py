@@ -1,8 +1,10 @@
 """``workbench codegen``: which step a target generates and the run its C is verified on.
 
 Targets: the controllers that can hand over their step as one CasADi Function
-(:meth:`deployment`), and ``plant``: the closed loop's sample interval (the 8-DOF model's RK4
-steps, actuator lags, battery and energies) for hardware-in-the-loop style replay. The trace is
+(:meth:`deployment`), ``vse``: the Vehicle State Estimator's filter step (recorded with the
+state and friction estimated, phased_regen braking), and ``plant``: the closed loop's sample
+interval (the 8-DOF model's RK4 steps, actuator lags, battery and energies) for
+hardware-in-the-loop style replay. The trace is
 one run of the paper's scenario 2 (1.18 m/s^2 while cornering on mu 0.3), shortened to 5 s:
 straight running, the steering ramp, the steady turn and the first 3 s of braking.
 """
@@ -18,15 +20,20 @@ import numpy as np
 from controllers.base import Tuning
 from controllers.deployment import Deployment, Port
 from controllers.registry import CONTROLLERS
+from controllers.vse import VSETuning
 from models.build import CarModel
+from models.parameters import load_sensors
 from workbench import codegen
 from workbench.closed_loop import OUTPUTS, Sim, interval_function
 from workbench.files import digest
+from workbench.information import Information, InformationChain
 from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
 
 PLANT = "plant"
-PLANT_DRIVER = "phased_regen"  # the plant's trace needs some controller: the cheapest
+VSE_TARGET = "vse"
+PLANT_DRIVER = "phased_regen"  # the plant's and the VSE's trace need some controller: the cheapest
+ESTIMATED = Information(state="estimated", mu="estimated")
 
 
 class DeployError(Exception):
@@ -35,7 +42,10 @@ class DeployError(Exception):
 
 def deployable() -> list[str]:
     """Target names: controllers with a ``deployment`` method, and the plant."""
-    return [n for n, s in CONTROLLERS.items() if hasattr(s.build, "deployment")] + [PLANT]
+    return [n for n, s in CONTROLLERS.items() if hasattr(s.build, "deployment")] + [
+        VSE_TARGET,
+        PLANT,
+    ]
 
 
 def paper_scenario_2(shortened: bool = False) -> Scenario:
@@ -89,6 +99,27 @@ def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
     )
 
 
+def estimating_chain(car: CarModel, settings: SimulationSettings) -> InformationChain:
+    """Sensors, VSE (default tuning) and supervisor with the state and friction estimated."""
+    return InformationChain(ESTIMATED, car, load_sensors(), VSETuning(), settings.sample_time)
+
+
+def vse_recording(
+    chain: InformationChain, controller, simulator: Simulator, driver
+) -> codegen.Trace:
+    """The VSE's step calls (and their Python wall times) in one run of ``controller``."""
+    vse = chain.vse
+
+    def run_with(recorder) -> None:
+        chain.vse = recorder
+        try:
+            simulator.run(driver, controller, information=chain)
+        finally:
+            chain.vse = vse
+
+    return codegen.record(vse, run_with)
+
+
 def generate(
     car: CarModel,
     target: str,
@@ -104,15 +135,24 @@ def generate(
     tuning_name = tuning if isinstance(tuning, str) else "given"
     if target not in deployable():
         raise DeployError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
-    spec = CONTROLLERS[PLANT_DRIVER if target == PLANT else target]
+    driven = target in (PLANT, VSE_TARGET)  # the target is not the controller
+    spec = CONTROLLERS[PLANT_DRIVER if driven else target]
+    if target == VSE_TARGET and tuning not in ("default", VSETuning()):
+        raise DeployError("vse has one tuning, 'default' (controllers.vse.VSETuning)")
     if isinstance(tuning, str):
         try:
-            tuning = spec.preset("default" if target == PLANT else tuning)
+            tuning = spec.preset("default" if driven else tuning)
         except KeyError as exc:
             raise DeployError(exc.args[0]) from None
     controller = spec.build(car, tuning)
+    chain = estimating_chain(car, settings) if target == VSE_TARGET else None
     try:
-        deployment = plant_deployment(car, settings) if target == PLANT else controller.deployment()
+        if target == PLANT:
+            deployment = plant_deployment(car, settings)
+        elif chain is not None:
+            deployment = chain.vse.deployment()
+        else:
+            deployment = controller.deployment()
     except ValueError as exc:  # a tuning this target cannot generate
         known = ", ".join(spec.presets) or "none"
         raise DeployError(
@@ -120,7 +160,7 @@ def generate(
         ) from None
     config = {
         "target": target,
-        "tuning": tuning.model_dump(mode="json") if target != PLANT else None,
+        "tuning": tuning.model_dump(mode="json") if not driven else None,
         "params_sha256": digest(car.params.model_dump()),
         "settings": settings.model_dump(mode="json"),
         "scenario": scenario.model_dump(mode="json"),
@@ -135,12 +175,15 @@ def generate(
         trace = codegen.record_intervals(
             lambda observer: runs.append(simulator.run(driver, controller, observer))
         )
+    elif chain is not None:
+        trace = vse_recording(chain, controller, simulator, driver)
     else:
         trace = codegen.record(controller, lambda c: runs.append(simulator.run(driver, c)))
-    python_us = runs[0].trace["solve_time_us"].dropna().to_numpy()
+    # the VSE's own step times; a controller's (or the plant driver's) from its run
+    python_us = trace.step_us if chain else runs[0].trace["solve_time_us"].dropna().to_numpy()
     meta = {
         "target": target,
-        "tuning": tuning_name if target != PLANT else "-",
+        "tuning": tuning_name if not driven else "-",
         "function": deployment.function.name(),
         "trace": f"{scenario.name}, {len(trace.args)} samples",
         "fingerprint": codegen.fingerprint(config)[:16],

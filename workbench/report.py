@@ -19,6 +19,7 @@ import pandas as pd
 from models.layout import WHEEL_LABELS
 from models.parameters import ModelParams, load_params
 from models.tyre import MagicFormulaTyre
+from workbench.degradation import degradation_lines, estimation_figure, has_conditions
 from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
 from workbench.paper import paper_trends
@@ -60,7 +61,11 @@ TORQUES = {
 
 
 def _label(row: pd.Series) -> str:
-    return row.controller if row.tuning == "default" else f"{row.controller} / {row.tuning}"
+    label = row.controller if row.tuning == "default" else f"{row.controller} / {row.tuning}"
+    condition = row.get("information", "truth")
+    if isinstance(condition, str) and condition != "truth":
+        label += f" [{condition}, seed {row.seed}]"
+    return label
 
 
 def _cell(value: float, scale: float, fmt: str) -> str:
@@ -296,6 +301,19 @@ def _tradeoffs(summary: pd.DataFrame, folder: Path) -> list[str]:
     return lines
 
 
+def _estimation_plots(summary: pd.DataFrame, traces: dict, folder: Path) -> list[str]:
+    """Per scenario and condition, the VSE's estimates of the first seed's runs."""
+    lines = []
+    first = summary[(summary["status"] == "ok") & (summary["seed"] == summary["seed"].min())]
+    for (scenario, condition), group in first.groupby(["scenario", "information"], sort=False):
+        runs = [(_label(row).split(" [")[0], traces[row.run_id]) for _, row in group.iterrows()
+                if row.run_id in traces]  # fmt: skip
+        name = f"{scenario}_{condition}_estimation.png"
+        if estimation_figure(f"{scenario}, {condition}", runs, folder / name, _save):
+            lines += [f"![{name}](figures/{name})", ""]
+    return lines
+
+
 def write_report(out_dir: Path) -> Path:
     """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
     summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
@@ -312,6 +330,9 @@ def write_report(out_dir: Path) -> Path:
     }
     lines += _paper_comparison(summary, out_dir, traces)
     lines += _tradeoffs(summary, folder)
+    if has_conditions(summary):
+        lines += degradation_lines(summary)
+        lines += _estimation_plots(summary, traces, folder)
     table = dict(TABLE_COLUMNS)
     if "energy_bound_J" in summary.columns:
         table |= BOUND_TABLE_COLUMNS
