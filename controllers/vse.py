@@ -51,7 +51,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Tuning
-from controllers.deployment import Deployment, Port
+from controllers.deployment import TORQUES, Deployment, Port
 from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
@@ -312,7 +312,7 @@ class VSE:
 
     def deployment(self) -> Deployment:
         """The filter step for code generation."""
-        torque = "N m, " + ", ".join(Input.names())
+        torque = TORQUES
         state = "m/s, m/s, rad/s, rad, rad/s, -: " + ", ".join(ESTIMATED)
         inputs = (
             Port("x", state, "posterior at the previous measurement instant"),

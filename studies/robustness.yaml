@@ -1,10 +1,10 @@
 # What the controllers know, and what it costs them: the paper's scenarios 2 and 3 with SDRE Q2,
-# two-stage stability and NMPC stability (RTI) under six information conditions. The conditions
+# two-stage stability and NMPC stability (RTI) under seven information conditions. The conditions
 # with a Vehicle State Estimator run with three sensor-noise seeds; the others do not depend on
-# the seed (they run once and are reported for every seed). The estimator's tuning is the
+# the seed and run once. The estimator's tuning is the
 # default of controllers/vse.py (VSETuning), fixed before this study was first run.
 name: robustness
-description: Paper scenarios 2-3 x {SDRE Q2, two-stage stability, NMPC stability RTI} x {truth, estimated state, estimated state and mu, mu believed 1.2x and 0.8x, ECU model mass +10 % and cornering stiffness -15 %} x 3 noise seeds.
+description: Paper scenarios 2-3 x {SDRE Q2, two-stage stability, NMPC stability RTI} x {truth, estimated state, estimated state and mu, mu believed 1.2x and 0.8x, ECU model mass +10 % and cornering stiffness -15 % (true and estimated state and mu)} x 3 noise seeds.
 scenarios:
   - name: s2_decel_1.18
     steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
@@ -29,6 +29,8 @@ information:
   mu_believed_1.2: {mu: believed, mu_believed_factor: 1.2}
   mu_believed_0.8: {mu: believed, mu_believed_factor: 0.8}
   mismatch: {controller_params: params/ecu_mismatch.yaml}
+  # the realistic case: the ECU estimates everything, on its own (wrong) model
+  mismatch_estimated: {state: estimated, mu: estimated, controller_params: params/ecu_mismatch.yaml}
 sweep:
   axes:
     seed: [1, 2, 3]

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from workbench.metrics import DEFINITIONS
 from workbench.runner import run_all
 from workbench.study import load_study
 
@@ -27,7 +28,8 @@ def test_study_summary_unchanged(name, tmp_path):
     merged = reference.merge(summary, on=KEYS, suffixes=("_ref", ""), validate="one_to_one")
     assert len(merged) == len(reference) == len(summary)
     assert (merged["status"] == merged["status_ref"]).all()
-    metrics = [c for c in reference.columns if c not in KEYS and reference[c].dtype.kind == "f"]
+    metrics = [c for c in reference.columns if c in DEFINITIONS or c in ("mu", "decel_cmd")]
+    assert len(metrics) == len(reference.columns) - len(KEYS) - 3  # all but study, status, reason
     for column in metrics:
         np.testing.assert_allclose(
             merged[column], merged[f"{column}_ref"], rtol=1e-9, atol=1e-9, err_msg=column

@@ -105,7 +105,7 @@ def run(
     already have a result in the output folder are not run again."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from workbench.report import write_paper_values, write_report
+    from workbench.report import write_estimator, write_paper_values, write_report
     from workbench.runner import estimated_wall_s, pending, run_all
 
     if executor not in ("local", "dask"):
@@ -141,6 +141,7 @@ def run(
         except OSError as exc:  # e.g. no scheduler at that address
             _fail(f"--scheduler {scheduler}: {exc}")
     write_paper_values(loaded.study.paper_values, out_dir)
+    write_estimator(loaded, out_dir)
     report = write_report(out_dir)
     _print_summary(summary)
     console.print(f"wrote {out_dir / 'summary.csv'}, {out_dir / 'runs'}/, {report}")

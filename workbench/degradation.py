@@ -108,7 +108,9 @@ def estimation_figure(
         beta_est = np.degrees(np.arctan2(tr["v_est"], tr["u_f_est"]))
         top.plot(tr["t"], beta, color=c, lw=1.2, label=f"{label}: true")
         top.plot(tr["t"], beta_est, "--", color=c, lw=1, label=f"{label}: estimated")
-        bottom.plot(tr["t"], tr["mu_est"], color=c, lw=1.2, label=f"{label}: estimated")
+        told = bool((tr["mu_std_est"].fillna(0.0) == 0.0).all())  # mu given, not estimated
+        kind = "told (not estimated)" if told else "estimated"
+        bottom.plot(tr["t"], tr["mu_est"], color=c, lw=1.2, label=f"{label}: {kind}")
         band = tr["mu_std_est"]
         bottom.fill_between(tr["t"], tr["mu_est"] - band, tr["mu_est"] + band, color=c,
                             alpha=0.12, lw=0)  # fmt: skip

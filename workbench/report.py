@@ -6,6 +6,7 @@ Rendered from the saved results alone (``summary.csv`` and ``runs/*.parquet``), 
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from models.layout import WHEEL_LABELS
-from models.parameters import ModelParams, load_params
+from models.parameters import ModelParams, load_params, load_sensors
 from models.tyre import MagicFormulaTyre
 from workbench.degradation import degradation_lines, estimation_figure, has_conditions
 from workbench.files import atomic_path
@@ -193,6 +194,38 @@ PAPER_METRICS = {
 }
 
 
+ESTIMATOR_FILE = "estimator.json"
+
+
+def write_estimator(loaded, out_dir: Path) -> None:
+    """Save the VSE's tuning and the sensors of a study whose conditions run the VSE, for the
+    report (the tuning is reported with the results it produced)."""
+    runs = [r for r in loaded.runs if r.information.uses_estimator]
+    if not runs:
+        return
+    sensors = runs[0].sensors or load_sensors()
+    data = {"estimator": runs[0].estimator.model_dump(mode="json"),
+            "sensors": sensors.model_dump(mode="json")}  # fmt: skip
+    with atomic_path(out_dir / ESTIMATOR_FILE) as tmp:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def _estimator_lines(out_dir: Path) -> list[str]:
+    path = out_dir / ESTIMATOR_FILE
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    lines = ["### The estimator and the sensors of these runs", "",
+             "VSE tuning (controllers/vse.py, `VSETuning`; fixed before the study was run): "
+             + ", ".join(f"`{k}` = {v}" for k, v in data["estimator"].items()) + ".", "",
+             "| sensor | rate [Hz] | noise (1 sd) | bias (1 sd) | resolution | latency [s] |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, spec in data["sensors"].items():
+        lines.append(f"| {name} | {spec['rate_hz']:g} | {spec['noise']:g} | {spec['bias']:g} | "
+                     f"{spec['resolution']:g} | {spec['latency_s']:g} |")  # fmt: skip
+    return [*lines, ""]
+
+
 def write_paper_values(values: list, out_dir: Path) -> None:
     """Save a study's published values beside its results, for the report's comparison."""
     if not values:
@@ -332,6 +365,7 @@ def write_report(out_dir: Path) -> Path:
     lines += _tradeoffs(summary, folder)
     if has_conditions(summary):
         lines += degradation_lines(summary)
+        lines += _estimator_lines(out_dir)
         lines += _estimation_plots(summary, traces, folder)
     table = dict(TABLE_COLUMNS)
     if "energy_bound_J" in summary.columns:

@@ -273,6 +273,7 @@ def _results(
 SAMPLE_US = 130.0
 STEP_US = {"friction_only": 2.0, "phased_regen": 15.0, "sdre": 170.0, "two_stage": 250.0}
 NMPC_STEP_US = {"rti": 4000.0, "ipopt": 120000.0}  # horizon 20; roughly linear in the horizon
+VSE_STEP_US = 350.0  # sensors and the VSE's step from Python (workbench bench)
 WORKER_START_S = 3.0  # spawn, imports, model build
 
 
@@ -286,6 +287,7 @@ def estimated_wall_s(specs: list[RunSpec], jobs: int) -> float:
             step = NMPC_STEP_US[spec.tuning["solver"]] * spec.tuning["horizon"] / 20
         else:
             step = STEP_US.get(spec.controller, 200.0)
+        step += VSE_STEP_US if spec.information.uses_estimator else 0.0
         total += steps * (plant + step) * 1e-6
     workers = max(1, min(jobs, len(specs)))
     return total / workers + WORKER_START_S * (workers > 1)
