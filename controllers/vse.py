@@ -25,6 +25,11 @@ estimate stays at its prior (or its last value) and its variance grows with the 
 mu becomes observable only where the tyres work towards their peak: steady cornering at a good
 part of the friction, braking slips of a percent or more. Which of those a run provides depends
 on the controller and on what it believes: an estimate is only as good as the excitation.
+Measured on the 8-DOF plant (tests/test_vse.py, studies/robustness.yaml): on a straight coast
+the estimate stays within 0.01 of its prior while its standard deviation grows; in the paper's
+steady turn (0.6 mu g) the information is weak and the accelerometers' biases walk the
+estimate away from the prior (to about 0.7 on the 0.3 road); braking that works the front
+tyres brings it to within 0.03 of the road's mu within a second.
 
 **Gating and locked wheels.** Each measurement's innovation is compared with its predicted
 spread sqrt(S_ii); beyond ``gate`` it is rejected (counted). A locked or nearly locked wheel

@@ -40,8 +40,8 @@ def degradation(summary: pd.DataFrame) -> pd.DataFrame:
         mean_nees=("mean_nees", "mean"),
     ).reset_index()
     table[["energy_kJ", "energy_sd_kJ"]] *= 1e-3
-    truth = table[table["information"] == TRUTH].set_index(_KEYS[:3])
-    base = table.join(truth[["energy_kJ", "deviation_m"]], on=_KEYS[:3], rsuffix="_truth")
+    truth = table.loc[table["information"] == TRUTH, [*_KEYS[:3], "energy_kJ", "deviation_m"]]
+    base = table.merge(truth, on=_KEYS[:3], how="left", suffixes=("", "_truth"))
     table["energy_change_pct"] = 100.0 * (base["energy_kJ"] / base["energy_kJ_truth"] - 1.0)
     table["deviation_change_m"] = base["deviation_m"] - base["deviation_m_truth"]
     return table

@@ -12,6 +12,11 @@ line the car was on. (NOTES.md integrates the reference from t = 0; then the car
 the steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off that path by
 0.4 m/s before any braking, swamping the effect of the controllers.)
 
+What the controller knows at each sample (state, steer angle, friction, the supervisor's
+references) comes from an :class:`~workbench.information.InformationChain`: by default the
+truth; with sensors and the Vehicle State Estimator when the run's information condition says
+so. The road's friction may change over time (``road_mu``).
+
 A non-finite state, an exploding state or a spin-out ends the run as ``failed`` with the
 reason; what was logged until then is kept. A controller that raises, or returns non-finite
 torques, fails the run the same way.
