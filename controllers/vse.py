@@ -122,9 +122,10 @@ def vse_functions(car: CarModel, tuning: VSETuning, sample_time: float, latency:
     posterior of the previous measurement instant over one interval (estimated applied torques
     ``u_interval``, steer ``delta``), update with ``y`` (``available`` 0/1 per row; ``u_point``
     the torques at the instant), then predict ``x_now`` over the ``latency`` intervals to the
-    present (``u_ahead`` 5 x latency, ``delta_ahead``). A wheel whose speed the gate rejects
-    is ``locked``: the quasi-static model cannot hold it, so its tyre forces are taken at the
-    slip of its measured speed, in this update and the next prediction.
+    present (``u_ahead`` 5 x latency, ``delta_ahead``). A wheel whose speed the gate rejects,
+    or whose quasi-static slip sits at its peak bound, is ``locked``: the quasi-static model
+    cannot hold it, so its tyre forces are taken at the slip of its measured speed, in this
+    update and the next prediction. ``rejected`` counts the available rows not used.
     """
     p = car.params.vehicle
     x, u, delta = ca.SX.sym("x", NX), ca.SX.sym("u", Input.size()), ca.SX.sym("delta")
@@ -339,7 +340,7 @@ class VSE:
             Port("x_now", state, "estimate predicted to the present sample"),
             Port("nis", "-", "normalised innovation squared of the rows used"),
             Port("used", "-", "measurement rows used"),
-            Port("rejected", "-", "rows the innovation gate rejected"),
+            Port("rejected", "-", "rows not used: gated out, or a wheel at its quasi-static bound"),
             Port("locked_now", "-", "wheels found locked; feed back as locked"),
         )
         return Deployment(

@@ -74,12 +74,10 @@ class Information(Strict):
         """The friction the car is told, or None when it estimates it."""
         if self.mu == "truth":
             return road_mu
+        if self.mu == "believed" and self.mu_believed is not None:
+            return self.mu_believed
         if self.mu == "believed":
-            return (
-                self.mu_believed
-                if self.mu_believed is not None
-                else (self.mu_believed_factor * road_mu)
-            )
+            return self.mu_believed_factor * road_mu
         return None
 
 

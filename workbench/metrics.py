@@ -39,7 +39,8 @@ DEFINITIONS: dict[str, str] = {
     "mu_est_end": "the VSE's friction estimate at the end of the run (= of braking)",
     "mean_nees": "mean normalised estimation error squared of the VSE's posterior over the "
     "estimated states (6 with mu estimated, else 5; a consistent filter averages that many)",
-    "vse_rejected": "measurement rows the VSE's innovation gate rejected over the run",
+    "vse_rejected": "measurement rows the VSE did not use over the run: rejected by its "
+    "innovation gate, or wheel speeds of wheels at their quasi-static slip bound",
     "solve_time_median_us": "median wall time of the controller's step (perf_counter_ns)",
     "solve_time_p99_us": "99th percentile of the controller's step wall time",
     "solve_time_max_us": "largest controller step wall time",

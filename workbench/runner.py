@@ -75,17 +75,10 @@ def _ecu(spec: RunSpec) -> CarModel:
 
 def _chain(spec: RunSpec) -> InformationChain:
     """The run's sensors, VSE and supervisor (built once per worker and condition)."""
-    key = "|".join(
-        [
-            spec.information.model_dump_json(),
-            str(spec.params_path),
-            (spec.sensors or load_sensors()).model_dump_json(),
-            spec.estimator.model_dump_json(),
-            spec.simulation.model_dump_json(),
-        ]
-    )
+    sensors = spec.sensors or load_sensors()
+    parts = (spec.information, sensors, spec.estimator, spec.simulation)
+    key = "|".join([str(spec.params_path), *(part.model_dump_json() for part in parts)])
     if key not in _CHAINS:
-        sensors = spec.sensors or load_sensors()
         _CHAINS[key] = InformationChain(
             spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
         )
