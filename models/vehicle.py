@@ -58,10 +58,17 @@ class VehicleModel:
         self.x_pos = np.where(IS_FRONT > 0, p.a, -p.b)  # wheel x positions [m]
         self.y_pos = SIDE * p.l  # wheel y positions [m]
         self.Fz_static = 0.5 * p.m * p.g * np.where(IS_FRONT > 0, p.b, p.a) / p.L
-        kappa, alpha, mu = ca.SX.sym("kappa", 4), ca.SX.sym("alpha", 4), ca.SX.sym("mu")
+        kappa, alpha = ca.SX.sym("kappa", 4), ca.SX.sym("alpha", 4)
+        # one friction for the four wheels (the controllers' models), or one per wheel (the
+        # plant on a road of patches)
+        self._unit_forces, self._unit_forces_per_wheel = (
+            self._unit_forces_function(kappa, alpha, ca.SX.sym("mu", n)) for n in (1, 4)
+        )
+
+    def _unit_forces_function(self, kappa: ca.SX, alpha: ca.SX, mu: ca.SX) -> ca.Function:
         fx, fy = self.tyre.forces(kappa, alpha, 1.0, mu)
-        self._unit_forces = ca.Function(
-            "unit_tyre_forces",
+        return ca.Function(
+            f"unit_tyre_forces_{mu.numel()}",
             [kappa, alpha, mu],
             [fx, fy, ca.diag(ca.jacobian(fx, kappa))],
             ["kappa", "alpha", "mu"],
@@ -119,9 +126,12 @@ class VehicleModel:
         return self.Fz_static + T @ ca.solve(A, b)
 
     def tyre_forces(self, z: ca.SX, kappa: ca.SX, delta: Expr, mu: Expr) -> TyreForces:
-        """Tyre forces at given slips, with the loads they imply."""
+        """Tyre forces at given slips, with the loads they imply; ``mu`` one friction for the
+        four wheels or a 4-vector in :class:`Wheel` order."""
         alpha = self.slip_angles(z, delta)
-        fx, fy, dfx = self._unit_forces(kappa, alpha, mu)
+        per_wheel = isinstance(mu, ca.SX | ca.MX | ca.DM) and mu.numel() == 4
+        unit = self._unit_forces_per_wheel if per_wheel else self._unit_forces
+        fx, fy, dfx = unit(kappa, alpha, mu)
         e, g = self._to_vehicle_axes(fx, fy, delta)
         Fz = smooth_positive(self.wheel_loads(z, e, g), self.p.Fz_eps)
         return TyreForces(fx * Fz, fy * Fz, Fz, e * Fz, g * Fz, kappa, alpha, dfx * Fz)

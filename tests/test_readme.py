@@ -22,3 +22,15 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
     assert "workbench" in setup_and_run and "pytest" in setup_and_test
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert setup_and_test in ci
+
+
+def test_the_readme_road_example_is_a_valid_list_of_scenarios():
+    import yaml
+
+    from workbench.scenarios import Scenario
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### The road", 1)[1].split("\n### ", 1)[0]
+    block = re.findall(r"```yaml\n(.*?)```", section, flags=re.S)[0]
+    scenarios = [Scenario.model_validate(s) for s in yaml.safe_load(block)["scenarios"]]
+    assert [len(s.road.patches) for s in scenarios] == [1, 1]

@@ -16,7 +16,14 @@ from controllers.vse import NX, VSE, VSETuning
 from models.parameters import load_sensors
 from workbench.deploy import paper_scenario_2
 from workbench.information import Information, InformationChain
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.scenarios import (
+    BrakingProfile,
+    Patch,
+    Road,
+    Scenario,
+    SteeringProfile,
+    resolve_driver,
+)
 
 TS = 0.01
 COMMAND = np.array([100.0, 100.0, 150.0, 150.0, 200.0])  # N m: braking in a gentle turn
@@ -85,12 +92,11 @@ def test_twin_with_noise_is_consistent_nees_in_the_chi_square_interval(twin_filt
 
 
 def _run(car, simulator, scenario, information, controller="phased_regen", tuning=None,
-         seed=1, road_mu=None):  # fmt: skip
+         seed=1):  # fmt: skip
     spec = CONTROLLERS[controller]
     chain = InformationChain(information, car, load_sensors(), VSETuning(), TS)
     built = spec.build(car, tuning or spec.tuning())
-    result = simulator.run(resolve_driver(car, scenario), built, information=chain, seed=seed,
-                           road_mu=road_mu)  # fmt: skip
+    result = simulator.run(resolve_driver(car, scenario), built, information=chain, seed=seed)
     assert result.status == "ok", result.reason
     return result.trace
 
@@ -134,16 +140,19 @@ def test_friction_stays_at_its_prior_on_a_straight_coast_and_its_variance_grows(
 
 
 def test_friction_follows_a_drop_of_the_road(car, simulator):
-    """A test road: 0.4, then 0.2 from t = 7 s, braking 0.8 m/s^2 in a turn at 80 km/h."""
+    """A test road: 0.4, then 0.2 after 150 m (about 7 s), braking 0.8 m/s^2 in a turn at
+    80 km/h."""
     scenario = Scenario(
         name="drop", speed_kmh=80.0, mu=0.4, duration=12.0,
+        road=Road(patches=[Patch(s_min=150.0, mu=0.2)]),
         steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.3),
         braking=BrakingProfile(t_start=3.0, decel=0.8),
     )  # fmt: skip
-    trace = _run(car, simulator, scenario, Information(mu="estimated"),
-                 road_mu=lambda t: 0.4 if t < 7.0 else 0.2)  # fmt: skip
-    before = trace[(trace.t >= 4.0) & (trace.t < 7.0)]
-    after = trace[trace.t >= 8.0].dropna(subset=["mu_est"])
+    trace = _run(car, simulator, scenario, Information(mu="estimated"))
+    drop = trace.loc[trace.mu_mean < 0.4, "t"].iloc[0]
+    assert 6.5 < drop < 7.5
+    before = trace[(trace.t >= 4.0) & (trace.t < drop)]
+    after = trace[trace.t >= drop + 1.0].dropna(subset=["mu_est"])
     assert np.abs(before.mu_est - 0.4).max() < 0.05
     assert np.abs(after.mu_est - 0.2).max() < 0.03
 

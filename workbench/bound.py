@@ -29,7 +29,7 @@ import pandas as pd
 from controllers.base import motor_torque_limit
 from controllers.nmpc import stage_functions
 from models.build import CarModel
-from models.layout import Input, Reduced
+from models.layout import WHEEL_LABELS, Input, Reduced
 
 KN = 1000.0
 DT = 0.05
@@ -53,7 +53,14 @@ def energy_bound(
     car: CarModel, trace: pd.DataFrame, braking_start: float, mu: float, deviation_budget: float
 ) -> Bound:
     """The bound for the run whose time series is ``trace`` (the simulator's, with its
-    ``deviation``), braking from ``braking_start`` on road friction ``mu``."""
+    ``deviation``), braking from ``braking_start`` on road friction ``mu``. Its model takes one
+    friction: a run whose wheels met other frictions (a road of patches) raises ValueError."""
+    wheels = trace[[f"mu_{w}" for w in WHEEL_LABELS]].to_numpy()
+    if not np.all(wheels == mu):
+        raise ValueError(
+            f"the clairvoyant bound takes one friction (mu = {mu}); this run's wheels met "
+            f"{sorted(set(np.unique(wheels).tolist()))}: a road of patches has no bound"
+        )
     p = car.params.vehicle
     end = float(trace["t"].iloc[-1])
     N = int(np.floor((end - braking_start) / DT + 1e-9))

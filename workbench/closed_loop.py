@@ -26,10 +26,12 @@ from models.compiled import compiled
 from models.integration import rk4_step
 from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, Reduced, State
 from models.steady_state import reference_model
+from workbench.scenarios import MAX_PATCHES, PATCH_FIELDS
 
 # Simulation state: the plant's State first, then the augmenting signals: the applied torques
 # after the actuator lag [N m], the front wheel steer angle [rad], the battery SoC, the nominal
-# path's heading [rad] and position [m], and the energies since t = 0 [J].
+# path's heading [rad] and position [m], the energies since t = 0 [J] and the distance the car
+# has travelled [m] (where road patches that begin at a distance start).
 Sim = Layout(
     "Sim",
     [
@@ -43,6 +45,7 @@ Sim = Layout(
         "E_braking",
         "E_recuperated",
         "E_stored",
+        "s_path",
     ],
     start=0,
 )
@@ -58,23 +61,54 @@ OUTPUTS += ["motor_limit"]
 # speed [rad/s] and torque at its shaft [N m, > 0 braking], the battery's terminal voltage [V]
 # and current [A, > 0 charging]
 OUTPUTS += ["f_x", "f_y", "omega_m", "M_m", "V_batt", "I_batt"]
+# the road's friction under each wheel, and the mean of the four (what one-mu models are told)
+OUTPUTS += [f"mu_{w}" for w in WHEEL_LABELS] + ["mu_mean"]
+ROAD_SIZE = 1 + MAX_PATCHES * len(PATCH_FIELDS)
+
+
+def wheel_friction(model, s: ca.SX, road: ca.SX) -> ca.SX:
+    """The friction under each wheel [4, Wheel order] from the road vector
+    (:func:`workbench.scenarios.road_vector`): the last patch holding the wheel centre's
+    position in the road frame (and the distance travelled), else the road's mu. Evaluated
+    at every RK4 stage, so a wheel meets a patch edge where it crosses it."""
+    c, sn = ca.cos(s[Sim.psi]), ca.sin(s[Sim.psi])
+    X = s[Sim.x] + c * model.x_pos - sn * model.y_pos
+    Y = s[Sim.y] + sn * model.x_pos + c * model.y_pos
+    travelled = s[Sim.s_path]
+    mu = ca.repmat(road[0], 4, 1)
+    for j in range(MAX_PATCHES):
+        x_min, x_max, y_min, y_max, s_min, s_max, mu_j = (
+            road[1 + j * len(PATCH_FIELDS) + k] for k in range(len(PATCH_FIELDS))
+        )
+        inside = (x_min <= X) * (x_max >= X) * (y_min <= Y) * (y_max >= Y)
+        inside = inside * (travelled >= s_min) * (travelled <= s_max)
+        mu = ca.if_else(inside, mu_j, mu)
+    return mu
+
+
+def mean_friction(mu: ca.SX) -> ca.SX:
+    """The four wheels' mean friction, by pairs, so that four equal values give that value
+    exactly (a uniform road gives the numbers of a scalar mu bit for bit)."""
+    return 0.5 * (0.5 * (mu[0] + mu[1]) + 0.5 * (mu[2] + mu[3]))
 
 
 @dataclass(frozen=True)
 class ClosedLoop:
     """CasADi Functions of the closed loop for one model and sample period."""
 
-    interval: ca.Function  # (s, M_cmd[5], delta_rate, mu, tau) -> (s_next, outputs at s_next)
-    outputs: ca.Function  # (s, mu) -> outputs
+    interval: ca.Function  # (s, M_cmd[5], delta_rate, road, tau) -> (s_next, outputs at s_next)
+    outputs: ca.Function  # (s, road) -> outputs
 
 
 def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
     p = car.params.vehicle
     s = ca.SX.sym("s", Sim.size())
     M_cmd = ca.SX.sym("M_cmd", Input.size())
-    delta_rate, mu, tau = ca.SX.sym("delta_rate"), ca.SX.sym("mu"), ca.SX.sym("tau")
+    delta_rate, road, tau = ca.SX.sym("delta_rate"), ca.SX.sym("road", ROAD_SIZE), ca.SX.sym("tau")
     x, M_app, delta = s[PLANT], s[APPLIED], s[Sim.delta]
-    dx, forces = car.vehicle.plant(x, M_app, delta, mu)
+    mu_wheels = wheel_friction(car.vehicle, s, road)
+    mu = mean_friction(mu_wheels)
+    dx, forces = car.vehicle.plant(x, M_app, delta, mu_wheels)
     omega = x[WHEEL_SPEEDS]
     omega_front = 0.5 * (omega[0] + omega[1])
     P_motor = car.powertrain.motor_power(M_app[Input.M_rb], omega_front)
@@ -98,15 +132,16 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
         P_braking,
         P_motor,
         P_stored,
+        speed,
     )
     dynamics = ca.Function(
         "closed_loop",
-        [s, M_cmd, delta_rate, mu, tau],
+        [s, M_cmd, delta_rate, road, tau],
         [ds],
-        ["s", "M_cmd", "delta_rate", "mu", "tau"],
+        ["s", "M_cmd", "delta_rate", "road", "tau"],
         ["ds"],
     )
-    util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu * forces.Fz)
+    util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu_wheels * forces.Fz)
     f_x, f_y = car.vehicle.imu_specific_force(x[: Reduced.size()], forces)
     gear = car.params.motor.gear_ratio
     outputs = ca.vertcat(
@@ -136,15 +171,17 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
         M_app[Input.M_rb] / gear,
         V_batt,
         I_batt,
+        mu_wheels,
+        mu,
     )
     if outputs.numel() != len(OUTPUTS):
         raise AssertionError(f"{outputs.numel()} outputs for {len(OUTPUTS)} names")
-    out = ca.Function("closed_loop_outputs", [s, mu], [outputs], ["s", "mu"], ["outputs"])
+    out = ca.Function("closed_loop_outputs", [s, road], [outputs], ["s", "road"], ["outputs"])
     return dynamics, out
 
 
 def interval_function(car: CarModel, sample_time: float, plant_step: float) -> ca.Function:
-    """``closed_loop_interval(s, M_cmd, delta_rate, mu, tau) -> (s_next, outputs)``: one sample
+    """``closed_loop_interval(s, M_cmd, delta_rate, road, tau) -> (s_next, outputs)``: one sample
     period as ``round(sample_time / plant_step)`` RK4 steps (MX over one SX step: generates)."""
     substeps = round(sample_time / plant_step)
     if substeps < 1 or abs(substeps * plant_step - sample_time) > 1e-9 * sample_time:
@@ -156,15 +193,15 @@ def interval_function(car: CarModel, sample_time: float, plant_step: float) -> c
     step = rk4_step(dynamics, sample_time / substeps, substeps=1)
     s = ca.MX.sym("s", Sim.size())
     M_cmd = ca.MX.sym("M_cmd", Input.size())
-    delta_rate, mu, tau = ca.MX.sym("delta_rate"), ca.MX.sym("mu"), ca.MX.sym("tau")
+    delta_rate, road, tau = ca.MX.sym("delta_rate"), ca.MX.sym("road", ROAD_SIZE), ca.MX.sym("tau")
     sk = s
     for _ in range(substeps):
-        sk = step(sk, M_cmd, delta_rate, mu, tau)
+        sk = step(sk, M_cmd, delta_rate, road, tau)
     return ca.Function(
         "closed_loop_interval",
-        [s, M_cmd, delta_rate, mu, tau],
-        [sk, outputs(sk, mu)],
-        ["s", "M_cmd", "delta_rate", "mu", "tau"],
+        [s, M_cmd, delta_rate, road, tau],
+        [sk, outputs(sk, road)],
+        ["s", "M_cmd", "delta_rate", "road", "tau"],
         ["s_next", "outputs"],
     )
 

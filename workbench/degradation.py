@@ -115,7 +115,7 @@ def estimation_figure(
         bottom.fill_between(tr["t"], tr["mu_est"] - band, tr["mu_est"] + band, color=c,
                             alpha=0.12, lw=0)  # fmt: skip
     road = runs[0][1]
-    bottom.plot(road["t"], road["mu_road"], "k", lw=1.5, label="road")
+    bottom.plot(road["t"], road["mu_mean"], "k", lw=1.5, label="road (mean under the wheels)")
     top.set(ylabel="side slip [deg]", title=f"{scenario}: the VSE's side slip and friction")
     bottom.set(xlabel="t [s]", ylabel="mu [-] (estimate ± 1 sd)", ylim=(0.0, 1.0))
     for ax in (top, bottom):

@@ -84,7 +84,12 @@ def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
             Port("s", "SI", f"closed-loop state: {names}"),
             Port("M_cmd", "N m", "commanded torques M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb"),
             Port("delta_rate", "rad/s", "driver's steer rate over the interval"),
-            Port("mu", "-", "road friction coefficient"),
+            Port(
+                "road",
+                "m, -",
+                "the road: mu, then per patch x_min, x_max, y_min, y_max, "
+                "s_min, s_max, mu (workbench.scenarios.road_vector)",
+            ),
             Port("tau", "s", "actuator time constant"),
         ),
         (

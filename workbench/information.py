@@ -8,8 +8,10 @@ with the supervisor's references computed from them (:mod:`controllers.superviso
 
 - ``state: truth`` the plant's state and steer angle; ``estimated`` the VSE's estimate and the
   measured steer angle.
-- ``mu: truth`` the road's friction; ``estimated`` the VSE's friction state; ``believed`` a fixed
-  value (``mu_believed``) or a factor on the road's friction (``mu_believed_factor``).
+- ``mu: truth`` the road's friction: on a road of patches the mean of the four wheels'
+  frictions (every family's model takes one mu for the four wheels); ``estimated`` the VSE's
+  friction state; ``believed`` a fixed value (``mu_believed``) or a factor on the road's
+  friction at the start (``mu_believed_factor``).
 - ``controller_params``: a parameter override file for the ECU's own model (controllers, VSE,
   supervisor): the plant, the nominal path and the energy bound keep the true car.
 """

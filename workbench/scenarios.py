@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from models.build import CarModel
@@ -48,15 +49,57 @@ class BrakingProfile(Strict):
     decel: float = Field(ge=0.0, le=10.0)
 
 
+MAX_PATCHES = 8
+FAR = 1e30  # an unbounded side of a patch
+PATCH_FIELDS = ("x_min", "x_max", "y_min", "y_max", "s_min", "s_max", "mu")
+
+
+class Patch(Strict):
+    """A rectangle of the road with its friction: x, y in the road frame [m] (x along the car's
+    initial heading, y to its left, the car's CG starts at the origin), s the distance the CG
+    has travelled [m]. A bound left out is open: ``{y_min: 0, mu: 0.8}`` is the left half of
+    the road (split-mu), ``{s_min: 150, mu: 0.2}`` everything once the CG has travelled 150 m
+    (all four wheels at once, wherever the path went). A wheel's friction is the last patch
+    that holds its contact point (the wheel centre), else the scenario's ``mu``."""
+
+    mu: float = Field(gt=0.0, le=1.5)
+    x_min: float | None = None
+    x_max: float | None = None
+    y_min: float | None = None
+    y_max: float | None = None
+    s_min: float | None = Field(default=None, ge=0.0)
+    s_max: float | None = Field(default=None, ge=0.0)
+
+
+class Road(Strict):
+    """Friction patches on top of the scenario's uniform ``mu``."""
+
+    patches: list[Patch] = Field(min_length=1, max_length=MAX_PATCHES)
+
+
 class Scenario(Strict):
-    """One driving situation. ``speed_kmh`` initial speed, straight and free rolling."""
+    """One driving situation. ``speed_kmh`` initial speed, straight and free rolling; ``mu``
+    the road's friction, with ``road`` patches of other friction on it."""
 
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
     speed_kmh: float = Field(default=100.0, gt=5.0, le=250.0)
     mu: float = Field(default=0.3, ge=0.05, le=1.5)
+    road: Road | None = None
     steering: SteeringProfile
     braking: BrakingProfile
     duration: float = Field(default=20.0, gt=0.0, le=600.0)
+
+
+def road_vector(scenario: Scenario) -> np.ndarray:
+    """The road as the closed loop takes it: [mu, then per patch x_min, x_max, y_min, y_max,
+    s_min, s_max, mu], :data:`MAX_PATCHES` patches (unused ones hold no point)."""
+    rows = np.tile([FAR, -FAR, FAR, -FAR, FAR, -FAR, 0.0], (MAX_PATCHES, 1))
+    for i, patch in enumerate(scenario.road.patches if scenario.road else []):
+        bounds = [getattr(patch, name) for name in PATCH_FIELDS[:-1]]
+        rows[i] = [
+            (-FAR if k % 2 == 0 else FAR) if b is None else b for k, b in enumerate(bounds)
+        ] + [patch.mu]
+    return np.r_[scenario.mu, rows.ravel()]
 
 
 def _ramp(t: float, t_start: float, ramp_s: float) -> float:

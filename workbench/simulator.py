@@ -15,7 +15,7 @@ the steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off
 What the controller knows at each sample (state, steer angle, friction, the supervisor's
 references) comes from an :class:`~workbench.information.InformationChain`: by default the
 truth; with sensors and the Vehicle State Estimator when the run's information condition says
-so. The road's friction may change over time (``road_mu``).
+so. The road (:class:`~workbench.scenarios.Road`) gives each wheel its own friction.
 
 A non-finite state, an exploding state or a spin-out ends the run as ``failed`` with the
 reason; what was logged until then is kept. A controller that raises, or returns non-finite
@@ -41,11 +41,11 @@ from models.parameters import load_sensors
 from models.vehicle import free_rolling_state
 from workbench.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
 from workbench.information import INFO_COLUMNS, Information, InformationChain
-from workbench.scenarios import Driver, Strict
+from workbench.scenarios import Driver, Strict, road_vector
 
 COMMANDED = [f"{name}_cmd" for name in Input.names()]
 COLUMNS = ["t", *Sim.names(), *OUTPUTS, *COMMANDED, "decel_cmd", "solve_time_us", "iterations"]
-COLUMNS += ["mu_road", *INFO_COLUMNS]
+COLUMNS += INFO_COLUMNS
 COL = {name: i for i, name in enumerate(COLUMNS)}
 _OUT = {name: i for i, name in enumerate(OUTPUTS)}
 
@@ -122,18 +122,15 @@ class Simulator:
         observer: Callable[[list, list], None] | None = None,
         information: InformationChain | None = None,
         seed: int = 0,
-        road_mu: Callable[[float], float] | None = None,
     ) -> RunResult:
         """Simulate ``driver``'s scenario with ``controller``, which knows what ``information``
-        hands it (default: the truth); sensor noise from ``seed``. ``road_mu(t)``, if given,
-        is the road's friction over time (held over each sample), else the scenario's mu.
-        ``observer``, if given, sees the arguments and results of every sample interval (what
-        the plant's C package replays)."""
+        hands it (default: the truth); sensor noise from ``seed``. ``observer``, if given, sees
+        the arguments and results of every sample interval (what the plant's C package
+        replays)."""
         start = time.perf_counter()
         cfg, loop = self.settings, self.loop
         Ts = cfg.sample_time
-        friction = road_mu or (lambda t: driver.scenario.mu)
-        mu = friction(0.0)
+        road = road_vector(driver.scenario)
         n = round(driver.scenario.duration / Ts)
         log = np.full((n + 1, len(COLUMNS)), np.nan)
         statuses: list[str] = []
@@ -146,19 +143,17 @@ class Simulator:
             log[k, 1 : 1 + Sim.size()] = s
             log[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
             log[k, COL["decel_cmd"]] = driver.decel(t)
-            log[k, COL["mu_road"]] = mu
 
         s = self.initial_state(driver)
-        out = np.asarray(loop.outputs(s, mu)).ravel()
+        out = np.asarray(loop.outputs(s, road)).ravel()
         chain = information or self.truth_chain()
-        chain.start(n, seed, mu)
+        chain.start(n, seed, out[_OUT["mu_mean"]])
         controller.reset(ControlContext(sample_time=Ts))
         last = n
         for k in range(n):
             t = k * Ts
-            mu = friction(t)
             record(k, s, out)
-            known = chain.observe(k, s, out, driver.decel(t), mu)
+            known = chain.observe(k, s, out, driver.decel(t), out[_OUT["mu_mean"]])
             log[k, COL[INFO_COLUMNS[0]] :] = known.log
             try:
                 command = controller.step(t, known.z, known.reference)
@@ -180,7 +175,7 @@ class Simulator:
             applied = np.maximum(torques, 0.0)
             applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
             delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
-            args = [s, applied, delta_rate, mu, cfg.actuator_tau_s]
+            args = [s, applied, delta_rate, road, cfg.actuator_tau_s]
             s_next, out_next = loop.interval(*args)
             if observer is not None:
                 observer(args, [s_next, out_next])

@@ -304,6 +304,12 @@ def _expand(
             except ValidationError as exc:
                 where = f"scenarios[{scenario.name}] (sweep point {point})"
                 raise StudyError(_describe_error(label, exc, scen, where)) from None
+            if study.bound and scenario_run.road is not None:
+                raise StudyError(
+                    f"{label}: 'bound' = true, but scenario {scenario.name!r} has a road of "
+                    "patches: the clairvoyant bound takes one friction for the four wheels; "
+                    "set bound: false or remove 'road'."
+                )
             try:
                 tuning = spec.tuning.model_validate(tun)
             except ValidationError as exc:
