@@ -256,13 +256,29 @@ def _lookup(data: Any, loc: tuple[Any, ...]) -> tuple[bool, Any]:
     return True, node
 
 
+def _data_path(data: Any, loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """``loc`` without the tags pydantic adds for a member of a tagged union (keys the data
+    does not have, followed by a key it has), so the path names the file's own keys."""
+    path: list[Any] = []
+    node: Any = data
+    for i, key in enumerate(loc):
+        tag = isinstance(node, dict) and key not in node and i + 1 < len(loc)
+        if tag and loc[i + 1] in node:
+            continue
+        path.append(key)
+        found, node = _lookup(node, (key,))
+        if not found:
+            return (*path, *loc[i + 1 :])
+    return tuple(path)
+
+
 def validation_detail(
     exc: ValidationError, data: Any, prefix: str = "", unknown_key: str | None = None
 ) -> str:
     """What is wrong, in one sentence: the key path (after ``prefix``), the value given, and what
     is allowed. ``unknown_key`` replaces pydantic's words for a key that is not allowed."""
     err = exc.errors()[0]
-    loc = tuple(err["loc"])
+    loc = _data_path(data, tuple(err["loc"]))
     key = ".".join([prefix, *(str(k) for k in loc)] if prefix else [str(k) for k in loc])
     key = key or "(top level)"
     msg = err["msg"].removeprefix("Value error, ")

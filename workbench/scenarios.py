@@ -7,10 +7,12 @@ t = 14 s a 0.5 s ramp to the demanded deceleration, held; the run ends at 20 s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
 from models.build import CarModel
 from models.steady_state import SteadyStateSolver
@@ -25,20 +27,90 @@ class Strict(BaseModel):
 class SteeringProfile(Strict):
     """Ramp from 0 at ``t_start`` over ``ramp_s`` to the front wheel angle delta_0, then hold.
 
-    delta_0 is given directly [rad, > 0 left] or as the steady lateral acceleration it produces,
-    ``lateral_accel_fraction`` of mu g at the initial speed (solved on the 8-DOF model).
+    delta_0 is given directly [rad, > 0 left], as the steady lateral acceleration it produces,
+    ``lateral_accel_fraction`` of mu g at the initial speed, or as the steady circle of
+    ``radius_m`` at the initial speed (> 0 left; both solved on the 8-DOF model).
     """
 
     t_start: float = Field(default=3.0, ge=0.0)
     ramp_s: float = Field(default=1.0, gt=0.0, le=60.0)
     delta_0: float | None = Field(default=None, ge=-0.3, le=0.3)
     lateral_accel_fraction: float | None = Field(default=None, gt=-0.95, lt=0.95)
+    radius_m: float | None = None
 
     @model_validator(mode="after")
     def _one_of(self) -> SteeringProfile:
-        if (self.delta_0 is None) == (self.lateral_accel_fraction is None):
-            raise ValueError("give exactly one of delta_0 and lateral_accel_fraction")
+        given = [self.delta_0, self.lateral_accel_fraction, self.radius_m]
+        if sum(v is not None for v in given) != 1:
+            raise ValueError("give exactly one of delta_0, lateral_accel_fraction and radius_m")
+        if self.radius_m is not None and abs(self.radius_m) < 5.0:
+            raise ValueError("radius_m must be at least 5 m in magnitude")
         return self
+
+    def angle(self, t: float, amplitude: float) -> float:
+        """Front wheel steer angle [rad] at time t [s] for the resolved delta_0 ``amplitude``."""
+        return amplitude * _ramp(t, self.t_start, self.ramp_s)
+
+
+G_STANDARD = 9.80665  # m/s^2, for "0.3 g"
+
+
+class SineWithDwell(Strict):
+    """The sine-with-dwell steer of FMVSS 126 (49 CFR 571.126, its sine-with-dwell test): a sine of
+    ``frequency_hz`` (0.7 Hz) from ``t_start``, held for ``dwell_s`` (0.5 s) at its second peak,
+    then completed to zero. Amplitude [rad of front wheel angle, > 0 first to the left or
+    ``direction: right``]: given, or ``amplitude_A`` times A, the steer that gives a steady
+    lateral acceleration of ``A_lateral_accel`` (default 0.3 g, the standard's slowly
+    increasing steer) or ``A_lateral_accel_fraction`` of mu g (for low friction, where 0.3 g is
+    not reachable) at the initial speed. The standard states A as a hand-wheel angle; with a
+    fixed steering ratio the multiples are the same."""
+
+    kind: Literal["sine_with_dwell"]
+    t_start: float = Field(default=1.0, ge=0.0)
+    frequency_hz: float = Field(default=0.7, gt=0.0, le=5.0)
+    dwell_s: float = Field(default=0.5, ge=0.0, le=5.0)
+    direction: Literal["left", "right"] = "left"
+    amplitude_rad: float | None = Field(default=None, gt=0.0, le=0.3)
+    amplitude_A: float | None = Field(default=None, gt=0.0, le=20.0)
+    A_lateral_accel: float | None = Field(default=None, gt=0.0, le=15.0)
+    A_lateral_accel_fraction: float | None = Field(default=None, gt=0.0, lt=0.95)
+
+    @model_validator(mode="after")
+    def _amplitude(self) -> SineWithDwell:
+        if (self.amplitude_rad is None) == (self.amplitude_A is None):
+            raise ValueError("give exactly one of amplitude_rad and amplitude_A")
+        if self.A_lateral_accel is not None and self.A_lateral_accel_fraction is not None:
+            raise ValueError("give at most one of A_lateral_accel and A_lateral_accel_fraction")
+        return self
+
+    @property
+    def completion(self) -> float:
+        """Completion of steer [s]: the end of the last quarter sine."""
+        return self.t_start + 1.0 / self.frequency_hz + self.dwell_s
+
+    def angle(self, t: float, amplitude: float) -> float:
+        """Front wheel steer angle [rad] at time t [s] for the resolved ``amplitude``."""
+        tau, period = t - self.t_start, 1.0 / self.frequency_hz
+        sign = 1.0 if self.direction == "left" else -1.0
+        if tau <= 0.0 or tau >= period + self.dwell_s:
+            return 0.0
+        if tau < 0.75 * period:
+            return sign * amplitude * math.sin(2.0 * math.pi * self.frequency_hz * tau)
+        if tau < 0.75 * period + self.dwell_s:
+            return -sign * amplitude
+        return sign * amplitude * math.sin(2.0 * math.pi * self.frequency_hz * (tau - self.dwell_s))
+
+
+def _steering_kind(value: object) -> str:
+    if isinstance(value, dict):
+        return str(value.get("kind", "ramp_hold"))
+    return getattr(value, "kind", "ramp_hold")
+
+
+Steering = Annotated[
+    Annotated[SteeringProfile, Tag("ramp_hold")] | Annotated[SineWithDwell, Tag("sine_with_dwell")],
+    Discriminator(_steering_kind),
+]
 
 
 class BrakingProfile(Strict):
@@ -85,7 +157,7 @@ class Scenario(Strict):
     speed_kmh: float = Field(default=100.0, gt=5.0, le=250.0)
     mu: float = Field(default=0.3, ge=0.05, le=1.5)
     road: Road | None = None
-    steering: SteeringProfile
+    steering: Steering
     braking: BrakingProfile
     duration: float = Field(default=20.0, gt=0.0, le=600.0)
 
@@ -120,8 +192,7 @@ class Driver:
 
     def steer(self, t: float) -> float:
         """Front wheel steer angle [rad] at time t [s]."""
-        s = self.scenario.steering
-        return self.delta_0 * _ramp(t, s.t_start, s.ramp_s)
+        return self.scenario.steering.angle(t, self.delta_0)
 
     def decel(self, t: float) -> float:
         """Demanded deceleration [m/s^2] at time t [s]."""
@@ -134,12 +205,28 @@ class Driver:
 
 
 def resolve_driver(car: CarModel, scenario: Scenario) -> Driver:
-    """Resolve delta_0 (solving the steady turn if it is given as a lateral acceleration)."""
-    s = scenario.steering
+    """Resolve the steer amplitude: delta_0 (solving the steady turn if it is given as a
+    lateral acceleration or a radius), or the sine with dwell's amplitude (from A)."""
+    s, speed, g = scenario.steering, scenario.speed_kmh / 3.6, car.params.vehicle.g
+    if isinstance(s, SineWithDwell):
+        if s.amplitude_rad is not None:
+            return Driver(scenario, s.amplitude_rad)
+        a_y = s.A_lateral_accel or 0.3 * G_STANDARD
+        if s.A_lateral_accel_fraction is not None:
+            a_y = s.A_lateral_accel_fraction * scenario.mu * g
+        return Driver(scenario, s.amplitude_A * _steady_delta(car, scenario, a_y))
     if s.delta_0 is not None:
         return Driver(scenario, s.delta_0)
-    a_y = s.lateral_accel_fraction * scenario.mu * car.params.vehicle.g
+    if s.radius_m is not None:
+        return Driver(scenario, _steady_delta(car, scenario, speed**2 / s.radius_m))
+    return Driver(
+        scenario, _steady_delta(car, scenario, s.lateral_accel_fraction * scenario.mu * g)
+    )
+
+
+def _steady_delta(car: CarModel, scenario: Scenario, a_y: float) -> float:
+    """The front wheel angle of steady cornering at ``a_y`` [m/s^2] at the initial speed."""
     steady = SteadyStateSolver(car.vehicle, car.plant).at_lateral_acceleration(
         scenario.speed_kmh / 3.6, a_y, scenario.mu
     )
-    return Driver(scenario, steady.delta)
+    return steady.delta
