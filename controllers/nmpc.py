@@ -223,6 +223,7 @@ class NMPC:
         self.lam_g: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
         self.failures = 0
+        self.diverged = False  # the last RTI found the plan outside the model's domain
 
     def _ipopt(self, x0, par, lbx, ubx):
         args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
@@ -247,11 +248,15 @@ class NMPC:
         lam_x = np.zeros(nx) if self.lam_x is None else self.lam_x
         lam_g = np.zeros(ng) if self.lam_g is None else self.lam_g
         self.phase_ns = [0, 0]
+        self.diverged = False
         for iteration in range(1, self.tuning.rti_iterations + 1):
             start = time.perf_counter_ns()
             H, grad, g, A = self.qp_data(x, par)
             g = np.asarray(g).ravel()
             prepared = time.perf_counter_ns()
+            if not np.all(np.isfinite(g)):  # the plan left the model's domain: no QP to solve
+                self.diverged = True
+                return x, lam_x, lam_g, False, iteration
             sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g,
                           lbx=lbx - x, ubx=ubx - x, lam_x0=lam_x, lam_a0=lam_g)  # fmt: skip
             if iteration == 1:
@@ -353,7 +358,8 @@ class NMPC:
             self.failures += 1
             status = "fallback"
             u = x0[nz : nz + nu] * KN if initialised else self.u_prev  # the shifted plan
-            self.x_prev = x0 if initialised else None
+            # a plan whose model went non-finite is dropped: the next step starts cold
+            self.x_prev = x0 if initialised and not self.diverged else None
         u = np.clip(u, 0.0, np.r_[np.full(4, self.tuning.max_friction_torque), limit])
         slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
         if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:

@@ -53,6 +53,7 @@ class VehicleParams(_Frozen):
     I_w: Annotated[float, _range(0.01, 100.0)]
     R: Annotated[float, _range(0.1, 1.0)]
     g: Annotated[float, _range(9.0, 10.0)]
+    steering_ratio: Annotated[float, _range(5.0, 40.0)]
     longitudinal_load_transfer: bool
     v_eps: Annotated[float, _range(1e-4, 5.0)]
     omega_eps: Annotated[float, _range(1e-4, 10.0)]

@@ -34,3 +34,21 @@ def test_the_readme_road_example_is_a_valid_list_of_scenarios():
     block = re.findall(r"```yaml\n(.*?)```", section, flags=re.S)[0]
     scenarios = [Scenario.model_validate(s) for s in yaml.safe_load(block)["scenarios"]]
     assert [len(s.road.patches) for s in scenarios] == [1, 1]
+
+
+def _yaml_blocks(heading: str) -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split(heading, 1)[1].split("\n### ", 1)[0]
+    return re.findall(r"```yaml\n(.*?)```", section, flags=re.S)
+
+
+def test_the_readme_driver_and_manoeuvre_examples_are_valid_scenarios():
+    import yaml
+
+    from workbench.scenarios import Scenario
+
+    drivers = yaml.safe_load(_yaml_blocks("### A driver who steers")[0])["scenarios"]
+    assert [Scenario.model_validate(s).driver.path.kind for s in drivers] == ["lane", "circle"]
+    manoeuvres = yaml.safe_load(_yaml_blocks("### Standard manoeuvres")[0])["scenarios"]
+    kinds = [Scenario.model_validate(s).manoeuvre.kind for s in manoeuvres]
+    assert kinds == ["iso7975", "sine_with_dwell", "sine_with_dwell", "split_mu", "friction_drop"]

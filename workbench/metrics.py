@@ -10,6 +10,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from workbench.driver_model import Circle, Lane
+
 SATURATION_LEVEL = 0.95
 DEVIATION_TIME = 20.0
 DEVIATION_WINDOW_S = 3.0
@@ -27,7 +29,9 @@ DEFINITIONS: dict[str, str] = {
     "deviation_20s_m": "distance of the CG to the nominal path at t = 20 s (empty if the run "
     "ended earlier). The nominal path is the car's own path until braking starts; from then on "
     "the reference model continues it: heading rate r_des, course psi_ref + beta_ref (the "
-    "linear bicycle's steady side slip at r_des), moving with the car's actual speed",
+    "linear bicycle's steady side slip at r_des), moving with the car's actual speed. A "
+    "scenario may measure from another reference (deviation_reference): the entry line, the "
+    "circle the car runs at t = 0, or its driver's path",
     "max_deviation_m": "largest distance of the CG to the nominal path over the run",
     "max_sideslip_deg": "largest |atan(v / u_f)| over the run",
     "yaw_rate_rms_error": "root mean square of r - r_des over the braking phase [rad/s]",
@@ -141,8 +145,27 @@ def _estimation_metrics(trace: pd.DataFrame) -> dict[str, float]:
     }
 
 
-def with_deviation(trace: pd.DataFrame, sample_time: float) -> pd.DataFrame:
-    """The trace with its ``deviation`` column [m] added."""
+def with_deviation(
+    trace: pd.DataFrame,
+    sample_time: float,
+    reference: str = "nominal",
+    path: Lane | Circle | None = None,
+) -> pd.DataFrame:
+    """The trace with its ``deviation`` column [m] added: the distance of the CG to the
+    ``reference`` (:attr:`workbench.scenarios.Scenario.deviation_from`): the nominal path, the
+    entry line, the circle the car runs at t = 0, or the driver's ``path``."""
+    x, y = trace["x"].to_numpy(), trace["y"].to_numpy()
+    if reference == "driver_path":
+        return trace.assign(deviation=path.distance(x, y))
+    if reference == "entry_line":
+        return trace.assign(deviation=Lane(kind="lane").distance(x, y))
+    if reference == "initial_circle":
+        first = trace.iloc[0]
+        course = math.atan2(first["v"], first["u_f"]) + first["psi"]
+        radius = math.hypot(first["u_f"], first["v"]) / first["r"]
+        cx = first["x"] - radius * math.sin(course)
+        cy = first["y"] + radius * math.cos(course)
+        return trace.assign(deviation=np.abs(np.hypot(x - cx, y - cy) - abs(radius)))
     window = max(1, round(DEVIATION_WINDOW_S / sample_time))
     deviation = path_deviation(
         trace["x"].to_numpy(),

@@ -25,6 +25,7 @@ from workbench.files import atomic_path
 from workbench.metrics import DEFINITIONS
 from workbench.paper import paper_trends
 from workbench.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
+from workbench.standard_report import has_manoeuvres, manoeuvre_lines
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -118,7 +119,7 @@ def _deviation(scenario: str, runs: Runs) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(7, 4))
     for c, label, tr in _coloured(runs):
         ax.plot(tr["t"], tr["deviation"], color=c, label=label)
-    _finish(ax, "t [s]", "deviation from nominal path [m]",
+    _finish(ax, "t [s]", "deviation from the scenario's reference [m]",
             f"{scenario}: deviation (cf. paper Figs. 9, 12, 14)")  # fmt: skip
     return fig
 
@@ -129,7 +130,8 @@ def _tyre_forces(scenario: str, runs: Runs) -> plt.Figure:
         for c, label, tr in _coloured(runs):
             force = np.hypot(tr[f"Fx_{wheel}"], tr[f"Fy_{wheel}"])
             ax.plot(tr["t"], force / 1e3, color=c, label=f"{label}: |F|")
-            ax.plot(tr["t"], tr["mu"] * tr[f"Fz_{wheel}"] / 1e3, ":", color=c, lw=1,
+            mu = tr[f"mu_{wheel}"] if f"mu_{wheel}" in tr else tr["mu"]  # older traces: scalar
+            ax.plot(tr["t"], mu * tr[f"Fz_{wheel}"] / 1e3, ":", color=c, lw=1,
                     label=f"{label}: max mu Fz")  # fmt: skip
         ax.set(title=WHEEL_NAMES[wheel], ylabel="tyre force [kN]")
         ax.grid(alpha=0.3)
@@ -317,8 +319,11 @@ MAX_PLOTTED_RUNS = 16  # time-series plots of more runs than this are unreadable
 
 
 def _tradeoffs(summary: pd.DataFrame, folder: Path) -> list[str]:
-    """The Pareto section (tuning sweeps) and the friction-sweep plot, when the study has them."""
+    """The Pareto section (tuning sweeps) and the friction-sweep plot, when the study has them
+    (manoeuvre runs differ by more than their tuning or friction: left out)."""
     lines = []
+    if "manoeuvre" in summary.columns:
+        summary = summary[summary["manoeuvre"].isna()]
     groups = tradeoff_groups(summary)
     if groups:
         lines += ["## Energy vs deviation: Pareto fronts", "",
@@ -363,6 +368,8 @@ def write_report(out_dir: Path) -> Path:
     }
     lines += _paper_comparison(summary, out_dir, traces)
     lines += _tradeoffs(summary, folder)
+    if has_manoeuvres(summary):
+        lines += manoeuvre_lines(summary, traces, folder, _label, _save)
     if has_conditions(summary):
         lines += degradation_lines(summary)
         lines += _estimator_lines(out_dir)

@@ -35,6 +35,7 @@ from models.parameters import load_params, load_sensors
 from workbench.bound import energy_bound
 from workbench.files import atomic_path
 from workbench.information import InformationChain
+from workbench.manoeuvres import STANDARD_COLUMNS
 from workbench.metrics import DEFINITIONS, run_metrics, with_deviation
 from workbench.scenarios import resolve_driver
 from workbench.simulator import SimulationSettings, Simulator
@@ -107,6 +108,31 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
         else "",
         "seed": spec.seed,
     }
+
+
+def _standard_columns(
+    spec: RunSpec, car: CarModel, trace: pd.DataFrame, reason: str
+) -> dict[str, object]:
+    """The manoeuvre's standard outputs and verdict: "pass", "fail" (a spin-out fails where
+    the standard has limits), or "" where the standard has none, the run is "-style" or it
+    ended early for another reason."""
+    manoeuvre = spec.scenario.manoeuvre
+    if manoeuvre is None:
+        return {}
+    try:
+        outputs = manoeuvre.outputs(trace, car.params.vehicle)
+    except (ValueError, IndexError):  # a run that ended before the standard's windows
+        outputs = {}
+    verdict = ""
+    if manoeuvre.judged and trace["t"].iloc[-1] < spec.scenario.duration - 1e-6:
+        verdict = "fail" if reason.startswith("spin-out") else ""
+    elif manoeuvre.judged:
+        verdict = "pass" if manoeuvre.verdict(outputs) else "fail"
+    return {
+        "manoeuvre": manoeuvre.kind,
+        "standard": manoeuvre.standard,
+        "verdict": verdict,
+    } | outputs
 
 
 def _failed_row(spec: RunSpec, reason: str) -> dict[str, object]:
@@ -186,7 +212,9 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f"{Path(last.filename).name}:{last.lineno}"
         return _finish(spec, runs_dir, _failed_row(spec, f"{reason} ({where})"))
-    trace = with_deviation(result.trace, spec.simulation.sample_time)
+    scenario = spec.scenario
+    path = scenario.driver.path if scenario.driver is not None else None
+    trace = with_deviation(result.trace, spec.simulation.sample_time, scenario.deviation_from, path)
     trace["controller_status"] = [
         *result.controller_status,
         *[""] * (len(trace) - len(result.controller_status)),
@@ -195,6 +223,7 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         trace.to_parquet(tmp, index=False)
     metrics = run_metrics(trace, driver.braking_start, spec.simulation.sample_time)
     row = _row(spec, result.status, result.reason) | metrics
+    row |= _standard_columns(spec, car, trace, result.reason)
     if spec.bound and result.status == "ok":
         row |= _bound_columns(car, trace, driver.braking_start, spec, metrics)
     return _finish(spec, runs_dir, row | {"wall_time_s": result.wall_time_s})
@@ -325,6 +354,7 @@ def run_all(
             if on_done:
                 on_done(rows[i])
     columns = SUMMARY_COLUMNS + (BOUND_COLUMNS if any(s.bound for s in specs) else [])
+    columns += STANDARD_COLUMNS if any(s.scenario.manoeuvre for s in specs) else []
     summary = pd.DataFrame(rows, columns=columns)
     write_summary(summary, out_dir)
     return summary

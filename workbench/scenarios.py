@@ -9,13 +9,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+    model_validator,
+)
 
 from models.build import CarModel
 from models.steady_state import SteadyStateSolver
+from workbench.driver_model import PathFollower, PreviewDriver
+from workbench.manoeuvres import DERIVED, Manoeuvre
+from workbench.standards import G_STANDARD
 
 
 class Strict(BaseModel):
@@ -24,22 +36,17 @@ class Strict(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-class SteeringProfile(Strict):
-    """Ramp from 0 at ``t_start`` over ``ramp_s`` to the front wheel angle delta_0, then hold.
-
-    delta_0 is given directly [rad, > 0 left], as the steady lateral acceleration it produces,
+class _SteadyAngle(Strict):
+    """delta_0 [rad, > 0 left] given directly, as the steady lateral acceleration it produces,
     ``lateral_accel_fraction`` of mu g at the initial speed, or as the steady circle of
-    ``radius_m`` at the initial speed (> 0 left; both solved on the 8-DOF model).
-    """
+    ``radius_m`` at the initial speed (> 0 left; both solved on the 8-DOF model)."""
 
-    t_start: float = Field(default=3.0, ge=0.0)
-    ramp_s: float = Field(default=1.0, gt=0.0, le=60.0)
     delta_0: float | None = Field(default=None, ge=-0.3, le=0.3)
     lateral_accel_fraction: float | None = Field(default=None, gt=-0.95, lt=0.95)
     radius_m: float | None = None
 
     @model_validator(mode="after")
-    def _one_of(self) -> SteeringProfile:
+    def _one_of(self) -> _SteadyAngle:
         given = [self.delta_0, self.lateral_accel_fraction, self.radius_m]
         if sum(v is not None for v in given) != 1:
             raise ValueError("give exactly one of delta_0, lateral_accel_fraction and radius_m")
@@ -47,12 +54,27 @@ class SteeringProfile(Strict):
             raise ValueError("radius_m must be at least 5 m in magnitude")
         return self
 
+
+class SteeringProfile(_SteadyAngle):
+    """Ramp from 0 at ``t_start`` over ``ramp_s`` to the front wheel angle delta_0, then hold
+    (``kind: ramp_hold``, the default)."""
+
+    t_start: float = Field(default=3.0, ge=0.0)
+    ramp_s: float = Field(default=1.0, gt=0.0, le=60.0)
+
     def angle(self, t: float, amplitude: float) -> float:
         """Front wheel steer angle [rad] at time t [s] for the resolved delta_0 ``amplitude``."""
         return amplitude * _ramp(t, self.t_start, self.ramp_s)
 
 
-G_STANDARD = 9.80665  # m/s^2, for "0.3 g"
+class SteadyHold(_SteadyAngle):
+    """delta_0 held from t = 0 (``kind: hold``): with the scenario's ``start: steady`` the car
+    starts in the steady turn of that angle."""
+
+    kind: Literal["hold"]
+
+    def angle(self, t: float, amplitude: float) -> float:
+        return amplitude
 
 
 class SineWithDwell(Strict):
@@ -108,7 +130,9 @@ def _steering_kind(value: object) -> str:
 
 
 Steering = Annotated[
-    Annotated[SteeringProfile, Tag("ramp_hold")] | Annotated[SineWithDwell, Tag("sine_with_dwell")],
+    Annotated[SteeringProfile, Tag("ramp_hold")]
+    | Annotated[SteadyHold, Tag("hold")]
+    | Annotated[SineWithDwell, Tag("sine_with_dwell")],
     Discriminator(_steering_kind),
 ]
 
@@ -149,17 +173,75 @@ class Road(Strict):
     patches: list[Patch] = Field(min_length=1, max_length=MAX_PATCHES)
 
 
+DEVIATION_REFERENCES = ("nominal", "entry_line", "initial_circle", "driver_path")
+
+
 class Scenario(Strict):
-    """One driving situation. ``speed_kmh`` initial speed, straight and free rolling; ``mu``
-    the road's friction, with ``road`` patches of other friction on it."""
+    """One driving situation. ``speed_kmh`` initial speed, free rolling, straight (``start:
+    straight``) or in the steady turn of the steering's angle at t = 0 (``start: steady``);
+    ``mu`` the road's friction, with ``road`` patches of other friction on it. The steer comes
+    from an open-loop ``steering`` profile or from a ``driver`` who follows a path.
+
+    ``deviation_reference``, what the path deviation is measured from: ``nominal`` (the car's
+    own path until braking starts, then the reference model's), ``entry_line`` (the straight
+    line of the initial heading through the start), ``initial_circle`` (the circle the car
+    runs at t = 0), ``driver_path`` (the driver's reference path). Default: the driver's path
+    with a driver, else nominal."""
 
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
+    # first after the name: a bad manoeuvre is the error reported, not the keys it would set
+    manoeuvre: Manoeuvre | None = None
     speed_kmh: float = Field(default=100.0, gt=5.0, le=250.0)
     mu: float = Field(default=0.3, ge=0.05, le=1.5)
     road: Road | None = None
-    steering: Steering
+    start: Literal["straight", "steady"] = "straight"
+    steering: Steering | None = None
+    driver: PreviewDriver | None = None
     braking: BrakingProfile
     duration: float = Field(default=20.0, gt=0.0, le=600.0)
+    deviation_reference: Literal[DEVIATION_REFERENCES] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_template(cls, data: Any) -> Any:
+        """A manoeuvre sets the scenario's keys of :data:`workbench.manoeuvres.DERIVED`."""
+        if not isinstance(data, dict) or data.get("manoeuvre") is None:
+            return data
+        given = [key for key in DERIVED if key in data]
+        if given:
+            raise ValueError(
+                f"{given} are set by the manoeuvre; give them as the manoeuvre's parameters "
+                "or leave out 'manoeuvre'"
+            )
+        try:
+            manoeuvre = TypeAdapter(Manoeuvre).validate_python(data["manoeuvre"])
+        except ValidationError:  # reported by the field's own validation, with its key path
+            return data
+        return {**data, "manoeuvre": manoeuvre, **manoeuvre.scenario_fields()}
+
+    def source(self) -> dict[str, Any]:
+        """The scenario as written: without the keys a manoeuvre sets (what sweeps edit)."""
+        data = self.model_dump(exclude_none=True)
+        if self.manoeuvre is None:
+            return data
+        return {k: v for k, v in data.items() if k not in DERIVED}
+
+    @model_validator(mode="after")
+    def _steered(self) -> Scenario:
+        if (self.steering is None) == (self.driver is None):
+            raise ValueError("give exactly one of steering (open loop) and driver")
+        if self.driver is not None and self.start == "steady":
+            raise ValueError("start: steady needs an open-loop steering profile, not a driver")
+        if self.deviation_reference == "driver_path" and self.driver is None:
+            raise ValueError("deviation_reference: driver_path needs a driver")
+        return self
+
+    @property
+    def deviation_from(self) -> str:
+        """The deviation reference in force (see the class docstring)."""
+        if self.deviation_reference is not None:
+            return self.deviation_reference
+        return "driver_path" if self.driver is not None else "nominal"
 
 
 def road_vector(scenario: Scenario) -> np.ndarray:
@@ -180,10 +262,12 @@ def _ramp(t: float, t_start: float, ramp_s: float) -> float:
 
 @dataclass(frozen=True)
 class Driver:
-    """The scenario with delta_0 resolved: steering and braking demand as functions of time."""
+    """The scenario with delta_0 resolved: steering and braking demand as functions of time;
+    ``x0`` the plant's initial state when the run starts in a steady turn."""
 
     scenario: Scenario
     delta_0: float  # [rad]
+    x0: np.ndarray | None = None
 
     @property
     def speed(self) -> float:
@@ -191,8 +275,15 @@ class Driver:
         return self.scenario.speed_kmh / 3.6
 
     def steer(self, t: float) -> float:
-        """Front wheel steer angle [rad] at time t [s]."""
-        return self.scenario.steering.angle(t, self.delta_0)
+        """Open-loop front wheel steer angle [rad] at time t [s] (0 with a driver model,
+        who steers from the state: :meth:`follower`)."""
+        steering = self.scenario.steering
+        return 0.0 if steering is None else steering.angle(t, self.delta_0)
+
+    def follower(self, wheelbase: float, sample_time: float) -> PathFollower | None:
+        """A fresh path follower for one run, or None for open-loop steering."""
+        spec = self.scenario.driver
+        return None if spec is None else PathFollower(spec, wheelbase, sample_time)
 
     def decel(self, t: float) -> float:
         """Demanded deceleration [m/s^2] at time t [s]."""
@@ -206,8 +297,21 @@ class Driver:
 
 def resolve_driver(car: CarModel, scenario: Scenario) -> Driver:
     """Resolve the steer amplitude: delta_0 (solving the steady turn if it is given as a
-    lateral acceleration or a radius), or the sine with dwell's amplitude (from A)."""
+    lateral acceleration or a radius), or the sine with dwell's amplitude (from A); with
+    ``start: steady``, the steady turn the car starts in."""
+    driver = _resolve_amplitude(car, scenario)
+    if scenario.start == "straight":
+        return driver
+    steady = SteadyStateSolver(car.vehicle, car.plant).at_steer(
+        driver.speed, driver.steer(0.0), scenario.mu
+    )
+    return Driver(scenario, driver.delta_0, steady.x)
+
+
+def _resolve_amplitude(car: CarModel, scenario: Scenario) -> Driver:
     s, speed, g = scenario.steering, scenario.speed_kmh / 3.6, car.params.vehicle.g
+    if s is None:
+        return Driver(scenario, 0.0)
     if isinstance(s, SineWithDwell):
         if s.amplitude_rad is not None:
             return Driver(scenario, s.amplitude_rad)

@@ -95,7 +95,9 @@ class Simulator:
 
     def initial_state(self, driver: Driver) -> np.ndarray:
         s = np.zeros(Sim.size())
-        s[: State.size()] = free_rolling_state(self.car.vehicle, driver.speed)
+        s[: State.size()] = (
+            free_rolling_state(self.car.vehicle, driver.speed) if driver.x0 is None else driver.x0
+        )
         s[Sim.delta] = driver.steer(0.0)
         s[Sim.soc] = self.car.params.battery.soc_initial
         return s
@@ -149,6 +151,7 @@ class Simulator:
         chain = information or self.truth_chain()
         chain.start(n, seed, out[_OUT["mu_mean"]])
         controller.reset(ControlContext(sample_time=Ts))
+        follower = driver.follower(self.car.params.vehicle.L, Ts)
         last = n
         for k in range(n):
             t = k * Ts
@@ -174,7 +177,11 @@ class Simulator:
             stats.append(command.stats)
             applied = np.maximum(torques, 0.0)
             applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
-            delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
+            if follower is None:
+                delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
+            else:
+                speed = math.hypot(s[Sim.u_f], s[Sim.v])
+                delta_rate = follower.rate(s[Sim.x], s[Sim.y], s[Sim.psi], speed, s[Sim.delta])
             args = [s, applied, delta_rate, road, cfg.actuator_tau_s]
             s_next, out_next = loop.interval(*args)
             if observer is not None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+G_STANDARD = 9.80665  # m/s^2, standard gravity: what "0.3 g" means
 FMVSS126_YAW_RATIO_LIMITS = {1.0: 0.35, 1.75: 0.20}  # s after completion of steer: max ratio
 FMVSS126_LATERAL_DISPLACEMENT_M = 1.83  # at least, at FMVSS126_DISPLACEMENT_TIME_S after BOS
 FMVSS126_DISPLACEMENT_TIME_S = 1.07
@@ -90,3 +91,14 @@ def iso7975_yaw_ratio(t: np.ndarray, r: np.ndarray, brake_onset: float) -> float
     window = (t >= brake_onset - STEADY_WINDOW_S) & (t <= brake_onset)
     steady = float(np.mean(np.asarray(r)[window]))
     return value_at(t, r, brake_onset + ISO7975_RATIO_TIME_S) / steady
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, start: float, threshold: float) -> float:
+    """Time [s] from ``start`` until ``|error|`` stays below ``threshold`` to the end of the
+    trace; 0 if it never leaves it, NaN if it is above it at the end (never settled)."""
+    t, error = np.asarray(t, dtype=float), np.abs(np.asarray(error, dtype=float))
+    after = t >= start
+    if not np.isfinite(start) or not after.any() or error[after][-1] >= threshold:
+        return float("nan")
+    above = np.flatnonzero(after & (error >= threshold))
+    return 0.0 if above.size == 0 else float(t[above[-1] + 1] - start)

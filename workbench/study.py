@@ -295,7 +295,7 @@ def _expand(
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
             scen, tun, applied = _apply(
                 point,
-                scenario.model_dump(exclude_none=True),
+                scenario.source(),
                 dict(values),
                 spec.tuning().model_dump(mode="json"),
             )
