@@ -61,3 +61,28 @@ def simulator(car):
     from workbench.simulator import SimulationSettings, Simulator
 
     return Simulator(car, SimulationSettings())
+
+
+@pytest.fixture
+def scenario_error(tmp_path):
+    """The StudyError of a one-scenario study (the scenario as a YAML flow mapping), as one
+    line of text; fails if the study loads."""
+    import textwrap
+
+    from workbench.study import StudyError, load_study
+
+    def error(scenario: str) -> str:
+        path = tmp_path / "study.yaml"
+        path.write_text(textwrap.dedent(f"""\
+            name: bad
+            scenarios:
+              - {scenario}
+            controllers: [{{name: friction_only}}]
+            """))  # fmt: skip
+        with pytest.raises(StudyError) as err:
+            load_study(path)
+        text = " ".join(str(err.value).split())
+        assert "Traceback" not in text
+        return text
+
+    return error

@@ -4,7 +4,6 @@ the steady-state solver's, it mirrors on mirrored split friction, and its bad in
 from __future__ import annotations
 
 import math
-import textwrap
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from controllers.registry import CONTROLLERS
 from models.steady_state import SteadyStateSolver
 from workbench.driver_model import Circle, Lane
 from workbench.scenarios import Scenario, resolve_driver
-from workbench.study import StudyError, load_study
 
 LANE_ERROR_M = 0.02  # after 10 s, from a 1 m offset at t = 0
 CIRCLE_ERROR_M = 0.25  # a 100 m circle at 60 km/h on mu = 1.0, after 10 s
@@ -115,19 +113,7 @@ def test_paths_distance_and_arc_length():
          ["scenarios.0.driver.delay_s", "-0.1", "greater than or equal to 0"]),
     ],
 )  # fmt: skip
-def test_bad_driver_is_one_paragraph_naming_the_key(tmp_path, driver, expected):
-    path = tmp_path / "study.yaml"
-    path.write_text(textwrap.dedent(f"""\
-        name: bad
-        scenarios:
-          - name: s
-            driver: {driver}
-            braking: {{decel: 0.0}}
-        controllers: [{{name: friction_only}}]
-        """))  # fmt: skip
-    with pytest.raises(StudyError) as err:
-        load_study(path)
-    text = " ".join(str(err.value).split())
-    assert "Traceback" not in text
+def test_bad_driver_is_one_paragraph_naming_the_key(scenario_error, driver, expected):
+    text = scenario_error(f"{{name: s, driver: {driver}, braking: {{decel: 0.0}}}}")
     for part in expected:
         assert part in text, text

@@ -4,7 +4,6 @@ small-angle slip formulas where the sine with dwell takes the car, and bad input
 from __future__ import annotations
 
 import math
-import textwrap
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from models.layout import WHEEL_LABELS
 from workbench.metrics import with_deviation
 from workbench.scenarios import Scenario, resolve_driver
 from workbench.standards import settling_time
-from workbench.study import StudyError, load_study
+from workbench.study import load_study
 
 SLIP_FORMULA_ERROR_DEG = 0.3  # eqs (19)-(20) against the exact wheel-centre slip angle
 
@@ -98,20 +97,14 @@ def test_settling_time_of_a_known_error():
     assert math.isnan(settling_time(t, np.full_like(t, 0.05), 2.0, 0.01))
 
 
-def _study(tmp_path, scenario: str, sweep: str = "") -> object:
-    path = tmp_path / "study.yaml"
-    path.write_text(textwrap.dedent(f"""\
-        name: m
-        scenarios:
-          - {scenario}
-        controllers: [{{name: friction_only}}]
-        """) + sweep)  # fmt: skip
-    return load_study(path)
-
-
 def test_a_sweep_sets_a_manoeuvre_parameter(tmp_path):
-    sweep = "sweep: {axes: {scenario.manoeuvre.decel: [1.0, 2.0]}}\n"
-    loaded = _study(tmp_path, "{name: i, manoeuvre: {kind: iso7975, decel: 0.5}}", sweep)
+    path = tmp_path / "study.yaml"
+    path.write_text(
+        "name: m\nscenarios: [{name: i, manoeuvre: {kind: iso7975, decel: 0.5}}]\n"
+        "controllers: [{name: friction_only}]\n"
+        "sweep: {axes: {scenario.manoeuvre.decel: [1.0, 2.0]}}\n"
+    )
+    loaded = load_study(path)
     assert [run.scenario.braking.decel for run in loaded.runs] == [1.0, 2.0]
     assert [run.scenario.manoeuvre.decel for run in loaded.runs] == [1.0, 2.0]
 
@@ -129,10 +122,7 @@ def test_a_sweep_sets_a_manoeuvre_parameter(tmp_path):
          ["scenarios.0.manoeuvre.mu_left", "2.0", "less than or equal to 1.5"]),
     ],
 )  # fmt: skip
-def test_bad_manoeuvre_is_one_paragraph_naming_the_key(tmp_path, scenario, expected):
-    with pytest.raises(StudyError) as err:
-        _study(tmp_path, scenario)
-    text = " ".join(str(err.value).split())
-    assert "Traceback" not in text
+def test_bad_manoeuvre_is_one_paragraph_naming_the_key(scenario_error, scenario, expected):
+    text = scenario_error(scenario)
     for part in expected:
         assert part in text, text

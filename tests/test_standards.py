@@ -4,7 +4,6 @@ traces, the sine-with-dwell shape, a steady circle, ISO 7975's ratio without bra
 from __future__ import annotations
 
 import math
-import textwrap
 
 import numpy as np
 import pytest
@@ -25,7 +24,6 @@ from workbench.standards import (
     sine_with_dwell_outputs,
     sine_with_dwell_verdict,
 )
-from workbench.study import StudyError, load_study
 
 T = np.arange(0.0, 6.0, 0.001)
 
@@ -107,18 +105,7 @@ def test_steady_circle_steer_drives_its_radius_and_iso7975_without_braking_is_on
         ("{radius_m: 2.0}", ["scenarios.0.steering", "at least 5 m"]),
     ],
 )  # fmt: skip
-def test_bad_steering_is_one_paragraph_naming_the_key(tmp_path, steering, expected):
-    path = tmp_path / "study.yaml"
-    path.write_text(textwrap.dedent(f"""\
-        name: bad
-        scenarios:
-          - name: s
-            steering: {steering}
-            braking: {{decel: 0.0}}
-        controllers: [{{name: friction_only}}]
-        """))  # fmt: skip
-    with pytest.raises(StudyError) as err:
-        load_study(path)
-    text = " ".join(str(err.value).split())
+def test_bad_steering_is_one_paragraph_naming_the_key(scenario_error, steering, expected):
+    text = scenario_error(f"{{name: s, steering: {steering}, braking: {{decel: 0.0}}}}")
     for part in expected:
         assert part in text, text

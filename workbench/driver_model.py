@@ -23,14 +23,12 @@ from collections import deque
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import Field, Tag, model_validator
+
+from workbench.config import Strict, by_kind
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-
-class Lane(_Strict):
+class Lane(Strict):
     """A straight lane along x at ``y_m`` [m]."""
 
     kind: Literal["lane"]
@@ -49,7 +47,7 @@ class Lane(_Strict):
         return np.abs(np.asarray(y) - self.y_m)
 
 
-class Circle(_Strict):
+class Circle(Strict):
     """A straight entry along the x axis for ``entry_m`` [m], then a circle of ``radius_m``
     [m] tangent to it (> 0 turns left), as often as the run goes round."""
 
@@ -91,19 +89,13 @@ class Circle(_Strict):
         return np.fmin(on_entry, np.abs(np.hypot(x - cx, y - cy) - abs(self.radius_m)))
 
 
-def _path_kind(value: object) -> str:
-    if isinstance(value, dict):
-        return str(value.get("kind", ""))
-    return getattr(value, "kind", "")
-
-
 Path = Annotated[
     Annotated[Lane, Tag("lane")] | Annotated[Circle, Tag("circle")],
-    Discriminator(_path_kind),
+    by_kind(),
 ]
 
 
-class PreviewDriver(_Strict):
+class PreviewDriver(Strict):
     """The single-point preview driver (see the module docstring). Defaults ASSUMED, within
     the ranges the review above reports for ordinary drivers: preview time 1.0 s, reaction
     delay 0.15 s (McRuer's crossover model puts a driver's effective delay at 0.1-0.2 s);

@@ -35,9 +35,10 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import Field, Tag, model_validator
 
 from models.parameters import VehicleParams
+from workbench.config import Strict, by_kind
 from workbench.driver_model import PreviewDriver
 from workbench.standards import (
     G_STANDARD,
@@ -55,9 +56,7 @@ DERIVED = ("speed_kmh", "mu", "road", "start", "steering", "driver", "braking", 
            "deviation_reference")  # fmt: skip
 
 
-class _Template(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
+class _Template(Strict):
     @abstractmethod
     def scenario_fields(self) -> dict[str, Any]:
         """The scenario's keys the template sets (see :data:`DERIVED`)."""
@@ -310,18 +309,12 @@ def _mean_decel(trace: pd.DataFrame, start: float, end: float) -> float:
     return (value_at(t, speed, start) - value_at(t, speed, end)) / (end - start)
 
 
-def _kind(value: object) -> str:
-    if isinstance(value, dict):
-        return str(value.get("kind", ""))
-    return getattr(value, "kind", "")
-
-
 Manoeuvre = Annotated[
     Annotated[ISO7975, Tag("iso7975")]
     | Annotated[SineWithDwellManoeuvre, Tag("sine_with_dwell")]
     | Annotated[SplitMu, Tag("split_mu")]
     | Annotated[FrictionDrop, Tag("friction_drop")],
-    Discriminator(_kind),
+    by_kind(),
 ]
 MANOEUVRES = ("iso7975", "sine_with_dwell", "split_mu", "friction_drop")
 # the summary's columns of the standards' outputs (NaN where a manoeuvre has no such output)

@@ -13,9 +13,6 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Discriminator,
     Field,
     Tag,
     TypeAdapter,
@@ -25,15 +22,10 @@ from pydantic import (
 
 from models.build import CarModel
 from models.steady_state import SteadyStateSolver
+from workbench.config import Strict, by_kind
 from workbench.driver_model import PathFollower, PreviewDriver
 from workbench.manoeuvres import DERIVED, Manoeuvre
 from workbench.standards import G_STANDARD
-
-
-class Strict(BaseModel):
-    """Frozen, unknown keys forbidden."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
 
 class _SteadyAngle(Strict):
@@ -123,17 +115,11 @@ class SineWithDwell(Strict):
         return sign * amplitude * math.sin(2.0 * math.pi * self.frequency_hz * (tau - self.dwell_s))
 
 
-def _steering_kind(value: object) -> str:
-    if isinstance(value, dict):
-        return str(value.get("kind", "ramp_hold"))
-    return getattr(value, "kind", "ramp_hold")
-
-
 Steering = Annotated[
     Annotated[SteeringProfile, Tag("ramp_hold")]
     | Annotated[SteadyHold, Tag("hold")]
     | Annotated[SineWithDwell, Tag("sine_with_dwell")],
-    Discriminator(_steering_kind),
+    by_kind("ramp_hold"),
 ]
 
 

@@ -70,6 +70,16 @@ SECTIONS: dict[str, tuple[str, list[tuple[str, str, float, str]]]] = {
 }
 
 
+# per manoeuvre: the output that says how well the car kept its line or its stability (lower
+# is better), by which the report names the leader of each scenario
+STABILITY = {
+    "iso7975": ("max_deviation_m", "max deviation", "{:.2f} m"),
+    "sine_with_dwell": ("max_sideslip_deg", "max side slip", "{:.2f} deg"),
+    "split_mu": ("peak_lateral_deviation_m", "peak lateral deviation", "{:.2f} m"),
+    "friction_drop": ("max_deviation_m", "max deviation", "{:.2f} m"),
+}
+
+
 def has_manoeuvres(summary: pd.DataFrame) -> bool:
     return "manoeuvre" in summary.columns and summary["manoeuvre"].notna().any()
 
@@ -114,6 +124,21 @@ def _table(runs: pd.DataFrame, columns: list, label: Label) -> list[str]:
         cells += [_cell(row[col], scale, fmt) for col, _, scale, fmt in columns]
         lines.append("| " + " | ".join([*cells, _outcome(row)]) + " |")
     return [*lines, ""]
+
+
+def _leaders(runs: pd.DataFrame, kind: str, label: Label) -> list[str]:
+    """Per scenario, the run that finished with the lowest stability output and the one that
+    recovered the most energy."""
+    column, what, fmt = STABILITY[kind]
+    lines = []
+    for scenario, group in runs[runs["status"] == "ok"].groupby("scenario", sort=False):
+        steady = group.loc[group[column].abs().idxmin()]
+        energy = group.loc[group["recuperated_energy_J"].idxmax()]
+        lines.append(
+            f"- `{scenario}`: least {what}: {label(steady)} ({fmt.format(abs(steady[column]))});"
+            f" most energy: {label(energy)} ({energy.recuperated_energy_J / 1e3:.1f} kJ)."
+        )
+    return ["Among the runs that finished:", "", *lines, ""] if lines else []
 
 
 def _figure(rows: int, title: str) -> tuple[plt.Figure, np.ndarray]:
@@ -198,6 +223,7 @@ def manoeuvre_lines(
         if group.empty:
             continue
         lines += [f"## {title}", "", *_table(group, columns, label)]
+        lines += _leaders(group, kind, label)
         for scenario, rows in group.groupby("scenario", sort=False):
             plotted = [(label(row), row, traces[row.run_id]) for _, row in rows.iterrows()
                        if row.run_id in traces]  # fmt: skip
