@@ -237,14 +237,14 @@ class SplitMu(_Template):
         t = trace["t"].to_numpy()
         braking = t >= self.brake_onset_s
         psi = trace["psi"].to_numpy()
+        peak_steer = math.degrees(float(np.abs(trace["delta"]).max()))
         return {
             "peak_yaw_rate": float(np.abs(trace["r"].to_numpy()[braking]).max()),
             "heading_change_deg": math.degrees(float(np.abs(psi[braking] - psi[0]).max())),
             "peak_lateral_deviation_m": float(np.abs(trace["y"].to_numpy()).max()),
             "mean_decel": _mean_decel(trace, self.brake_onset_s, t[-1]),
-            "peak_steer_deg": math.degrees(float(np.abs(trace["delta"]).max())),
-            "peak_handwheel_deg": math.degrees(float(np.abs(trace["delta"]).max()))
-            * vehicle.steering_ratio,
+            "peak_steer_deg": peak_steer,
+            "peak_handwheel_deg": peak_steer * vehicle.steering_ratio,
         }
 
 
