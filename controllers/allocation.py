@@ -31,7 +31,7 @@ from models.layout import WHEEL_TORQUES, Input
 
 N = Input.size()
 FRICTION = np.array([1.0, 1.0, 1.0, 1.0, 0.0])
-BIG = 1e30  # "no bound": OSQP's generated code dislikes inf (TOOLCHAIN.md)
+BIG = 1e30  # "no bound": OSQP's generated code rejects infinite bounds
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class PersistentOSQP:
         import osqp
 
         self.solver = osqp.OSQP()
-        # OSQP does not copy P and A at setup (TOOLCHAIN.md): hand it its own copies
+        # OSQP keeps pointers to P and A at setup rather than copies: hand it its own copies
         self.solver.setup(
             sp.csc_matrix(np.triu(qp.P)).copy(), qp.q.copy(), sp.csc_matrix(qp.A).copy(),
             qp.lower.copy(), qp.upper.copy(), verbose=False, eps_abs=1e-9, eps_rel=1e-9,

@@ -27,6 +27,7 @@ and dual solution; a failed solve applies the shifted previous plan and is count
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -66,7 +67,7 @@ class NMPCTuning(Tuning):
 
     horizon: int = Field(default=20, ge=2, le=100)
     dt: float = Field(default=0.05, gt=0.0, le=0.5)
-    solver: str = Field(default="ipopt", pattern="^(ipopt|rti)$")
+    solver: Literal["ipopt", "rti"] = "ipopt"
     max_iter: int = Field(default=100, ge=0)  # ipopt iterations per sample
     tolerance: float = Field(default=1e-8, gt=0.0)  # ipopt's tol (its default)
     rti_iterations: int = Field(default=1, ge=1)  # SQP steps per sample (1: real-time iteration)

@@ -54,7 +54,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             SDRETuning,
             SDRE,
             "the paper's SDRE: SDC model, Kleinman ARE, augmented penalties, one-step allocation",
-            # the paper's two weightings as studies/paper.yaml states them (NOTES.md units)
+            # the paper's two weightings as in studies/paper.yaml (units: docs/modelling.md)
             {
                 "Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},
                 "Q2": {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},

@@ -12,7 +12,7 @@ weights on r and phi are 3283x smaller and change nothing (the paper study shows
 
 Reference z_des = [u_des, v_des, r_des, phi_des, 0]: r_des from the reference model; v_des =
 u_f tan(beta_des), beta_des the reference model's steady side slip (the linear bicycle's at
-r_des), or 0 as NOTES.md suggests (tuning ``sideslip_reference``) — in a steady turn the car's
+r_des), or 0 (a common simplification) (tuning ``sideslip_reference``) — in a steady turn the car's
 side slip is not 0 (-0.7 deg in the paper's turn), and a v_des = 0 makes even Q1 fight it
 through the cross terms of P; phi_des the steady roll angle of r_des (eq 4 at rest:
 phi = -m h' u r / (c_phi1 + c_phi2 - m g h' - (m h'^2 + I_y - I_z) r^2)) or 0 (tuning).
@@ -23,7 +23,7 @@ around a steady target (z_s, u_s) computed at every sample from the same SDC mod
 weights: min (z_s - z_des)' Q (z_s - z_des) + u_s' R u_s subject to A z_s + B u_s + w =
 [-decel_cmd, 0, 0, 0, 0] at the current speed (an equality-constrained least-squares problem,
 solved by its KKT system), then u = u_s - K (z - z_s). With no weight on the lateral states
-(Q1) the target splits the demand in proportion to 1/R: about 83 % motor (NOTES.md); with
+(Q1) the target splits the demand in proportion to 1/R: about 83 % motor (docs/modelling.md); with
 weight on them (Q2) it pays, through B's lateral rows, for the cornering force that front
 braking takes away, which grows as the front tyres near saturation.
 
@@ -45,6 +45,7 @@ wheel, which then locks (the plant has no ABS) and stays locked.
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -81,7 +82,7 @@ class SDRETuning(Tuning):
     # (measured: 3 warm steps reproduce the paper study to 0.2 kJ; 10 cold ones cost 2.7x)
     slip_newton_steps: int = Field(default=3, ge=1, le=20)
     # the ARE solver: the paper's Newton-Kleinman, or a reference (SciPy, python-control/SLICOT)
-    riccati_solver: str = Field(default="kleinman", pattern="^(kleinman|scipy|care)$")
+    riccati_solver: Literal["kleinman", "scipy", "care"] = "kleinman"
     angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
     roll_reference: str = Field(default="steady", pattern="^(steady|zero)$")
     sideslip_reference: str = Field(default="steady", pattern="^(steady|zero)$")

@@ -18,6 +18,7 @@ A QP failure falls back to the phased allocation for that step, and is counted.
 from __future__ import annotations
 
 import time
+from typing import Literal
 
 import casadi as ca
 import control
@@ -49,7 +50,7 @@ class TwoStageTuning(Tuning):
     # any qpsolvers backend; osqp and clarabel also have direct APIs; qrqp is CasADi's
     # active-set solver inside the step Function (the code `workbench codegen` emits)
     solver: str = "osqp"
-    api: str = Field(default="direct", pattern="^(direct|qpsolvers)$")
+    api: Literal["direct", "qpsolvers"] = "direct"
 
     @field_validator("solver")
     @classmethod

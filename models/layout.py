@@ -1,6 +1,6 @@
 """Named layouts of the model's vectors, and the sign conventions every module follows.
 
-Sign conventions (paper, made explicit in NOTES.md), stated here once:
+Sign conventions (the paper's, made explicit; docs/modelling.md), stated here once:
 
 - Vehicle axes: x forward, y left, z up. Yaw rate ``r`` > 0 turns left; steer ``delta`` > 0 left.
 - Right wheels at y = -l, left wheels at y = +l. Wheel suffixes: ``1r, 1l`` front, ``2r, 2l`` rear.

@@ -7,10 +7,11 @@ give its longitudinal force from its braking torque::
     F_x,i = -(M_br,i + I_w (du_f/dt) / R) / R
 
 and its slip ``kappa_i`` is the one at which the combined-slip tyre delivers that force at the
-current slip angle and load (NOTES.md, "How the SDRE senses tyre saturation"). The slip is found
-by a fixed number of projected Newton steps on each wheel (loads and du_f/dt updated every step),
-kept within the pure-slip peak slips: a torque the tyre cannot carry leaves the wheel at its peak
-force (the quasi-static picture ends where a real wheel would lock). Valid away from standstill.
+current slip angle and load (docs/modelling.md, "How the SDRE senses tyre saturation"). The slip is
+found by a fixed number of projected Newton steps on each wheel (loads and du_f/dt updated every
+step), kept within the pure-slip peak slips: a torque the tyre cannot carry leaves the wheel at its
+peak force (the quasi-static picture ends where a real wheel would lock). Valid away from
+standstill.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from the shared model's expressions by the paper's numerical procedure:
 - with quasi-static wheels each wheel's longitudinal force is set by its torque,
   F_x,i = -(M_br,i + I_w du_f/R) / R, so its slip is kappa_i = (F_x,i - C_x2 alpha_i) / C_x1
   and the lateral force becomes F_y,i = (C_y1/C_x1) F_x,i + (C_y2 - C_y1 C_x2 / C_x1) alpha_i:
-  the lateral force that braking takes away (NOTES.md) sits in B's v and r rows, and the
+  the lateral force that braking takes away (docs/modelling.md) sits in B's v and r rows, and the
   left/right difference of F_x gives the direct yaw moment l (F_x,r - F_x,l);
 - the velocity products of eqs (1)-(4) are written coefficient x state as
   :meth:`VehicleModel.chassis_rhs` documents, the mass matrix is taken at the current roll

@@ -1,4 +1,4 @@
-"""Combined-slip Magic Formula tyre (paper eqs 18-23 as NOTES.md reads them) and its SDC form.
+"""Combined-slip Magic Formula tyre (paper eqs 18-23, read as in docs/modelling.md), SDC form.
 
 Pure slip ``F_0(s) = D sin(C atan(B s - E (B s - atan(B s))))`` with ``D = mu Fz`` and
 ``B = K / (C D)``, the slip stiffness ``K`` proportional to ``Fz``. Combined slip multiplies by
@@ -142,8 +142,8 @@ class MagicFormulaTyre:
         """(C_x1, C_x2, C_y1, C_y2): F_x = C_x1 kappa + C_x2 alpha, F_y = C_y1 kappa + C_y2 alpha.
 
         The paper's numerical procedure: C_x1 = F_x(kappa, 0)/kappa (27), C_x2 from (28);
-        C_y2 = F_y(0, alpha)/alpha (29), C_y1 from (30) with NOTES.md's F_y0 correction. At zero
-        slip the limits are used: C_x1 -> K_x, C_y2 -> K_y, C_x2 -> 0, C_y1 -> 0.
+        C_y2 = F_y(0, alpha)/alpha (29), C_y1 from (30) with F_y0 for the printed F_x0 (a typo). At
+        zero slip the limits are used: C_x1 -> K_x, C_y2 -> K_y, C_x2 -> 0, C_y1 -> 0.
         """
         c = self.params.combined
         B_xa, B_yk = self._weight_slopes(kappa, alpha, mu)

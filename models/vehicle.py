@@ -1,4 +1,4 @@
-"""The paper's 8-DOF vehicle (eqs 1-17, read as NOTES.md corrects them) as CasADi SX expressions.
+"""The paper's 8-DOF vehicle (eqs 1-17, read as docs/modelling.md corrects them), CasADi SX.
 
 States and inputs follow :mod:`models.layout` (named, with its sign conventions); units SI.
 The chassis equations (1)-(4) couple the accelerations through a state-dependent mass matrix,

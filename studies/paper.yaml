@@ -1,5 +1,5 @@
 # The paper's section 4: braking while cornering on mu = 0.3 at 100 km/h, three decelerations.
-# Steering (NOTES.md): from t = 3 s a 1 s ramp to the front wheel angle that gives a steady
+# Steering (docs/modelling.md): from t = 3 s a 1 s ramp to the front wheel angle that gives a steady
 # lateral acceleration of 0.6 mu g, held. Braking: from t = 14 s a 0.5 s ramp, held; end 20 s.
 name: paper
 description: >
@@ -33,14 +33,14 @@ controllers:
   - name: phased_regen
   - name: sdre
     tunings:
-      # NOTES.md: Q on [u_f, v, r, phi, dphi] (the paper's four weights, 0 on dphi) with u_f, v
+      # docs/modelling.md: Q on [u_f, v, r, phi, dphi] (the paper's four weights, 0 on dphi) with u_f, v
       # in m/s and r, phi, dphi in deg(/s); R on the five torques in kN m. Penalties and the
       # Kleinman limit are the SDRETuning defaults (controllers/sdre.py).
       Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
       Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
       # the same Q2 with r, phi, dphi in rad(/s): the paper gives no units
       Q2_SI: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05], angle_unit: rad}
-# The paper's results (section 4; NOTES.md, "The paper's results"), printed beside ours.
+# The paper's results (section 4; docs/modelling.md), printed beside ours.
 paper_values:
   - {scenario: s1_decel_0.58, controller: sdre, tuning: Q1, deviation_20s_m: 1.5, recuperated_energy_J: 69777, regen_efficiency: 0.63}
   - {scenario: s1_decel_0.58, controller: sdre, tuning: Q2, deviation_20s_m: 1.1, recuperated_energy_J: 70000, regen_efficiency: 0.632}

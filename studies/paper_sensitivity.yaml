@@ -1,5 +1,5 @@
 # Which missing input moves which number: the paper's scenarios 2 and 3 with the steering level
-# (NOTES.md's default: the steady lateral acceleration 0.6 mu g) swept, SDRE Q1 and Q2.
+# (the workbench's default: the steady lateral acceleration 0.6 mu g) swept, SDRE Q1 and Q2.
 name: paper_sensitivity
 description: Scenarios 2 and 3 of the paper with the steering amplitude swept (0.5 / 0.6 / 0.7 mu g).
 scenarios:

@@ -15,7 +15,7 @@ controllers:
     tunings:
       Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
       Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
-      # the yaw-rate weight (deg/s units, NOTES.md) from a tenth to a hundred times Q2's
+      # the yaw-rate weight (deg/s units, docs/modelling.md) from a tenth to a hundred times Q2's
       Q_r_0.001: {Q: [1.0, 0.01, 0.001, 0.001, 0.0]}
       Q_r_0.1: {Q: [1.0, 0.01, 0.1, 0.001, 0.0]}
       Q_r_1: {Q: [1.0, 0.01, 1.0, 0.001, 0.0]}

@@ -36,7 +36,7 @@ def test_describe_json_figures(params, described):
     manoeuvre = described["paper manoeuvre at 100 km/h"]
     front = manoeuvre["front axle: braking force available"]["value"]
     rear = manoeuvre["rear axle: braking force available"]["value"]
-    # NOTES.md's story: the motor alone can nearly use up the front axle in the paper's turn
+    # the paper's story (docs/modelling.md): the motor alone nearly uses up the front axle
     assert 0 < front < rear
     assert force < front < 1.2 * force
 

@@ -1,4 +1,4 @@
-"""The plant's derivatives satisfy the paper's equations (1)-(17) as NOTES.md writes them.
+"""The plant's derivatives satisfy the paper's equations (1)-(17) as docs/modelling.md writes them.
 
 An independent numpy transcription of the printed equations, evaluated with the plant's own
 tyre forces: the symbolic mass-matrix solve and the closed-form load transfer must satisfy

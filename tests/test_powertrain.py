@@ -30,7 +30,7 @@ def test_regen_limit_is_zero_at_standstill_and_fits_the_table(params, pt):
 
 
 def test_regen_force_at_100_kmh_is_about_1_6_kN(params, pt):
-    """NOTES.md: ~1.6 kN at the wheels at 100 km/h with the default gear."""
+    """docs/modelling.md: ~1.6 kN at the wheels at 100 km/h with the default gear."""
     R = params.vehicle.R
     force = float(pt.regen_limit(100 / 3.6 / R)) / R
     assert force == pytest.approx(1600, rel=0.03)

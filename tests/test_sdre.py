@@ -49,7 +49,7 @@ def test_sdc_identity(vehicle, car, sdc, speed, v, r, phi, dphi, torques, delta)
 
 
 def test_braking_left_wheels_gives_a_left_yaw_column(sdc):
-    """B carries the direct yaw moment of left/right force differences (NOTES.md)."""
+    """B carries the direct yaw moment of left/right force differences (docs/modelling.md)."""
     z = Reduced.vector(u_f=25.0)
     B = np.asarray(sdc(z, np.zeros(5), 0.0, 0.3)[1])
     assert B[Reduced.r, Input.M_fr1l] > 0 > B[Reduced.r, Input.M_fr1r]

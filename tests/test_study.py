@@ -302,3 +302,94 @@ def test_conditions_expand_and_only_estimator_runs_depend_on_the_seed(tmp_path):
     # a truth run's id is what it was before information conditions existed
     plain = load_study(write(tmp_path, STUDY, "plain.yaml")).runs
     assert {r.run_id for r in plain} == {r.run_id for r in per["truth"]}
+
+
+SWEPT = STUDY.replace("  - name: friction_only\n", "  - name: sdre\n")
+
+
+@pytest.mark.parametrize(
+    ("axis", "expected"),
+    [
+        ("tuning.QQ: [1.0, 2.0]",
+         ["sweep axis 'tuning.QQ'", "no controller of this study", "front_capacity_fraction"]),
+        ("tuning.Q.9: [1.0]", ["sweep axis 'tuning.Q.9'", "index '9'", "5 values", "0 to 4"]),
+        ("tuning.Q.x: [1.0]", ["sweep axis 'tuning.Q.x'", "index 'x'", "whole number"]),
+        ("tuning.front_capacity_fraction.1: [0.5]",
+         ["'front_capacity_fraction' of phased_regen is not a vector"]),
+        ("scenario.speeed_kmh: [80.0]", ["scenarios[s3_tiny]", "speeed_kmh", "not allowed"]),
+        ("scenario.road.patches.3.mu: [0.5]", ["sweep point", "index '3'", "indices 0-0"]),
+    ],
+)  # fmt: skip
+def test_a_malformed_sweep_axis_is_one_paragraph_naming_it(tmp_path, axis, expected):
+    text = SWEPT.replace(
+        "    duration: 2.5\n", "    duration: 2.5\n    road: {patches: [{y_min: 0.0, mu: 0.8}]}\n"
+    )
+    path = write(tmp_path, text + f"sweep:\n  axes: {{{axis}}}\n")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    message = " ".join(result.output.split())
+    assert "Traceback" not in message
+    for part in expected:
+        assert part in message, message
+    assert not out.exists()
+
+
+# Patches the metrics step in every process that starts with it on its path: the spawned
+# workers of --jobs 2 too (they import sitecustomize at start-up and inherit the environment).
+SITECUSTOMIZE = """
+import os
+if os.environ.get("REGEN_TEST_BREAK_METRICS"):
+    import workbench.metrics as metrics
+    _real = metrics.run_metrics
+    def run_metrics(trace, braking_start, sample_time):
+        if trace["u_f"].iloc[0] < 26.0:  # the run that starts at 90 km/h
+            raise ArithmeticError("injected into the metrics step")
+        return _real(trace, braking_start, sample_time)
+    metrics.run_metrics = run_metrics
+"""
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_an_error_after_the_simulation_fails_that_run_only(tmp_path, monkeypatch, jobs):
+    (tmp_path / "sitecustomize.py").write_text(SITECUSTOMIZE)
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    monkeypatch.setenv("REGEN_TEST_BREAK_METRICS", "1")
+    if jobs == 1:  # this process started without it: patch the name the runner calls
+        from workbench import runner as runner_module
+
+        def broken(trace, braking_start, sample_time):
+            if trace["u_f"].iloc[0] < 26.0:
+                raise ArithmeticError("injected into the metrics step")
+            return real(trace, braking_start, sample_time)
+
+        real = runner_module.run_metrics
+        monkeypatch.setattr(runner_module, "run_metrics", broken)
+    slow = STUDY.replace("controllers:", textwrap.dedent("""\
+          - name: slower
+            speed_kmh: 90
+            mu: 0.3
+            steering: {t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6}
+            braking: {t_start: 1.0, ramp_s: 0.3, decel: 1.72}
+            duration: 2.5
+        controllers:"""))  # fmt: skip
+    loaded = load_study(write(tmp_path, slow))
+    summary = run_all(loaded.runs, tmp_path / "out", jobs=jobs)
+    broken_runs = summary[summary.scenario == "slower"]
+    assert len(broken_runs) == 3 and (broken_runs.status == "failed").all()
+    assert broken_runs.reason.str.contains("after the simulation: ArithmeticError: injected").all()
+    assert (summary[summary.scenario == "s3_tiny"].status == "ok").all()
+    # the failed runs' time series were written before the error and are kept
+    assert len(list((tmp_path / "out" / "runs").glob("*.parquet"))) == 6
+
+
+def test_an_unreachable_scheduler_is_named_and_nothing_runs(tmp_path):
+    path = write(tmp_path, STUDY)
+    out = tmp_path / "out"
+    address = "tcp://127.0.0.1:9"  # the discard port: nobody answers
+    args = ["run", str(path), "--out", str(out), "--executor", "dask", "--scheduler", address]
+    result = runner.invoke(app, args)
+    message = " ".join(result.output.split())
+    assert result.exit_code == 2 and "Traceback" not in message
+    assert f"no Dask scheduler answered at {address}" in message, message
+    assert not list(out.glob("runs/*.json"))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, get_args
 
 import typer
 from rich.console import Console
@@ -106,10 +106,12 @@ def run(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from workbench.report import write_estimator, write_paper_values, write_report
-    from workbench.runner import estimated_wall_s, pending, run_all
+    from workbench.runner import Executor, SchedulerError, estimated_wall_s, pending, run_all
 
-    if executor not in ("local", "dask"):
-        _fail(f"--executor {executor!r}: allowed are 'local' and 'dask'.")
+    if executor not in get_args(Executor):
+        _fail(
+            f"--executor {executor!r}: allowed are {' and '.join(map(repr, get_args(Executor)))}."
+        )
     if scheduler is not None and executor != "dask":
         _fail("--scheduler needs --executor dask.")
     try:
@@ -138,8 +140,10 @@ def run(
 
         try:
             summary = run_all(loaded.runs, out_dir, jobs, done, executor, scheduler)
-        except OSError as exc:  # e.g. no scheduler at that address
+        except SchedulerError as exc:
             _fail(f"--scheduler {scheduler}: {exc}")
+        except OSError as exc:  # the output folder: permissions, a full disk
+            _fail(f"cannot write the results to {out_dir}: {exc}")
     write_paper_values(loaded.study.paper_values, out_dir)
     write_estimator(loaded, out_dir)
     report = write_report(out_dir)

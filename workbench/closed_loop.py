@@ -6,13 +6,13 @@ it is integrated exactly from its rate), the battery SoC, the reference model's 
 and the energy integrals. One call integrates a whole sample period with fixed-step RK4 and
 returns the logged signals at its end.
 
-Reference model (NOTES.md): r_des = u_f delta / (L + K_us u_f^2), bounded by 0.85 mu g / u_f;
-the nominal path integrates psi_ref' = r_des and moves with the car's actual speed along the
-reference course psi_ref + beta_ref, beta_ref the linear bicycle's steady side slip at r_des.
-The simulator anchors the nominal path to the car until the driver brakes (see
-:mod:`workbench.simulator`). Energies (W integrated to J): braking = sum of wheel braking
-torque x wheel speed (friction and motor); recuperated = electrical power into the battery
-terminals; stored = power into the cells after the battery's resistance.
+Reference model (docs/modelling.md): r_des = u_f delta / (L + K_us u_f^2), bounded by 0.85 mu g /
+u_f; the nominal path integrates psi_ref' = r_des and moves with the car's actual speed along the
+reference course psi_ref + beta_ref, beta_ref the linear bicycle's steady side slip at r_des. The
+simulator anchors the nominal path to the car until the driver brakes (see
+:mod:`workbench.simulator`). Energies (W integrated to J): braking = sum of wheel braking torque x
+wheel speed (friction and motor); recuperated = electrical power into the battery terminals; stored
+= power into the cells after the battery's resistance.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from models.layout import WHEEL_LABELS
 from models.steady_state import SteadyStateSolver, linear_bicycle
 
 KMH_100 = 100.0 / 3.6
-# NOTES.md: the paper's steering gives a steady lateral acceleration of about 0.6 mu g
+# docs/modelling.md: the paper's steering gives a steady lateral acceleration of about 0.6 mu g
 PAPER_LATERAL_FRACTION = 0.6
 # below this |K_us| u^2 / L at 100 km/h the car is neutral steer to rounding
 NEUTRAL_TOLERANCE = 1e-9

@@ -1,6 +1,6 @@
 """The paper's trends (section 4), checked on a study's summary: one line each, kept or not.
 
-The reproduction is judged on trends, not digits (NOTES.md): Q2 deviates less than Q1; the
+The reproduction is judged on trends, not digits (docs/modelling.md): Q2 deviates less than Q1; the
 deviation grows with the deceleration; in scenario 1 both tunings recover about the same
 energy; in scenario 2 Q1 recovers far more than Q2 but saturates the front tyres; in scenario 3
 the front tyres saturate under Q1. Plus closeness: deviations within a factor 2 of the paper's,

@@ -249,7 +249,7 @@ def _paper_comparison(
     header = ["scenario", "controller", "tuning"]
     for label, _, _ in PAPER_METRICS.values():
         header += [f"{label} ours", "paper"]
-    intro = "The paper's values (section 4, NOTES.md) beside ours, same scenario and tuning."
+    intro = "The paper's values (section 4) beside ours, same scenario and tuning."
     lines = ["## Beside the paper", "", intro, ""]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, row in merged.iterrows():
@@ -277,8 +277,8 @@ def _bookkeeping(runs: list[tuple[pd.Series, pd.DataFrame]], mass: float) -> lis
         return []
     return [
         "Braking energy as a share of the kinetic energy lost over the braking phase (default "
-        f"parameter set, m = {mass:g} kg): " + "; ".join(shares) + ". NOTES.md reads the "
-        "paper's as about 0.7 in all three scenarios."
+        f"parameter set, m = {mass:g} kg): " + "; ".join(shares) + ". The paper's is "
+        "about 0.7 in all three scenarios (docs/modelling.md)."
     ]
 
 

@@ -25,6 +25,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -198,7 +199,11 @@ def _bound_columns(car, trace, braking_start, spec, metrics) -> dict[str, float]
 
 
 def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
-    """Run one spec; write ``runs_dir/<run_id>.parquet`` and ``.json``; return its row."""
+    """Run one spec; write ``runs_dir/<run_id>.parquet`` and ``.json``; return its row. Any
+    error, in the simulation or in what follows it (metrics, the time series' file, the
+    bound), makes the run a failed row with the error and where it arose; its time series, if
+    written, stays."""
+    simulated = False
     try:
         car, simulator = _simulator(spec.params_path, spec.simulation)
         driver = resolve_driver(car, spec.scenario)
@@ -207,11 +212,19 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         controller = controller_spec.build(_ecu(spec), tuning)
         with native_stdout_silenced():
             result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
+        simulated = True
+        return _finish(spec, runs_dir, _evaluated(spec, car, driver, result, runs_dir))
     except Exception as exc:  # a broken run is a failed row, not a broken study
-        reason = f"{type(exc).__name__}: {exc}"
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f"{Path(last.filename).name}:{last.lineno}"
-        return _finish(spec, runs_dir, _failed_row(spec, f"{reason} ({where})"))
+        reason = f"{type(exc).__name__}: {exc} ({where})"
+        if simulated:
+            reason = f"after the simulation: {reason}"
+        return _finish(spec, runs_dir, _failed_row(spec, reason))
+
+
+def _evaluated(spec: RunSpec, car: CarModel, driver, result, runs_dir: Path) -> dict[str, object]:
+    """The simulated run's time series written, and its summary row."""
     scenario = spec.scenario
     path = scenario.driver.path if scenario.driver is not None else None
     trace = with_deviation(result.trace, spec.simulation.sample_time, scenario.deviation_from, path)
@@ -226,7 +239,14 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     row |= _standard_columns(spec, car, trace, result.reason)
     if spec.bound and result.status == "ok":
         row |= _bound_columns(car, trace, driver.braking_start, spec, metrics)
-    return _finish(spec, runs_dir, row | {"wall_time_s": result.wall_time_s})
+    return row | {"wall_time_s": result.wall_time_s}
+
+
+Executor = Literal["local", "dask"]  # a process pool on this machine, or a Dask cluster
+
+
+class SchedulerError(RuntimeError):
+    """The Dask scheduler a study was sent to cannot be reached."""
 
 
 def _dask_results(
@@ -246,7 +266,12 @@ def _dask_results(
             dashboard_address=None,
             local_directory=tempfile.gettempdir(),  # not dask-scratch-space in the cwd
         )
-    client = Client(cluster if cluster is not None else scheduler, timeout="10s")
+    try:
+        client = Client(cluster if cluster is not None else scheduler, timeout="10s")
+    except OSError as exc:  # distributed's way of saying nobody answered at that address
+        if cluster is not None:
+            cluster.close()
+        raise SchedulerError(f"no Dask scheduler answered at {scheduler}: {exc}") from None
     try:
         futures = {
             client.submit(execute, spec, runs_dir, key=f"run-{spec.run_id}", pure=False): i
@@ -268,7 +293,7 @@ def _results(
     specs: list[RunSpec],
     runs_dir: Path,
     jobs: int,
-    executor: str = "local",
+    executor: Executor = "local",
     scheduler: str | None = None,
 ) -> Iterator[tuple[int, dict]]:
     """(index, summary row) for every spec, in completion order."""
@@ -325,7 +350,7 @@ def run_all(
     out_dir: Path,
     jobs: int,
     on_done: Callable[[dict], None] | None = None,
-    executor: str = "local",
+    executor: Executor = "local",
     scheduler: str | None = None,
 ) -> pd.DataFrame:
     """Run every spec without a stored result (``executor`` local: ``jobs`` processes, 1 runs

@@ -1,7 +1,7 @@
 """Scenarios: initial speed, friction, the driver's steering and braking profiles, duration.
 
-The paper's manoeuvre (section 4, NOTES.md): at 100 km/h on mu = 0.3, from t = 3 s a 1 s ramp
-to a front wheel angle delta_0 that gives a steady lateral acceleration of 0.6 mu g, held; from
+The paper's manoeuvre (section 4, docs/modelling.md): at 100 km/h on mu = 0.3, from t = 3 s a 1 s
+ramp to a front wheel angle delta_0 that gives a steady lateral acceleration of 0.6 mu g, held; from
 t = 14 s a 0.5 s ramp to the demanded deceleration, held; the run ends at 20 s.
 """
 

@@ -2,14 +2,14 @@
 
 The controller is sampled every ``sample_time`` with zero-order hold; its torques pass through
 the physical limits (torques >= 0, motor within its speed and battery-charge limit) and a
-first-order lag (NOTES.md: one time constant, the slowest actuator's) before they reach the
+first-order lag (docs/modelling.md: one time constant, the slowest actuator's) before they reach the
 plant.
 
 The nominal path is the car's own path until the driver starts braking (the simulator keeps
 the reference path states on the car, course matched: psi_ref + beta_ref = psi + beta); from
 then on the reference model continues it. The deviation so measures what braking does to the
-line the car was on. (NOTES.md integrates the reference from t = 0; then the car's yaw lag in
-the steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off that path by
+line the car was on. (Integrating the reference from t = 0 instead, the car's yaw lag in the
+steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off that path by
 0.4 m/s before any braking, swamping the effect of the controllers.)
 
 What the controller knows at each sample (state, steer angle, friction, the supervisor's

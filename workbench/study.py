@@ -125,7 +125,7 @@ class Sweep(Strict):
 
 
 class PaperValue(Strict):
-    """A published result to print beside ours (paper section 4, NOTES.md)."""
+    """A published result to print beside ours (paper section 4)."""
 
     scenario: str
     controller: str
@@ -235,9 +235,16 @@ def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "
 
 
 def _set_path(data: Any, path: list[str], value: Any) -> Any:
-    """``data`` with the field at ``path`` set; a numeric key indexes a list (``Q.2``)."""
+    """``data`` with the field at ``path`` set; a numeric key indexes a list (``Q.2``).
+    Raises ValueError for an index that is not a whole number or is past the list's end."""
     head, *rest = path
     if isinstance(data, list | tuple):
+        if not head.isdigit() or int(head) >= len(data):
+            raise ValueError(
+                f"index {head!r} is not one of the list's indices 0-{len(data) - 1}"
+                if data
+                else f"index {head!r}: the list is empty"
+            )
         index = int(head)
         out_list = list(data)
         out_list[index] = _set_path(out_list[index], rest, value) if rest else value
@@ -267,6 +274,42 @@ def _apply(
     return scenario, tuning, applied
 
 
+def _check_axes(study: Study, label: str) -> None:
+    """Every ``tuning.`` axis names a field some controller of the study has, and a vector
+    index within that field's length (scenario axes are checked when the scenario is built)."""
+    if study.sweep is None:
+        return
+    schemas = {entry.name: CONTROLLERS[entry.name].tuning for entry in study.controllers}
+    for path in study.sweep.axes:
+        head, *rest = path.split(".")
+        if head != "tuning":
+            continue
+        field_name, *index = rest
+        owners = {name: schema for name, schema in schemas.items()
+                  if field_name in schema.model_fields}  # fmt: skip
+        where = f"{label}: sweep axis '{path}'"
+        if not owners:
+            fields = sorted({f for schema in schemas.values() for f in schema.model_fields})
+            raise StudyError(
+                f"{where}: no controller of this study ({', '.join(schemas)}) has a tuning field "
+                f"'{field_name}'; their fields are {fields}."
+            )
+        if not index:
+            continue
+        for name, schema in owners.items():
+            default = schema().model_dump(mode="json")[field_name]
+            if not isinstance(default, list) or len(index) > 1:
+                raise StudyError(
+                    f"{where}: '{field_name}' of {name} is not a vector; give the axis as "
+                    f"'tuning.{field_name}'."
+                )
+            if not index[0].isdigit() or int(index[0]) >= len(default):
+                raise StudyError(
+                    f"{where}: index {index[0]!r} of '{field_name}' ({name}: {len(default)} "
+                    f"values) must be a whole number from 0 to {len(default) - 1}."
+                )
+
+
 def _tuning_label(name: str, applied: dict[str, Any]) -> str:
     if not applied:
         return name
@@ -293,12 +336,15 @@ def _expand(
     for scenario, entry, (info_name, (info, ecu_sha256)) in combos:
         spec = CONTROLLERS[entry.name]
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
-            scen, tun, applied = _apply(
-                point,
-                scenario.source(),
-                dict(values),
-                spec.tuning().model_dump(mode="json"),
-            )
+            try:
+                scen, tun, applied = _apply(
+                    point, scenario.source(), dict(values), spec.tuning().model_dump(mode="json")
+                )
+            except ValueError as exc:  # an index into a list of the scenario or the tuning
+                raise StudyError(
+                    f"{label}: sweep point {point} on scenarios[{scenario.name}] / "
+                    f"controllers[{entry.name}].tunings.{tuning_name}: {exc}."
+                ) from None
             try:
                 scenario_run = Scenario.model_validate(scen)
             except ValidationError as exc:
@@ -380,6 +426,7 @@ def load_study(path: Path | str) -> LoadedStudy:
             sensors = load_sensors(sensors_path)
         except ParameterError as exc:
             raise StudyError(f"{label}: 'sensors': {exc}") from None
+    _check_axes(study, label)
     runs = _expand(study, label, params_path, params_sha256, conditions, sensors)
     return LoadedStudy(study=study, path=path, runs=runs)
 

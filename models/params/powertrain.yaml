@@ -1,8 +1,8 @@
 # Front-axle motor and battery around the ADVISOR data files shipped beside this file
-# (mc_pm49.yaml, ess_li.yaml: verbatim copies of ../shared/data with their source headers).
+# (mc_pm49.yaml, ess_li.yaml: verbatim copies of the ADVISOR files, with their source headers).
 motor:
   data_file: mc_pm49.yaml
-  # ASSUMED (NOTES.md): fixed gear so that the map's top speed 8500 rpm is 150 km/h with R = 0.313 m:
+  # ASSUMED (docs/modelling.md): fixed gear so that the map's top speed 8500 rpm is 150 km/h with R = 0.313 m:
   #   890.118 rad/s * 0.313 m / 41.667 m/s = 6.686.
   gear_ratio: 6.686
   # ASSUMED: no gear or differential losses (the paper models none).
@@ -16,12 +16,12 @@ motor:
   corner_sharpness: 50.0
 battery:
   data_file: ess_li.yaml
-  temperature_C: 25.0         # NOTES.md: the 25 C row of ESS_LI7_temp
-  # ASSUMED pack for a small EV (NOTES.md suggestion): 30 modules (90 cells) in series and capacity
+  temperature_C: 25.0         # the 25 C row of ESS_LI7_temp (docs/modelling.md)
+  # ASSUMED pack for a small EV (docs/modelling.md): 30 modules (90 cells) in series and capacity
   # scale 8 (8 strings in parallel): 301-351 V open circuit, 56.3 Ah, about 18 kWh at SoC 0.6.
   modules_in_series: 30
   capacity_scale: 8.0
-  soc_initial: 0.6            # NOTES.md
+  soc_initial: 0.6            # ASSUMED (docs/modelling.md)
   # Charge/discharge resistance blend by terminal power P (> 0 charging):
   # R = R_dis + (R_chg - R_dis) (1 + tanh(P / P_eps)) / 2, so the current is smooth in P.
   # ASSUMED P_eps = 200 W (numerical; 0.4 % of the motor's 45 kW).

@@ -1,17 +1,17 @@
-# Combined-slip Magic Formula tyre (paper eqs 18-23, as NOTES.md reads them), 205/60R15.
+# Combined-slip Magic Formula tyre (paper eqs 18-23, as docs/modelling.md reads them), 205/60R15.
 # D = mu Fz (paper). Slip stiffnesses are proportional to the load, so B = K / (C D) does not depend
 # on Fz and the force is linear in Fz for fixed slips.
 lateral:
   C: 1.3                 # shape factor (paper Table 2)
   E: -3.0                # curvature factor (paper Table 2)
   K_per_Fz: 11.502       # cornering stiffness / Fz [1/rad]; ASSUMED: Pacejka 2006 Table A3.1 at Fz0 = 4000 N
-                         #   (|PKY1| sin(2 atan(1/PKY2)) = 11.502, ../shared/data/tyre_mf_205_60R15.yaml), NOTES.md default
+                         #   (|PKY1| sin(2 atan(1/PKY2)) = 11.502)
 longitudinal:
   C: 1.685               # ASSUMED: PCX1, Pacejka 2006 Table A3.1 (tyre_mf_205_60R15.yaml)
   E: 0.344               # ASSUMED: PEX1 at Fz0, Pacejka 2006 Table A3.1
   K_per_Fz: 21.51        # longitudinal slip stiffness / Fz [-]; ASSUMED: PKX1 at Fz0, Pacejka 2006 Table A3.1
 combined:
-  # Pacejka 2006 ch. 4.3.2 cosine weighting functions without shifts (NOTES.md):
+  # Pacejka 2006 ch. 4.3.2 cosine weighting functions without shifts (docs/modelling.md):
   #   G_xa = cos(rCx1 atan(B_xa alpha_n)),  B_xa = rBx1 cos(atan(rBx2 kappa_n))
   #   G_yk = cos(rCy1 atan(B_yk kappa_n)),  B_yk = rBy1 cos(atan(rBy2 alpha_n))
   rBx1: 12.35            # ASSUMED: Pacejka 2006 Table A3.1 (RBX1)
