@@ -14,9 +14,9 @@ import numpy as np
 
 from controllers.nmpc import NMPC, NMPCTuning
 from models.build import build_model
-from workbench.metrics import run_metrics, with_deviation
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
+from workbench.sim.metrics import run_metrics, with_deviation
+from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
 
 
 def main() -> None:

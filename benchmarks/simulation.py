@@ -15,10 +15,10 @@ from pathlib import Path
 
 from controllers.registry import CONTROLLERS
 from models.build import build_model
-from workbench.runner import run_all
-from workbench.scenarios import resolve_driver
-from workbench.simulator import Simulator
-from workbench.study import load_study
+from workbench.sim.scenarios import resolve_driver
+from workbench.sim.simulator import Simulator
+from workbench.studies.load import load_study
+from workbench.studies.runner import run_all
 
 ROOT = Path(__file__).resolve().parents[1]
 

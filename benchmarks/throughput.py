@@ -12,8 +12,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from workbench.runner import run_all
-from workbench.study import load_study
+from workbench.studies.load import load_study
+from workbench.studies.runner import run_all
 
 STUDY = """\
 name: throughput

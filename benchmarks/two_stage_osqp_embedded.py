@@ -24,12 +24,12 @@ from controllers.allocation import BIG, Demand
 from controllers.two_stage import TwoStage, TwoStageTuning
 from models.build import build_model
 from models.layout import Input
-from workbench import codegen
-from workbench.codegen import GENERATED_PRAGMA
-from workbench.deploy import generate, paper_scenario_2
-from workbench.runner import native_stdout_silenced
-from workbench.scenarios import resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
+from workbench.deploy import codegen
+from workbench.deploy.codegen import GENERATED_PRAGMA
+from workbench.deploy.targets import generate, paper_scenario_2
+from workbench.sim.scenarios import resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
+from workbench.studies.runner import native_stdout_silenced
 
 SETTINGS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "warm_starting": True, "max_iter": 20000}
 

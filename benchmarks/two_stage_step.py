@@ -17,9 +17,9 @@ from controllers.base import ControlContext, Reference
 from controllers.two_stage import TwoStage, TwoStageTuning
 from models.build import build_model
 from models.layout import Reduced
-from workbench.scenarios import resolve_driver
-from workbench.simulator import Simulator
-from workbench.study import load_study
+from workbench.sim.scenarios import resolve_driver
+from workbench.sim.simulator import Simulator
+from workbench.studies.load import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 

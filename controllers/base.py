@@ -14,7 +14,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
@@ -79,14 +78,6 @@ def braking_force_demand(car: CarModel, decel: float) -> float:
     """
     p = car.params.vehicle
     return (p.m + 4.0 * p.I_w / p.R**2) * decel
-
-
-def motor_torque_limit(car: CarModel, speed, map_limit, charge_power_limit):
-    """M_rb bound [N m]: the motor map's, and (efficiency < 1, so conservatively) mechanical
-    power within the battery's charge-power limit [W] at wheel speed speed / R. Floats or
-    CasADi expressions alike."""
-    omega = ca.fmax(speed / car.params.vehicle.R, 1.0)
-    return ca.fmin(map_limit, charge_power_limit / omega)
 
 
 def timed(step_body):

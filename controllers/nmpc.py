@@ -12,8 +12,9 @@ The optimal-control problem, built once per run from the shared model's CasADi e
   tracking, minus the electrical power recovered (the motor's efficiency map), plus a price on
   friction torque and input-rate regularisation; the yaw-rate and side-slip envelopes are soft
   constraints with slacks priced by an exact (L1) penalty, so the problem is always feasible;
-- bounds: 0 <= torques, friction torques <= ``max_friction_torque``, the motor's limit (its map
-  and the battery's charge-power limit) on M_rb, all as simple bounds updated every call.
+- bounds: 0 <= torques, friction torques <= the vehicle's ``max_friction_torque``, the motor's
+  limit (its map and the battery's charge-power limit) on M_rb, all as simple bounds updated
+  every call.
 
 Solvers (``solver`` in the tuning): ``ipopt`` to convergence every sample (exact Hessian,
 adaptive barrier), or ``rti``: the real-time iteration, one full SQP step per sample from the
@@ -33,33 +34,15 @@ import casadi as ca
 import numpy as np
 from pydantic import Field
 
-from controllers.base import Command, ControlContext, Reference, Tuning, motor_torque_limit
+from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.deployment import TORQUES, Deployment, Port, ports
 from models.build import CarModel
-from models.integration import rk4_step
 from models.layout import Input, Reduced
+from models.limits import KN, motor_torque_limit
+from models.ocp import stage_functions
 
-KN = 1000.0
 Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for conditioning
 KAPPA_SCALE = 0.05
-
-
-def stage_functions(car: CarModel, dt: float) -> tuple[ca.Function, ca.Function]:
-    """The optimal-control problem's building blocks on the shared reduced model, torques u in
-    kN m: ``step(z, kappa, delta, mu)`` -> z after ``dt`` (RK4, slips held) and
-    ``point(z, u, kappa, delta, mu)`` -> (quasi-static wheel residuals [kN m], du_f/dt,
-    electrical power of the motor [W], > 0 into the battery while braking)."""
-    p = car.params.vehicle
-    z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
-    kappa, delta, mu = ca.SX.sym("kappa", 4), ca.SX.sym("delta"), ca.SX.sym("mu")
-    step = rk4_step(car.reduced.from_slips, dt)
-    du = car.reduced.from_slips(z, kappa, delta, mu)[Reduced.u_f]
-    forces = car.vehicle.tyre_forces(z, kappa, delta, mu)
-    torques = car.vehicle.wheel_torques(u * KN)
-    quasi_static = (p.R * forces.Fx + torques + p.I_w * du / p.R) / KN
-    power = car.powertrain.motor_power(u[Input.M_rb] * KN, z[Reduced.u_f] / p.R)
-    point = ca.Function("nmpc_point", [z, u, kappa, delta, mu], [quasi_static, du, power])
-    return step, point
 
 
 class NMPCTuning(Tuning):
@@ -84,7 +67,6 @@ class NMPCTuning(Tuning):
     yaw_error_bound: float = Field(default=0.05, gt=0.0)  # rad/s, soft
     sideslip_bound: float = Field(default=0.5, gt=0.0)  # m/s of v, soft
     w_slack: float = Field(default=1e3, gt=0.0)  # exact penalty per unit of slack
-    max_friction_torque: float = Field(default=3000.0, gt=0.0)  # N m
 
 
 class NMPC:
@@ -181,21 +163,20 @@ class NMPC:
         repeated) or, before the first solve, the measured state held with zero inputs; x0 is
         it within the bounds with the measured z_0 (ipopt's start), x0_rti keeps the predicted
         z_0 (RTI linearises there; the measurement enters through the bounds)."""
-        car, tu = self.car, self.tuning
+        car = self.car
         nz, nu, nk, ns, per, N = self.sizes
         z, u_prev = ca.SX.sym("z", nz), ca.SX.sym("u_prev", nu)
         delta, decel, r_des = ca.SX.sym("delta"), ca.SX.sym("decel"), ca.SX.sym("r_des")
         beta_des, charge, mu = ca.SX.sym("beta_des"), ca.SX.sym("charge_limit"), ca.SX.sym("mu")
         x_prev, initialised = ca.SX.sym("x_prev", nz + N * per), ca.SX.sym("initialised")
         u_f = z[Reduced.u_f]
-        limit = motor_torque_limit(
-            car, u_f, car.powertrain.regen_limit(u_f / car.params.vehicle.R), charge
-        )
+        omega = u_f / car.params.vehicle.R
+        limit = motor_torque_limit(omega, car.powertrain.regen_limit(omega), charge)
         peak = car.vehicle.tyre.peak_slips(mu)[0] / KAPPA_SCALE
         inf = ca.DM.inf
         lo = ca.vertcat(ca.DM.zeros(nu), -peak * ca.DM.ones(nk), ca.DM.zeros(ns),
                         0.1 / Z_SCALE[0], -inf(nz - 1))  # fmt: skip  # the car keeps moving
-        hi = ca.vertcat(ca.DM.ones(4) * tu.max_friction_torque / KN, limit / KN,
+        hi = ca.vertcat(ca.DM.ones(4) * car.params.vehicle.max_friction_torque / KN, limit / KN,
                         peak * ca.DM.ones(nk), inf(ns), inf(nz))  # fmt: skip
         z_scaled = z / ca.DM(Z_SCALE)
         lbx = ca.vertcat(z_scaled, ca.repmat(lo, N, 1))
@@ -287,7 +268,7 @@ class NMPC:
         sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g, lbx=lbx - x0,
                       ubx=ubx - x0, lam_x0=lam_x0, lam_a0=lam_g0)  # fmt: skip
         x = x0 + sol["x"]
-        upper = ca.vertcat(ca.DM.ones(4) * self.tuning.max_friction_torque, limit)
+        upper = ca.vertcat(ca.DM.ones(4) * self.car.params.vehicle.max_friction_torque, limit)
         torques = ca.fmin(ca.fmax(x[nz : nz + nu] * KN, 0.0), upper)
         names_in = [*f.name_in(), "lam_x_prev", "lam_g_prev"]
         names_out = ["torques", "x", "lam_x", "lam_g", "initialised_next", "slack"]
@@ -361,7 +342,7 @@ class NMPC:
             u = x0[nz : nz + nu] * KN if initialised else self.u_prev  # the shifted plan
             # a plan whose model went non-finite is dropped: the next step starts cold
             self.x_prev = x0 if initialised and not self.diverged else None
-        u = np.clip(u, 0.0, np.r_[np.full(4, self.tuning.max_friction_torque), limit])
+        u = np.clip(u, 0.0, np.r_[np.full(4, self.car.params.vehicle.max_friction_torque), limit])
         slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
         if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:
             self.last_call = (args + memory[1:],

@@ -33,8 +33,8 @@ carries) on M_rb; each tyre's friction limit (the torque the friction ellipse le
 current lateral force) on the torques of that wheel; yaw-rate error and side-slip bounds on the
 r and v weights. The lower bound u >= 0 is not a penalty: a larger weight only shrinks an input
 towards zero and cannot stop it changing sign, so it is enforced by the final clipping to the
-hard bounds (0 <= u, M_rb <= motor limit, friction torques <= ``max_friction_torque``), which
-the statistics count.
+hard bounds (0 <= u, M_rb <= motor limit, friction torques <= the vehicle's
+``max_friction_torque``), which the statistics count.
 
 The defaults rho = 1e-5, sigma = 0.01 kN m for the torque penalties make them negligible away
 from a bound (2 % of R_motor 0.1 kN m from it) and about 2 R_motor at it, the barrier the
@@ -92,7 +92,6 @@ class SDRETuning(Tuning):
     yaw_penalty: Penalty = Penalty(rho=1e-6, sigma=0.02)  # h in rad/s
     sideslip_bound_deg: float = Field(default=3.0, gt=0.0)
     sideslip_penalty: Penalty = Penalty(rho=1e-6, sigma=0.1)  # h in m/s of v
-    max_friction_torque: float = Field(default=3000.0, gt=0.0)  # N m per wheel
 
 
 class SDRE:

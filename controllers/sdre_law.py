@@ -29,10 +29,10 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from controllers.base import motor_torque_limit
 from controllers.riccati import kleinman_expression
 from models.build import CarModel
 from models.layout import WHEEL_TORQUES, Input, Reduced
+from models.limits import friction_torque_capacity, motor_torque_limit
 from models.sdc import sdc_function
 
 KKT_REGULARISATION = 1e-12  # the -eps I block, relative to trace(S): keeps the KKT regular
@@ -64,12 +64,12 @@ def _point_expressions(
     sdc = sdc_function(car.vehicle, tuning.slip_newton_steps)
     A, B, w, Fz, Fy, kappa = sdc(z, u_prev, delta, mu, kappa_prev)
     omega = z[Reduced.u_f] / car.params.vehicle.R
-    limit = motor_torque_limit(car, z[Reduced.u_f], car.powertrain.regen_limit(omega), charge_limit)
+    limit = motor_torque_limit(omega, car.powertrain.regen_limit(omega), charge_limit)
     q_base, r_base = base_weights(tuning)
     r = ca.SX(r_base)
     mp, tp = tuning.motor_penalty, tuning.tyre_penalty
     r[Input.M_rb] += _penalty(mp.rho, mp.sigma, (limit - u_prev[Input.M_rb]) / unit)
-    capacity = car.params.vehicle.R * ca.sqrt(ca.fmax((mu * Fz) ** 2 - Fy**2, 0.0))
+    capacity = friction_torque_capacity(car.params.vehicle.R, mu, Fz, Fy)
     margin = (capacity - ca.mtimes(ca.DM(WHEEL_TORQUES), u_prev)) / unit
     for i in range(4):
         r[i] += _penalty(tp.rho, tp.sigma, margin[i])
@@ -132,7 +132,7 @@ def _desired_state(car: CarModel, tuning, u_f, r_des, beta_des) -> ca.SX:
 def _law_expressions(car: CarModel, tuning, A, B, w, q, r, limit, P, z, decel, r_des, beta_des):
     unit = tuning.torque_unit
     z_des = _desired_state(car, tuning, z[Reduced.u_f], r_des, beta_des)
-    upper = ca.vertcat(ca.DM.ones(4) * tuning.max_friction_torque, limit)
+    upper = ca.vertcat(ca.DM.ones(4) * car.params.vehicle.max_friction_torque, limit)
     K = ca.mtimes(B.T, P) / ca.repmat(r, 1, Reduced.size())
     z_s, u_s = steady_target_expression(A, B, w, q, r, z, z_des, decel, upper / unit)
     raw = (u_s - ca.mtimes(K, z - z_s)) * unit

@@ -33,8 +33,7 @@ from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
 from models.layout import Input, Reduced
-
-KN = 1000.0  # N (m) per kN (m): the QP's units
+from models.limits import KN
 
 
 class TwoStageTuning(Tuning):

@@ -19,11 +19,11 @@ import numpy as np
 from scipy.linalg import null_space
 
 from controllers.allocation import FRICTION, demand_rows
-from controllers.base import braking_force_demand, motor_torque_limit
+from controllers.base import braking_force_demand
 from models.build import CarModel
 from models.layout import WHEEL_TORQUES, Input, Reduced
+from models.limits import KN, friction_torque_capacity, motor_torque_limit
 
-KN = 1000.0
 QP_OPTIONS = {"print_iter": False, "print_header": False, "print_info": False,
               "error_on_fail": False}  # fmt: skip
 
@@ -54,8 +54,8 @@ def _demand(car: CarModel, tuning, grid: np.ndarray, gains: np.ndarray) -> ca.Fu
     M_z = ca.fmin(ca.fmax(M_z, -tuning.max_yaw_moment), tuning.max_yaw_moment)
     forces = car.vehicle.tyre_forces(z, car.reduced.slips(z, u_prev, delta, mu), delta, mu)
     map_limit = car.powertrain.regen_limit(speed / p.R)
-    limit = motor_torque_limit(car, speed, map_limit, charge) / KN
-    capacity = p.R * ca.sqrt(ca.fmax((mu * forces.Fz) ** 2 - forces.Fy**2, 0.0)) / KN
+    limit = motor_torque_limit(speed / p.R, map_limit, charge) / KN
+    capacity = friction_torque_capacity(p.R, mu, forces.Fz, forces.Fy) / KN
     force = braking_force_demand(car, decel) / KN
     return ca.Function(
         "two_stage_demand",

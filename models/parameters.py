@@ -54,6 +54,7 @@ class VehicleParams(_Frozen):
     R: Annotated[float, _range(0.1, 1.0)]
     g: Annotated[float, _range(9.0, 10.0)]
     steering_ratio: Annotated[float, _range(5.0, 40.0)]
+    max_friction_torque: Annotated[float, _range(100.0, 2e4)]
     longitudinal_load_transfer: bool
     v_eps: Annotated[float, _range(1e-4, 5.0)]
     omega_eps: Annotated[float, _range(1e-4, 10.0)]

@@ -1,4 +1,4 @@
-# The standard manoeuvres (workbench/manoeuvres.py) with five controllers: ISO 7975 braking in a
+# The standard manoeuvres (workbench/sim/manoeuvres.py) with five controllers: ISO 7975 braking in a
 # turn at two decelerations on high friction and one "-style" run on the paper's road; FMVSS 126's
 # sine with dwell at 5A and 6.5A with lift-off regeneration, and a "-style" run on mu = 0.3 (A at
 # 0.6 mu g); split-mu braking (0.8 left / 0.2 right) with the preview driver holding the lane; the

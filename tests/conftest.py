@@ -58,7 +58,7 @@ def car(params):
 
 @pytest.fixture(scope="session")
 def simulator(car):
-    from workbench.simulator import SimulationSettings, Simulator
+    from workbench.sim.simulator import SimulationSettings, Simulator
 
     return Simulator(car, SimulationSettings())
 
@@ -69,7 +69,7 @@ def scenario_error(tmp_path):
     line of text; fails if the study loads."""
     import textwrap
 
-    from workbench.study import StudyError, load_study
+    from workbench.studies.load import StudyError, load_study
 
     def error(scenario: str) -> str:
         path = tmp_path / "study.yaml"

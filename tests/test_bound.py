@@ -9,11 +9,11 @@ import pandas as pd
 import pytest
 
 from controllers.registry import CONTROLLERS
-from workbench.bound import energy_bound
-from workbench.metrics import run_metrics, with_deviation
-from workbench.runner import BOUND_COLUMNS, SUMMARY_COLUMNS, run_all
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
-from workbench.study import load_study
+from workbench.sim.metrics import run_metrics, with_deviation
+from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.studies.bound import energy_bound
+from workbench.studies.load import load_study
+from workbench.studies.runner import BOUND_COLUMNS, SUMMARY_COLUMNS, run_all
 
 pytestmark = pytest.mark.slow
 
@@ -39,7 +39,9 @@ def test_no_controller_beats_the_bound_at_its_own_deviation(car, simulator, cont
     bound = energy_bound(car, trace, driver.braking_start, SCENARIO_1.mu, budget)
     assert bound.status == "Solve_Succeeded"
     assert bound.energy_J >= metrics["recuperated_energy_J"]
-    assert bound.energy_J < 1.2 * metrics["braking_energy_J"]  # and not absurd
+    # at the run's own speed profile the braking work is the run's: no motor turns more than
+    # all of it into electrical energy (measured: 0.90-0.92 of it, the map's efficiency)
+    assert bound.energy_J < metrics["braking_energy_J"]
     wider = energy_bound(car, trace, driver.braking_start, SCENARIO_1.mu, 2 * budget)
     assert wider.energy_J >= bound.energy_J * (1 - 1e-6)
 

@@ -8,8 +8,8 @@ import pytest
 from controllers.base import Command
 from controllers.registry import CONTROLLERS
 from models.layout import Input
-from workbench.metrics import run_metrics, with_deviation
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.sim.metrics import run_metrics, with_deviation
+from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
 BASELINES = ("friction_only", "phased_regen")
 

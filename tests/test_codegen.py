@@ -10,9 +10,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from workbench import codegen
-from workbench.deploy import generate
-from workbench.simulator import SimulationSettings
+from workbench.deploy import codegen
+from workbench.deploy.targets import generate
+from workbench.sim.simulator import SimulationSettings
 
 pytestmark = [
     pytest.mark.slow,

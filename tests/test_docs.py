@@ -38,12 +38,18 @@ def test_every_docs_file_a_tracked_file_names_exists():
 
 
 def test_the_study_reference_names_every_key_of_the_schema():
-    from workbench.driver_model import Circle, Lane, PreviewDriver
-    from workbench.information import Information
-    from workbench.manoeuvres import ISO7975, FrictionDrop, SineWithDwellManoeuvre, SplitMu
-    from workbench.scenarios import BrakingProfile, Patch, Scenario, SineWithDwell, SteeringProfile
-    from workbench.simulator import SimulationSettings
-    from workbench.study import PaperValue, Study, Sweep
+    from workbench.sim.driver import Circle, Lane, PreviewDriver
+    from workbench.sim.information import Information
+    from workbench.sim.manoeuvres import ISO7975, FrictionDrop, SineWithDwellManoeuvre, SplitMu
+    from workbench.sim.scenarios import (
+        BrakingProfile,
+        Patch,
+        Scenario,
+        SineWithDwell,
+        SteeringProfile,
+    )
+    from workbench.sim.simulator import SimulationSettings
+    from workbench.studies.load import PaperValue, Study, Sweep
 
     text = (ROOT / "docs" / "studies.md").read_text()
     models = [Study, SimulationSettings, Scenario, SteeringProfile, SineWithDwell, BrakingProfile,

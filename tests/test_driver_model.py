@@ -10,8 +10,8 @@ import pytest
 
 from controllers.registry import CONTROLLERS
 from models.steady_state import SteadyStateSolver
-from workbench.driver_model import Circle, Lane
-from workbench.scenarios import Scenario, resolve_driver
+from workbench.sim.driver import Circle, Lane
+from workbench.sim.scenarios import Scenario, resolve_driver
 
 LANE_ERROR_M = 0.02  # after 10 s, from a 1 m offset at t = 0
 CIRCLE_ERROR_M = 0.25  # a 100 m circle at 60 km/h on mu = 1.0, after 10 s

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from models.build import build_model
@@ -110,8 +110,8 @@ def test_longitudinal_load_transfer_option(long_transfer_car, plant, s):
     sig_on = car.plant.signals(x, u, s["delta"], s["mu"])
     sig_off = plant.signals(x, u, s["delta"], s["mu"])
     Fz_on, Fz_off = np.asarray(sig_on[2]).ravel(), np.asarray(sig_off[2]).ravel()
-    if min(Fz_on.min(), Fz_off.min()) < 500.0:
-        return  # near wheel lift the smooth bound, not the transfer, sets the loads
+    # near wheel lift the smooth bound, not the transfer, sets the loads
+    assume(min(Fz_on.min(), Fz_off.min()) >= 500.0)
     Fx, Fy = np.asarray(sig_on[0]).ravel(), np.asarray(sig_on[1]).ravel()
     front = np.array([1, 1, 0, 0], dtype=bool)
     F_X = np.where(front, Fx * np.cos(s["delta"]) - Fy * np.sin(s["delta"]), Fx)

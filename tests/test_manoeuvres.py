@@ -10,10 +10,10 @@ import pytest
 
 from controllers.registry import CONTROLLERS
 from models.layout import WHEEL_LABELS
-from workbench.metrics import with_deviation
-from workbench.scenarios import Scenario, resolve_driver
-from workbench.standards import settling_time
-from workbench.study import load_study
+from workbench.sim.metrics import with_deviation
+from workbench.sim.scenarios import Scenario, resolve_driver
+from workbench.sim.standards import settling_time
+from workbench.studies.load import load_study
 
 SLIP_FORMULA_ERROR_DEG = 0.3  # eqs (19)-(20) against the exact wheel-centre slip angle
 

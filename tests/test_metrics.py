@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.metrics import path_deviation, run_metrics, with_deviation
+from workbench.sim.metrics import path_deviation, run_metrics, with_deviation
 
 
 def synthetic(n=2001, dt=0.01, **columns):

@@ -8,9 +8,9 @@ import pytest
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import NMPC, NMPCTuning
 from models.layout import Input
-from workbench.metrics import run_metrics, with_deviation
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
+from workbench.sim.metrics import run_metrics, with_deviation
+from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
 
 Z = np.array([27.0, -0.35, 0.0636, -0.03, 0.0])
 REF = Reference(15.0, 0.0062, 1.18, 0.0636, -0.0126, mu=0.3)

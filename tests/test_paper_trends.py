@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.paper import paper_trends
+from workbench.studies.paper import paper_trends
 
 
 def frame(dev, energy, saturated):

@@ -2,32 +2,40 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.pareto import pareto_mask
+from workbench.studies.pareto import pareto_mask
 
 POINTS = st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=1, max_size=25)
 
 
-def dominates(a, b) -> bool:
-    """a has no more deviation and no less energy, one of them strictly."""
-    return a[0] <= b[0] and a[1] >= b[1] and (a[0] < b[0] or a[1] > b[1])
+def sweep_front(points) -> set[tuple[int, int]]:
+    """The front by a sweep line, not by pairwise dominance: in order of deviation, a point is
+    on the front when its energy is the best of its deviation and beats every point of
+    smaller deviation."""
+    best_before = float("-inf")
+    front = set()
+    for d in sorted({p[0] for p in points}):
+        top = max(p[1] for p in points if p[0] == d)
+        if top > best_before:
+            front.add((d, top))
+            best_before = top
+    return front
 
 
 @given(POINTS)
 @settings(max_examples=200, deadline=None)
-def test_front_is_the_undominated_set_and_covers_the_rest(points):
+def test_front_is_what_a_sweep_line_finds(points):
     d, e = (np.array(v, dtype=float) for v in zip(*points, strict=True))
     mask = pareto_mask(d, e)
-    front = [p for p, m in zip(points, mask, strict=True) if m]
-    for p, on_front in zip(points, mask, strict=True):
-        beaten = any(dominates(q, p) for q in points)
-        assert on_front == (not beaten)
-        if not on_front:  # every run off the front is beaten by one on it (finite set)
-            assert any(dominates(q, p) for q in front)
-    assert mask.any()
+    assert {p for p, m in zip(points, mask, strict=True) if m} == sweep_front(points)
+    front = sorted({p for p, m in zip(points, mask, strict=True) if m})
+    # along the front, more deviation buys strictly more energy
+    assert all(a[1] < b[1] for a, b in itertools.pairwise(front))
 
 
 def test_a_known_front():

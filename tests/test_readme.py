@@ -27,7 +27,7 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
 def test_the_readme_road_example_is_a_valid_list_of_scenarios():
     import yaml
 
-    from workbench.scenarios import Scenario
+    from workbench.sim.scenarios import Scenario
 
     text = (ROOT / "README.md").read_text()
     section = text.split("### The road", 1)[1].split("\n### ", 1)[0]
@@ -45,7 +45,7 @@ def _yaml_blocks(heading: str) -> list[str]:
 def test_the_readme_driver_and_manoeuvre_examples_are_valid_scenarios():
     import yaml
 
-    from workbench.scenarios import Scenario
+    from workbench.sim.scenarios import Scenario
 
     drivers = yaml.safe_load(_yaml_blocks("### A driver who steers")[0])["scenarios"]
     assert [Scenario.model_validate(s).driver.path.kind for s in drivers] == ["lane", "circle"]

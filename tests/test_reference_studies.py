@@ -11,9 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.metrics import DEFINITIONS
-from workbench.runner import run_all
-from workbench.study import load_study
+from workbench.sim.metrics import DEFINITIONS
+from workbench.studies.load import load_study
+from workbench.studies.runner import run_all
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ["scenario", "controller", "tuning"]

@@ -12,8 +12,8 @@ import time
 
 import pandas as pd
 
-from workbench.runner import TIMING_COLUMNS
-from workbench.study import load_study
+from workbench.studies.load import load_study
+from workbench.studies.runner import TIMING_COLUMNS
 
 STUDY = """\
 name: resume
@@ -96,7 +96,7 @@ def test_one_tuning_value_changes_exactly_its_runs_ids(tmp_path):
 
 
 def test_a_dask_local_cluster_gives_the_local_summary(tmp_path):
-    from workbench.runner import run_all
+    from workbench.studies.runner import run_all
 
     loaded = load_study(_study(tmp_path, STUDY.replace("duration: 8.0", "duration: 3.0")))
     local = run_all(loaded.runs, tmp_path / "local", jobs=1)

@@ -11,9 +11,8 @@ import pytest
 from controllers.registry import CONTROLLERS
 from controllers.sdre import SDRETuning
 from models.layout import WHEEL_LABELS
-from workbench.bound import energy_bound
-from workbench.deploy import paper_scenario_2
-from workbench.scenarios import (
+from workbench.deploy.targets import paper_scenario_2
+from workbench.sim.scenarios import (
     BrakingProfile,
     Patch,
     Road,
@@ -21,7 +20,8 @@ from workbench.scenarios import (
     SteeringProfile,
     resolve_driver,
 )
-from workbench.study import StudyError, load_study
+from workbench.studies.bound import energy_bound
+from workbench.studies.load import StudyError, load_study
 
 WHEELS = [f"mu_{w}" for w in WHEEL_LABELS]
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from workbench.report import write_report
-from workbench.runner import run_all
-from workbench.study import load_study
+from workbench.studies.load import load_study
+from workbench.studies.report import write_report
+from workbench.studies.runner import run_all
 
 ROOT = Path(__file__).resolve().parents[1]
 

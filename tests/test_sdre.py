@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from controllers.base import ControlContext, Reference
@@ -39,8 +39,8 @@ def test_sdc_identity(vehicle, car, sdc, speed, v, r, phi, dphi, torques, delta)
     u = np.array(torques)
     kappa = np.asarray(car.reduced.slips(z, u, delta, mu)).ravel()
     peak = float(vehicle.tyre.peak_slips(mu)[0])
-    if np.any(np.abs(kappa) >= peak * (1 - 1e-9)):
-        return  # a wheel at its peak slip: the quasi-static force is capped, not linear in u
+    # a wheel at its peak slip: the quasi-static force is capped, not linear in u
+    assume(not np.any(np.abs(kappa) >= peak * (1 - 1e-9)))
     A, B, w, _, _ = (np.asarray(x) for x in sdc(z, u, delta, mu))
     f = np.asarray(car.reduced.dynamics(z, u, delta, mu)).ravel()
     scale = np.abs(f).max() + 1e-3
@@ -129,7 +129,7 @@ def test_motor_near_its_limit_shifts_braking_to_friction(car):
 
 
 def test_closed_loop_is_hurwitz_and_bounds_hold_along_a_paper_run(car, simulator):
-    from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+    from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
     scenario = Scenario(
         name="s2",
@@ -204,7 +204,7 @@ def test_steady_target_is_the_bounded_qp_optimum(car, tuning_Q, decel):
 
 def test_warm_started_slips_are_the_quasi_static_slips_along_a_run(car, simulator):
     """The step's 3 Newton steps from the previous sample's slips land where 10 cold ones do."""
-    from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+    from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
     scenario = Scenario(
         name="s3",

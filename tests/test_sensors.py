@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from models.parameters import ParameterError, SensorSet, SensorSpec, load_sensors
-from workbench.sensors import MEASURED, Sensors
+from workbench.sim.sensors import MEASURED, Sensors
 
 
 def _spec(**values) -> SensorSpec:

@@ -10,7 +10,7 @@ import pytest
 
 from controllers.registry import CONTROLLERS
 from models.steady_state import SteadyStateSolver
-from workbench.scenarios import (
+from workbench.sim.scenarios import (
     G_STANDARD,
     BrakingProfile,
     Scenario,
@@ -18,7 +18,7 @@ from workbench.scenarios import (
     SteeringProfile,
     resolve_driver,
 )
-from workbench.standards import (
+from workbench.sim.standards import (
     iso7975_yaw_ratio,
     lateral_displacement,
     sine_with_dwell_outputs,

@@ -10,8 +10,8 @@ from typer.testing import CliRunner
 
 from controllers.registry import CONTROLLERS, ControllerSpec
 from workbench.cli import app
-from workbench.runner import TIMING_COLUMNS, run_all
-from workbench.study import StudyError, load_study
+from workbench.studies.load import StudyError, load_study
+from workbench.studies.runner import TIMING_COLUMNS, run_all
 
 STUDY = """\
 name: tiny
@@ -340,7 +340,7 @@ def test_a_malformed_sweep_axis_is_one_paragraph_naming_it(tmp_path, axis, expec
 SITECUSTOMIZE = """
 import os
 if os.environ.get("REGEN_TEST_BREAK_METRICS"):
-    import workbench.metrics as metrics
+    import workbench.sim.metrics as metrics
     _real = metrics.run_metrics
     def run_metrics(trace, braking_start, sample_time):
         if trace["u_f"].iloc[0] < 26.0:  # the run that starts at 90 km/h
@@ -356,7 +356,7 @@ def test_an_error_after_the_simulation_fails_that_run_only(tmp_path, monkeypatch
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
     monkeypatch.setenv("REGEN_TEST_BREAK_METRICS", "1")
     if jobs == 1:  # this process started without it: patch the name the runner calls
-        from workbench import runner as runner_module
+        from workbench.studies import runner as runner_module
 
         def broken(trace, braking_start, sample_time):
             if trace["u_f"].iloc[0] < 26.0:

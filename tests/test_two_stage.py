@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import control
 import numpy as np
 import pytest
+from scipy.linalg import solve_continuous_are
 from scipy.optimize import linprog, minimize
 
 from controllers.allocation import Allocator, Demand, demand_rows
@@ -65,7 +65,7 @@ def test_infeasible_demands_hold_the_bounds_and_leave_the_least_squares_residual
 
 
 def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
-    from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+    from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
     scenario = Scenario(name="s", steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
                         braking=BrakingProfile(t_start=1.5, decel=1.18), duration=4.0)  # fmt: skip
@@ -94,16 +94,28 @@ def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
     assert compared > 5
 
 
-def test_lqr_gain_is_python_controls_and_the_moment_turns_into_the_curve(car):
+def _are_gain(A, B, Q, R):
+    """The LQR gain from SciPy's ARE solver (not python-control's SLICOT, which the code uses),
+    and the solution's residual."""
+    P = solve_continuous_are(A, B, Q, R)
+    residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T) @ P + Q
+    return np.linalg.solve(R, B.T @ P).ravel(), np.abs(residual).max() / np.abs(Q).max()
+
+
+def test_lqr_gain_solves_the_riccati_equation_and_the_moment_turns_into_the_curve(car):
     tuning = TwoStageTuning(Q_beta=2.0, Q_r=50.0, R_Mz=0.5)
     two_stage = TwoStage(car, tuning)
+    Q, R_Mz = np.diag([2.0, 50.0]), np.array([[0.5]])
     A, B = lateral_model(car, 25.0)
-    K, _, _ = control.lqr(A, B, np.diag([2.0, 50.0]), [[0.5]])
-    np.testing.assert_allclose(two_stage.gain(25.0), K.ravel(), rtol=1e-12)
-    mid = 0.5 * (lateral_model(car, 20.0)[0] + A)  # interpolation is on the gains, not models
-    assert mid.shape == (2, 2)
-    K20 = control.lqr(*lateral_model(car, 20.0), np.diag([2.0, 50.0]), [[0.5]])[0].ravel()
-    np.testing.assert_allclose(two_stage.gain(22.5), 0.5 * (K20 + K.ravel()), rtol=1e-12)
+    K, residual = _are_gain(A, B, Q, R_Mz)
+    assert residual < 1e-9
+    np.testing.assert_allclose(two_stage.gain(25.0), K, rtol=1e-8)
+    # optimal and stabilising: the closed loop's eigenvalues in the left half-plane
+    assert np.linalg.eigvals(A - B @ two_stage.gain(25.0)[None, :]).real.max() < 0
+    # between grid nodes the gain is interpolated (a schedule on the gains, not the models)
+    K20, _ = _are_gain(*lateral_model(car, 20.0), Q, R_Mz)
+    np.testing.assert_allclose(two_stage.gain(22.5), 0.5 * (K20 + K), rtol=1e-8)
+    assert not np.allclose(K20, K, rtol=1e-3)  # the schedule does change with speed
     # the yaw moment enters the yaw acceleration as about 1/I_z (roll coupling aside)
     assert B[1, 0] == pytest.approx(1000.0 / car.params.vehicle.I_z, rel=0.05)
     # understeer in a left turn: r below r_des -> a moment to the left (positive)

@@ -14,9 +14,9 @@ from controllers.registry import CONTROLLERS
 from controllers.sdre import SDRETuning
 from controllers.vse import NX, VSE, VSETuning
 from models.parameters import load_sensors
-from workbench.deploy import paper_scenario_2
-from workbench.information import Information, InformationChain
-from workbench.scenarios import (
+from workbench.deploy.targets import paper_scenario_2
+from workbench.sim.information import Information, InformationChain
+from workbench.sim.scenarios import (
     BrakingProfile,
     Patch,
     Road,

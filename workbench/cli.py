@@ -13,7 +13,7 @@ from rich.table import Table
 
 from models.parameters import ParameterError, load_params
 from models.steady_state import SteadyStateError
-from workbench.study import StudyError, load_study
+from workbench.studies.load import StudyError, load_study
 
 app = typer.Typer(
     add_completion=False,
@@ -57,7 +57,7 @@ def describe(
 ) -> None:
     """Static loads, cornering stiffness, understeer, yaw gain, regen limits, axle capacities."""
     from models.build import build_model
-    from workbench.describe import describe as compute
+    from workbench.studies.describe import describe as compute
 
     try:
         car = build_model(load_params(params))
@@ -105,8 +105,14 @@ def run(
     already have a result in the output folder are not run again."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from workbench.report import write_estimator, write_paper_values, write_report
-    from workbench.runner import Executor, SchedulerError, estimated_wall_s, pending, run_all
+    from workbench.studies.report import write_estimator, write_paper_values, write_report
+    from workbench.studies.runner import (
+        Executor,
+        SchedulerError,
+        estimated_wall_s,
+        pending,
+        run_all,
+    )
 
     if executor not in get_args(Executor):
         _fail(
@@ -203,8 +209,8 @@ def codegen(
     harness that replays a trace recorded from Python. Build with `make -C OUT`, check with
     `make -C OUT check`."""
     from models.build import build_model
-    from workbench.deploy import DeployError, generate
-    from workbench.simulator import SimulationSettings
+    from workbench.deploy.targets import DeployError, generate
+    from workbench.sim.simulator import SimulationSettings
 
     console = Console(stderr=True)
     try:
@@ -236,8 +242,8 @@ def bench(
     """Per-step cost of every controller, Python vs generated C, the simulation's real-time
     factor and the paper study's wall time (a few minutes); writes OUT/bench.md."""
     from models.build import build_model
-    from workbench.bench import run_bench, write
-    from workbench.runner import native_stdout_silenced
+    from workbench.deploy.bench import run_bench, write
+    from workbench.studies.runner import native_stdout_silenced
 
     console = Console(stderr=True)
     root = Path(__file__).resolve().parents[1]
@@ -256,7 +262,7 @@ def report(
     folder: Annotated[Path, typer.Argument(help="A study's output folder.")],
 ) -> None:
     """Re-render report.md and its plots from a study's saved results."""
-    from workbench.report import write_report
+    from workbench.studies.report import write_report
 
     if not (folder / "summary.csv").is_file():
         _fail(f"{folder}: no summary.csv here; give the output folder of a study run.")

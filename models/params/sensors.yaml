@@ -1,4 +1,4 @@
-# The car's sensors as the simulated world produces them and the ECU reads them (workbench/sensors.py).
+# The car's sensors as the simulated world produces them and the ECU reads them (workbench/sim/sensors.py).
 # Per signal: rate_hz (sampled at the controller sample nearest its period), noise (1-sigma white
 # noise, signal units), bias (1-sigma of a constant offset drawn once per run from the run's seed),
 # resolution (quantisation step; 0 = none) and latency_s (measurement to ECU; a measurement reaches

@@ -18,6 +18,7 @@ h_rc: 0.0707       # h, ground to roll axis at the CG, used as both axles' roll-
 I_w: 1.1           # effective wheel moment of inertia [kg m^2] (Table 1)
 R: 0.313           # wheel radius [m]; ASSUMED: Table 1 omits it; loaded radius of the 205/60R15 (Pacejka 2006, Table A3.1, R0)
 g: 9.81            # gravitational acceleration [m/s^2]
+max_friction_torque: 3000.0  # friction brake torque per wheel [N m]; ASSUMED: not in the paper; above what any wheel here can transmit (mu Fz R = 1.5 x 5 kN x 0.313 m = 2.3 kN m), so the tyre, not the brake, limits
 steering_ratio: 16.0  # hand-wheel angle / front wheel angle [-]; ASSUMED: not in the paper; a typical passenger car's overall ratio (15-20:1, Gillespie, Fundamentals of Vehicle Dynamics, SAE 1992); only converts the standards' hand-wheel angles (FMVSS 126's A) for the report
 # Optional quasi-static longitudinal load transfer dFz = -m h_cg a_x / (2 (a + b)) per wheel, with
 # h_cg = h_rc + h_roll. The paper has no pitch and no longitudinal transfer: off for the reproduction.

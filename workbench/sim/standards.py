@@ -2,7 +2,7 @@
 
 Numbers taken from the standards, with their source; what could not be confirmed here is
 marked. FMVSS 126 (49 CFR 571.126, electronic stability control): the sine-with-dwell steer
-(0.7 Hz, 0.5 s dwell at the second peak; :class:`workbench.scenarios.SineWithDwell`); the
+(0.7 Hz, 0.5 s dwell at the second peak; :class:`workbench.sim.scenarios.SineWithDwell`); the
 yaw rate 1.0 s after completion of steer at most 35 % of the first yaw-rate peak and 1.75 s
 after at most 20 % (S5.2.1, S5.2.2 as commonly cited: NOT confirmed from the regulation's text
 here); the CG's lateral displacement at least 1.83 m 1.07 s after the beginning of steer for

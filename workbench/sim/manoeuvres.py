@@ -5,7 +5,7 @@ driver, braking, duration and deviation reference from the template; the rest of
 (its name) stays the user's. Every template computes its standard's outputs from the time
 series (:meth:`outputs`) and, where the standard has a limit and the run follows its conditions,
 a verdict. Runs off the standard's conditions (low friction) are labelled "-style": same
-metrics, no verdict. Numbers from the standards and their sources: :mod:`workbench.standards`.
+metrics, no verdict. Numbers from the standards and their sources: :mod:`workbench.sim.standards`.
 
 - ``iso7975``: ISO 7975:2019, braking in a turn, open loop: "how the steady-state circular
   response of a vehicle is altered by a braking action only" (its scope). The car starts in the
@@ -13,7 +13,7 @@ metrics, no verdict. Numbers from the standards and their sources: :mod:`workben
   commonly cited for the standard, NOT confirmed from its text) or, "-style",
   ``lateral_accel_fraction`` of mu g; steering held; braking from 1 s at ``decel``. A test
   method, not a requirement: no verdict.
-- ``sine_with_dwell``: FMVSS 126's steer (:class:`workbench.scenarios.SineWithDwell`) from 80
+- ``sine_with_dwell``: FMVSS 126's steer (:class:`workbench.sim.scenarios.SineWithDwell`) from 80
   km/h, with lift-off regeneration: the motor's coast request ``coast_decel`` (ASSUMED 1.0
   m/s^2, ~0.1 g, an ordinary EV's lift-off setting) from the beginning of steer, so the
   controllers' allocation matters. Verdict on mu >= 0.9 with A at 0.3 g only.
@@ -39,8 +39,8 @@ from pydantic import Field, Tag, model_validator
 
 from models.parameters import VehicleParams
 from workbench.config import Strict, by_kind
-from workbench.driver_model import PreviewDriver
-from workbench.standards import (
+from workbench.sim.driver import PreviewDriver
+from workbench.sim.standards import (
     G_STANDARD,
     iso7975_yaw_ratio,
     settling_time,

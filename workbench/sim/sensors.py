@@ -17,7 +17,7 @@ import numpy as np
 
 from models.layout import WHEEL_LABELS
 from models.parameters import SensorSet, SensorSpec
-from workbench.closed_loop import OUTPUTS, Sim
+from workbench.sim.closed_loop import OUTPUTS, Sim
 
 WHEEL_SPEED_NAMES = tuple(f"omega_{w}" for w in WHEEL_LABELS)
 # the measured signals, in order; a column <name>_meas of every time series

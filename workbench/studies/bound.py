@@ -26,15 +26,13 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from controllers.base import motor_torque_limit
-from controllers.nmpc import stage_functions
 from models.build import CarModel
 from models.layout import WHEEL_LABELS, Input, Reduced
+from models.limits import KN, motor_torque_limit
+from models.ocp import stage_functions
 
-KN = 1000.0
 DT = 0.05
 SPEED_TOLERANCE = 1e-3  # m/s: the run's speed profile, held to this
-MAX_FRICTION_TORQUE = 3000.0  # N m per wheel, as the controllers' tunings
 
 
 @dataclass(frozen=True)
@@ -92,7 +90,7 @@ def energy_bound(
         if k > 0:  # a whisper of input-rate cost keeps the optimum unique
             J += 1e-6 * ca.sumsqr(u_k - w[base - per : base - per + nu])
         map_limit = car.powertrain.regen_limit(z_k[Reduced.u_f] / p.R)
-        limit = motor_torque_limit(car, z_k[Reduced.u_f], map_limit, at["P_charge_max"][k])
+        limit = motor_torque_limit(z_k[Reduced.u_f] / p.R, map_limit, at["P_charge_max"][k])
         speed = ca.vertcat(z_k[Reduced.u_f], z_next[Reduced.u_f])
         r, v = z_next[Reduced.r], z_next[Reduced.v]
         heading = pos_k[2] + 0.5 * DT * (z_k[Reduced.r] + r)
@@ -114,7 +112,7 @@ def energy_bound(
         lbg += [0.0] * (nk + nz + 3) + [-SPEED_TOLERANCE, -deviation_budget, -ca.inf]
         ubg += [0.0] * (nk + nz + 3) + [SPEED_TOLERANCE, deviation_budget, 0.0]
         lbw += [0.0] * nu + [-peak] * nk + [-ca.inf] * (nz + 3)
-        ubw += [MAX_FRICTION_TORQUE / KN] * 4 + [ca.inf] + [peak] * nk + [ca.inf] * (nz + 3)
+        ubw += [p.max_friction_torque / KN] * 4 + [ca.inf] + [peak] * nk + [ca.inf] * (nz + 3)
         row = np.searchsorted(trace["t"].to_numpy(), times[k] - 1e-9)
         guess_u = np.clip(torques.iloc[min(row, len(torques) - 1)].to_numpy() / KN, 0.0, None)
         guess_z = [at[name][k + 1] for name in Reduced.names()]

@@ -6,7 +6,7 @@ runs. Every file is written under a temporary name and renamed, so an interrupte
 leaves a half-written file. A run that fails, for whatever reason, is a ``failed`` row with its
 reason; the others carry on.
 
-Runs are content addressed (:attr:`workbench.study.RunSpec.run_id`): a run's time series
+Runs are content addressed (:attr:`workbench.studies.load.RunSpec.run_id`): a run's time series
 ``runs/<run_id>.parquet`` and then its summary row ``runs/<run_id>.json`` land when it ends, so
 running a study again runs only what has no row yet (a killed study loses the runs in flight),
 and ``summary.csv`` / ``summary.parquet`` are rebuilt from the rows of the study's runs.
@@ -33,14 +33,14 @@ import pandas as pd
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
 from models.parameters import load_params, load_sensors
-from workbench.bound import energy_bound
 from workbench.files import atomic_path
-from workbench.information import InformationChain
-from workbench.manoeuvres import STANDARD_COLUMNS
-from workbench.metrics import DEFINITIONS, run_metrics, with_deviation
-from workbench.scenarios import resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
-from workbench.study import RunSpec
+from workbench.sim.information import InformationChain
+from workbench.sim.manoeuvres import STANDARD_COLUMNS
+from workbench.sim.metrics import DEFINITIONS, run_metrics, with_deviation
+from workbench.sim.scenarios import resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
+from workbench.studies.bound import energy_bound
+from workbench.studies.load import RunSpec
 
 INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
                        "seed"]  # fmt: skip

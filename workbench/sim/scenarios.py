@@ -23,9 +23,9 @@ from pydantic import (
 from models.build import CarModel
 from models.steady_state import SteadyStateSolver
 from workbench.config import Strict, by_kind
-from workbench.driver_model import PathFollower, PreviewDriver
-from workbench.manoeuvres import DERIVED, Manoeuvre
-from workbench.standards import G_STANDARD
+from workbench.sim.driver import PathFollower, PreviewDriver
+from workbench.sim.manoeuvres import DERIVED, Manoeuvre
+from workbench.sim.standards import G_STANDARD
 
 
 class _SteadyAngle(Strict):
@@ -190,7 +190,7 @@ class Scenario(Strict):
     @model_validator(mode="before")
     @classmethod
     def _from_template(cls, data: Any) -> Any:
-        """A manoeuvre sets the scenario's keys of :data:`workbench.manoeuvres.DERIVED`."""
+        """A manoeuvre sets the scenario's keys of :data:`workbench.sim.manoeuvres.DERIVED`."""
         if not isinstance(data, dict) or data.get("manoeuvre") is None:
             return data
         given = [key for key in DERIVED if key in data]

@@ -10,9 +10,9 @@ Reference model (docs/modelling.md): r_des = u_f delta / (L + K_us u_f^2), bound
 u_f; the nominal path integrates psi_ref' = r_des and moves with the car's actual speed along the
 reference course psi_ref + beta_ref, beta_ref the linear bicycle's steady side slip at r_des. The
 simulator anchors the nominal path to the car until the driver brakes (see
-:mod:`workbench.simulator`). Energies (W integrated to J): braking = sum of wheel braking torque x
-wheel speed (friction and motor); recuperated = electrical power into the battery terminals; stored
-= power into the cells after the battery's resistance.
+:mod:`workbench.sim.simulator`). Energies (W integrated to J): braking = sum of wheel braking
+torque x wheel speed (friction and motor); recuperated = electrical power into the battery
+terminals; stored = power into the cells after the battery's resistance.
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
 from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, Reduced, State
+from models.limits import motor_torque_limit
 from models.steady_state import reference_model
-from workbench.scenarios import MAX_PATCHES, PATCH_FIELDS
+from workbench.sim.scenarios import MAX_PATCHES, PATCH_FIELDS
 
 # Simulation state: the plant's State first, then the augmenting signals: the applied torques
 # after the actuator lag [N m], the front wheel steer angle [rad], the battery SoC, the nominal
@@ -68,7 +69,7 @@ ROAD_SIZE = 1 + MAX_PATCHES * len(PATCH_FIELDS)
 
 def wheel_friction(model, s: ca.SX, road: ca.SX) -> ca.SX:
     """The friction under each wheel [4, Wheel order] from the road vector
-    (:func:`workbench.scenarios.road_vector`): the last patch holding the wheel centre's
+    (:func:`workbench.sim.scenarios.road_vector`): the last patch holding the wheel centre's
     position in the road frame (and the distance travelled), else the road's mu. Evaluated
     at every RK4 stage, so a wheel meets a patch edge where it crosses it."""
     c, sn = ca.cos(s[Sim.psi]), ca.sin(s[Sim.psi])
@@ -161,10 +162,7 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
         P_charge_max,
         # the motor's torque limit at the wheels: its speed-dependent map and, conservatively
         # (efficiency < 1), mechanical power within the battery's charge-power limit
-        ca.fmin(
-            car.powertrain.regen_limit(omega_front),
-            P_charge_max / ca.fmax(omega_front, 1.0),
-        ),
+        motor_torque_limit(omega_front, car.powertrain.regen_limit(omega_front), P_charge_max),
         f_x,
         f_y,
         gear * omega_front,

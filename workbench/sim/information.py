@@ -2,7 +2,7 @@
 
 The paper's Figure 5: sensors -> Vehicle State Estimator -> supervisor -> controller. At every
 sample the :class:`InformationChain` takes the plant's true signals through the sensors
-(:mod:`workbench.sensors`), runs the VSE (:mod:`controllers.vse`) when the condition needs it,
+(:mod:`workbench.sim.sensors`), runs the VSE (:mod:`controllers.vse`) when the condition needs it,
 and hands the controller the reduced state, the steer angle and the friction of the condition,
 with the supervisor's references computed from them (:mod:`controllers.supervisor`):
 
@@ -30,9 +30,9 @@ from controllers.vse import ESTIMATED, MEASUREMENTS, VSE, VSETuning
 from models.build import CarModel
 from models.layout import Reduced
 from models.parameters import SensorSet
-from workbench.closed_loop import Sim
-from workbench.scenarios import Strict
-from workbench.sensors import MEASURED, Sensors, delay_samples, true_signals
+from workbench.sim.closed_loop import Sim
+from workbench.sim.scenarios import Strict
+from workbench.sim.sensors import MEASURED, Sensors, delay_samples, true_signals
 
 # the time-series columns the chain adds: measurements, estimates, the filter's diagnostics
 # (NEES of the posterior of the measurement instant, over the estimated states; NIS; rejected

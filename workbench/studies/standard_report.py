@@ -1,5 +1,5 @@
 """The report's sections for the standard manoeuvres: a pass/fail matrix, the standards' own
-tables, and the signals the standards look at (:mod:`workbench.manoeuvres`)."""
+tables, and the signals the standards look at (:mod:`workbench.sim.manoeuvres`)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from workbench.manoeuvres import YAW_SETTLE_RAD_S
-from workbench.standards import FMVSS126_YAW_RATIO_LIMITS
+from workbench.sim.manoeuvres import YAW_SETTLE_RAD_S
+from workbench.sim.standards import FMVSS126_YAW_RATIO_LIMITS
 
 Label = Callable[[pd.Series], str]
 Save = Callable[[plt.Figure, Path], None]

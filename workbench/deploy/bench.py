@@ -24,8 +24,8 @@ import numpy as np
 
 from controllers.registry import CONTROLLERS
 from models.build import CarModel
-from workbench import codegen
-from workbench.deploy import (
+from workbench.deploy import codegen
+from workbench.deploy.targets import (
     PLANT_DRIVER,
     VSE_TARGET,
     estimating_chain,
@@ -34,10 +34,10 @@ from workbench.deploy import (
     vse_recording,
 )
 from workbench.files import atomic_path
-from workbench.runner import run_all
-from workbench.scenarios import resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
-from workbench.study import load_study
+from workbench.sim.scenarios import resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
+from workbench.studies.load import load_study
+from workbench.studies.runner import run_all
 
 REPEATS = 20
 

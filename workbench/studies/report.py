@@ -20,12 +20,12 @@ import pandas as pd
 from models.layout import WHEEL_LABELS
 from models.parameters import ModelParams, load_params, load_sensors
 from models.tyre import MagicFormulaTyre
-from workbench.degradation import degradation_lines, estimation_figure, has_conditions
 from workbench.files import atomic_path
-from workbench.metrics import DEFINITIONS
-from workbench.paper import paper_trends
-from workbench.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
-from workbench.standard_report import has_manoeuvres, manoeuvre_lines
+from workbench.sim.metrics import DEFINITIONS
+from workbench.studies.degradation import degradation_lines, estimation_figure, has_conditions
+from workbench.studies.paper import paper_trends
+from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
+from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -45,7 +45,7 @@ BOUND_DEFINITIONS = {
     "energy_bound_J": "the clairvoyant bound: the most electrical energy any controller could "
     "recover over the braking phase at the run's own speed profile and within its maximum "
     "deviation, from one full-horizon optimal-control problem (ipopt on the shared reduced "
-    "model, the same actuator and tyre limits; workbench/bound.py)",
+    "model, the same actuator and tyre limits; workbench/studies/bound.py)",
     "energy_pct_of_bound": "recuperated_energy_J as a percentage of energy_bound_J",
 }
 BOUND_TABLE_COLUMNS = {  # studies with ``bound: true``

@@ -1,5 +1,5 @@
 """What information costs: the degradation table and the estimation plots of a study with more
-than one information condition (:mod:`workbench.information`).
+than one information condition (:mod:`workbench.sim.information`).
 
 Per scenario, controller and condition: recuperated energy and maximum deviation as mean and
 spread (standard deviation) over the noise seeds, and their change from the same controller's

@@ -2,8 +2,8 @@
 
 A study YAML holds ``name``, optional ``description``, ``output`` (default
 ``results/<name>``), ``params`` (a parameter override file, relative to the study file),
-``simulation`` (:class:`~workbench.simulator.SimulationSettings`), ``scenarios``
-(:class:`~workbench.scenarios.Scenario`), ``controllers`` (a name from the registry and named
+``simulation`` (:class:`~workbench.sim.simulator.SimulationSettings`), ``scenarios``
+(:class:`~workbench.sim.scenarios.Scenario`), ``controllers`` (a name from the registry and named
 tunings) and an optional ``sweep``: ``axes`` mapping a field path (``scenario.mu``,
 ``scenario.braking.decel``, ``tuning.<field>``, ``tuning.Q.2`` for one element of a vector
 field) to a list of values or a
@@ -11,8 +11,8 @@ field) to a list of values or a
 ``seed`` sweeps the sensor-noise seed); the runs are the cartesian product (``mode: product``)
 or the element-wise zip (``mode: zip``) of the axes.
 
-What the controllers know (:mod:`workbench.information`): ``information`` maps a condition name
-to :class:`~workbench.information.Information` (default ``{truth: {}}``), every condition runs
+What the controllers know (:mod:`workbench.sim.information`): ``information`` maps a condition name
+to :class:`~workbench.sim.information.Information` (default ``{truth: {}}``), every condition runs
 every scenario x controller x tuning; ``seed`` (default 0) seeds the sensor noise, ``sensors`` is
 an override file for ``models/params/sensors.yaml`` and ``estimator`` the VSE's tuning
 (:class:`~controllers.vse.VSETuning`).
@@ -43,9 +43,9 @@ from models.parameters import (
     validation_detail,
 )
 from workbench.files import digest
-from workbench.information import Information
-from workbench.scenarios import Scenario, Strict
-from workbench.simulator import SimulationSettings
+from workbench.sim.information import Information
+from workbench.sim.scenarios import Scenario, Strict
+from workbench.sim.simulator import SimulationSettings
 
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 
@@ -145,7 +145,7 @@ class Study(Strict):
     controllers: list[ControllerEntry] = Field(min_length=1)
     sweep: Sweep | None = None
     paper_values: list[PaperValue] = Field(default_factory=list)
-    # the clairvoyant energy bound for every run (workbench.bound; one ipopt solve per run)
+    # the clairvoyant energy bound for every run (workbench.studies.bound; one ipopt solve per run)
     bound: bool = False
     information: dict[str, Information] = Field(default_factory=lambda: {"truth": Information()})
     seed: int = Field(default=0, ge=0)

@@ -23,12 +23,12 @@ from controllers.registry import CONTROLLERS
 from controllers.vse import VSETuning
 from models.build import CarModel
 from models.parameters import load_sensors
-from workbench import codegen
-from workbench.closed_loop import OUTPUTS, Sim, interval_function
+from workbench.deploy import codegen
 from workbench.files import digest
-from workbench.information import Information, InformationChain
-from workbench.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
-from workbench.simulator import SimulationSettings, Simulator
+from workbench.sim.closed_loop import OUTPUTS, Sim, interval_function
+from workbench.sim.information import Information, InformationChain
+from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.sim.simulator import SimulationSettings, Simulator
 
 PLANT = "plant"
 VSE_TARGET = "vse"
@@ -88,7 +88,7 @@ def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
                 "road",
                 "m, -",
                 "the road: mu, then per patch x_min, x_max, y_min, y_max, "
-                "s_min, s_max, mu (workbench.scenarios.road_vector)",
+                "s_min, s_max, mu (workbench.sim.scenarios.road_vector)",
             ),
             Port("tau", "s", "actuator time constant"),
         ),

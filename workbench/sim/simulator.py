@@ -13,9 +13,9 @@ steering ramp alone, 0.014 rad of heading in the paper's turn, drifts it off tha
 0.4 m/s before any braking, swamping the effect of the controllers.)
 
 What the controller knows at each sample (state, steer angle, friction, the supervisor's
-references) comes from an :class:`~workbench.information.InformationChain`: by default the
+references) comes from an :class:`~workbench.sim.information.InformationChain`: by default the
 truth; with sensors and the Vehicle State Estimator when the run's information condition says
-so. The road (:class:`~workbench.scenarios.Road`) gives each wheel its own friction.
+so. The road (:class:`~workbench.sim.scenarios.Road`) gives each wheel its own friction.
 
 A non-finite state, an exploding state or a spin-out ends the run as ``failed`` with the
 reason; what was logged until then is kept. A controller that raises, or returns non-finite
@@ -39,9 +39,9 @@ from models.build import CarModel
 from models.layout import Input, State
 from models.parameters import load_sensors
 from models.vehicle import free_rolling_state
-from workbench.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
-from workbench.information import INFO_COLUMNS, Information, InformationChain
-from workbench.scenarios import Driver, Strict, road_vector
+from workbench.sim.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
+from workbench.sim.information import INFO_COLUMNS, Information, InformationChain
+from workbench.sim.scenarios import Driver, Strict, road_vector
 
 COMMANDED = [f"{name}_cmd" for name in Input.names()]
 COLUMNS = ["t", *Sim.names(), *OUTPUTS, *COMMANDED, "decel_cmd", "solve_time_us", "iterations"]

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from workbench.driver_model import Circle, Lane
+from workbench.sim.driver import Circle, Lane
 
 SATURATION_LEVEL = 0.95
 DEVIATION_TIME = 20.0
@@ -152,7 +152,7 @@ def with_deviation(
     path: Lane | Circle | None = None,
 ) -> pd.DataFrame:
     """The trace with its ``deviation`` column [m] added: the distance of the CG to the
-    ``reference`` (:attr:`workbench.scenarios.Scenario.deviation_from`): the nominal path, the
+    ``reference`` (:attr:`workbench.sim.scenarios.Scenario.deviation_from`): the nominal path, the
     entry line, the circle the car runs at t = 0, or the driver's ``path``."""
     x, y = trace["x"].to_numpy(), trace["y"].to_numpy()
     if reference == "driver_path":
