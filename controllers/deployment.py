@@ -8,6 +8,7 @@ reproduce the Python controller.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -69,6 +70,21 @@ COMMON_PORTS = {
 
 # the reference and context a step takes after its state and memory, in this order
 REFERENCE = ("delta", "mu", "decel", "r_des", "beta_des", "charge_limit")
+
+
+class Deployable(ABC):
+    """A step that can be generated to C: it hands over the step as one documented CasADi
+    Function (:meth:`deployment`) and, after each step it made through that Function, the
+    call's arguments and results in ``last_call`` (None after a step made otherwise), which
+    the recorded trace the C is verified on is made of. The controllers that generate C, the
+    state estimator and (through :mod:`workbench.deploy.targets`) the plant share it."""
+
+    last_call: tuple[list, list] | None = None
+
+    @abstractmethod
+    def deployment(self) -> Deployment:
+        """The step for code generation; ValueError if this configuration cannot be
+        generated."""
 
 
 def ports(*items: str | Port) -> tuple[Port, ...]:

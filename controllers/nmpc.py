@@ -35,7 +35,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
-from controllers.deployment import TORQUES, Deployment, Port, ports
+from controllers.deployment import TORQUES, Deployable, Deployment, Port, ports
 from models.build import CarModel
 from models.layout import Input, Reduced
 from models.limits import KN, motor_torque_limit
@@ -69,7 +69,7 @@ class NMPCTuning(Tuning):
     w_slack: float = Field(default=1e3, gt=0.0)  # exact penalty per unit of slack
 
 
-class NMPC:
+class NMPC(Deployable):
     """Multiple-shooting NMPC; one solver built at construction, warm started every sample."""
 
     def __init__(self, car: CarModel, tuning: NMPCTuning) -> None:

@@ -1,4 +1,6 @@
-"""The controllers the workbench knows, by the name studies use, with their tuning schemas."""
+"""The controller families the workbench knows, by the name studies use: everything the
+workbench needs of a family is in its :class:`ControllerSpec` (adding a family is one module and
+one entry here; see docs/add_a_controller.md)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from dataclasses import dataclass, field
 
 from controllers.base import Controller, Tuning
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
+from controllers.deployment import Deployable
 from controllers.nmpc import NMPC, NMPCTuning
 from controllers.sdre import SDRE, SDRETuning
 from controllers.two_stage import TwoStage, TwoStageTuning
@@ -14,15 +17,46 @@ from models.build import CarModel
 
 
 @dataclass(frozen=True)
+class BenchEntry:
+    """One line of ``workbench bench`` for a family: a tuning run on the paper's scenario 2 at
+    ``rate_hz``, its Python step timed and, if ``generated``, its C package replayed."""
+
+    name: str
+    tuning: dict
+    rate_hz: float = 100.0
+    generated: bool = True
+    note: str = ""
+
+
+def constant_cost(us: float) -> Callable[[Tuning], float]:
+    """A step-cost estimate that does not depend on the tuning."""
+    return lambda tuning: us
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
-    """How to build one controller family from (model, tuning)."""
+    """Everything the workbench needs of one controller family.
+
+    Every family's step takes the reduced state z and one friction for the four wheels (with
+    ``information: truth`` on a road of patches, the mean of the wheels'; see
+    :mod:`workbench.sim.information`). A family whose controller class is
+    :class:`~controllers.deployment.Deployable` can be generated to C (``workbench codegen``)."""
 
     name: str
     tuning: type[Tuning]
     build: Callable[[CarModel, Tuning], Controller]
     summary: str
-    # named tunings (``workbench codegen --tuning NAME``); "default" is the schema's defaults
+    # named tunings: ``workbench codegen --tuning NAME``, and ``{preset: NAME, ...}`` in a study
+    # file's tunings; "default" is the schema's defaults
     presets: dict[str, dict] = field(default_factory=dict)
+    # µs per Python step on this 2-core machine (measured by `workbench bench`), for --dry-run
+    step_us: Callable[[Tuning], float] = field(default=constant_cost(200.0))
+    bench: tuple[BenchEntry, ...] = ()
+
+    @property
+    def deployable(self) -> bool:
+        """Whether the family's step can be generated to C."""
+        return isinstance(self.build, type) and issubclass(self.build, Deployable)
 
     def preset(self, name: str) -> Tuning:
         """The named tuning, validated; KeyError names the ones there are."""
@@ -34,6 +68,16 @@ class ControllerSpec:
         return self.tuning.model_validate(self.presets[name])
 
 
+def _nmpc_step_us(tuning: Tuning) -> float:
+    # horizon 20: the RTI ~4 ms, ipopt to convergence ~0.12 s; roughly linear in the horizon
+    per_step = {"rti": 4000.0, "ipopt": 120000.0}[tuning.solver]
+    return per_step * tuning.horizon / 20
+
+
+Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
+STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
+ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
+
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec
     for spec in (
@@ -42,45 +86,75 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             FrictionOnlyTuning,
             FrictionOnly,
             "no regeneration; friction split front/rear by static axle load",
+            step_us=constant_cost(2.0),
         ),
         ControllerSpec(
             "phased_regen",
             PhasedRegenTuning,
             PhasedRegen,
             "motor first to its limit, then front friction, then rear; no stability logic",
+            step_us=constant_cost(15.0),
         ),
         ControllerSpec(
             "sdre",
             SDRETuning,
             SDRE,
             "the paper's SDRE: SDC model, Kleinman ARE, augmented penalties, one-step allocation",
-            # the paper's two weightings as in studies/paper.yaml (units: docs/modelling.md)
-            {
-                "Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},
-                "Q2": {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]},
-            },
+            # the paper's two weightings (units: docs/modelling.md)
+            {"Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}, "Q2": Q2},
+            step_us=constant_cost(170.0),
+            bench=(
+                BenchEntry("sdre", Q2, note="tuning Q2, Kleinman"),
+                BenchEntry(
+                    "sdre_scipy_care",
+                    Q2 | {"riccati_solver": "scipy"},
+                    generated=False,
+                    note="tuning Q2, SciPy solve_continuous_are each step",
+                ),
+            ),
         ),
         ControllerSpec(
             "two_stage",
             TwoStageTuning,
             TwoStage,
             "LQR yaw moment on the linear bicycle, then QP allocation (osqp / clarabel / qrqp)",
-            # as studies/compare.yaml (energy_osqp, stability_osqp)
             {
                 "energy": {"Q_beta": 0.1, "Q_r": 1.0, "w_M": 0.1, "solver": "osqp"},
-                "stability": {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"},
+                "stability": STABILITY,
             },
+            step_us=constant_cost(250.0),
+            bench=(
+                BenchEntry(
+                    "two_stage", STABILITY, note="stability; Python OSQP (persistent), C qrqp"
+                ),
+                BenchEntry(
+                    "two_stage_qrqp",
+                    STABILITY | {"solver": "qrqp"},
+                    generated=False,
+                    note="stability; Python qrqp",
+                ),
+            ),
         ),
         ControllerSpec(
             "nmpc",
             NMPCTuning,
             NMPC,
             "nonlinear MPC on the reduced model: ipopt to convergence, or SQP real-time iteration",
-            # as studies/compare.yaml
             {
-                "energy_rti": {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
+                "energy_rti": ENERGY_RTI,
                 "stability_rti": {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0},
             },
+            step_us=_nmpc_step_us,
+            bench=(
+                BenchEntry("nmpc_rti", ENERGY_RTI, note="energy_rti, horizon 20 x 50 ms"),
+                BenchEntry(
+                    "nmpc_ipopt",
+                    ENERGY_RTI | {"solver": "ipopt"},
+                    rate_hz=20.0,
+                    generated=False,
+                    note="as nmpc_rti, ipopt to convergence, 20 Hz",
+                ),
+            ),
         ),
     )
 }

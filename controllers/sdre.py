@@ -51,7 +51,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
-from controllers.deployment import REFERENCE, TORQUES, Deployment, Port, ports
+from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, Port, ports
 from controllers.riccati import RiccatiSolution, is_hurwitz, solve_are
 from controllers.sdre_law import base_weights, sdre_law
 from models.build import CarModel
@@ -94,7 +94,7 @@ class SDRETuning(Tuning):
     sideslip_penalty: Penalty = Penalty(rho=1e-6, sigma=0.1)  # h in m/s of v
 
 
-class SDRE:
+class SDRE(Deployable):
     """The paper's controller; see the module docstring for the law and its parts.
 
     The step is :func:`controllers.sdre_law.sdre_law`'s ``step`` (compiled), the same code

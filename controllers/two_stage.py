@@ -28,7 +28,7 @@ from pydantic import Field, field_validator, model_validator
 from controllers.allocation import Allocator, Demand
 from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.baselines import phased_torques
-from controllers.deployment import REFERENCE, TORQUES, Deployment, Port, ports
+from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, Port, ports
 from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
@@ -84,7 +84,7 @@ def lateral_model(car: CarModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
-class TwoStage:
+class TwoStage(Deployable):
     """Upper-level LQR yaw moment and lower-level QP allocation."""
 
     def __init__(self, car: CarModel, tuning: TwoStageTuning) -> None:

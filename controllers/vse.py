@@ -56,7 +56,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Tuning
-from controllers.deployment import TORQUES, Deployment, Port
+from controllers.deployment import TORQUES, Deployable, Deployment, Port
 from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
@@ -227,7 +227,7 @@ class Estimate:
     P_post: np.ndarray
 
 
-class VSE:
+class VSE(Deployable):
     """The EKF as a plain object: ``reset`` with the first wheel-speed reading, then ``step``
     once per sample with the measurements of ``latency`` samples ago and the ECU's previous
     command.

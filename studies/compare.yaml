@@ -18,22 +18,30 @@ controllers:
   - name: phased_regen
   - name: sdre
     tunings:
-      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+      Q1: {preset: Q1}
+      Q2: {preset: Q2}
   - name: two_stage
     tunings:
       # LQR weights on [beta (rad), r (rad/s)], R on M_z (kN m); allocation weights per kN^2
       # of force error and per (kN m)^2 of yaw-moment error. Energy: the yaw moment is cheap
       # to give up; stability: it is tracked hard. Mirrors Q1 / Q2.
-      energy_osqp: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: osqp}
-      stability_osqp: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: osqp}
-      energy_clarabel: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: clarabel}
-      stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
+      energy_osqp: {preset: energy}
+      stability_osqp: {preset: stability}
+      energy_clarabel: {preset: energy, solver: clarabel}
+      stability_clarabel: {preset: stability, solver: clarabel}
       # CasADi's qrqp inside the step Function: the code `workbench codegen two_stage` emits
-      energy_qrqp: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: qrqp}
+      energy_qrqp: {preset: energy, solver: qrqp}
   - name: nmpc
     tunings:
       # SQP real-time iteration (Gauss-Newton, qrqp) at the study's 100 Hz, ~5 ms a step in
       # Python; ipopt to convergence takes ~0.12 s a step and runs at 20 Hz in studies/nmpc.yaml.
-      energy_rti: {solver: rti, horizon: 20, w_energy: 1.0, w_yaw: 10.0}
-      stability_rti: {solver: rti, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}
+      energy_rti: {preset: energy_rti}
+      stability_rti: {preset: stability_rti}
+# The paper's results (section 4; docs/modelling.md), printed beside ours.
+paper_values:
+  - {scenario: s1_decel_0.58, controller: sdre, tuning: Q1, deviation_20s_m: 1.5, recuperated_energy_J: 69777, regen_efficiency: 0.63}
+  - {scenario: s1_decel_0.58, controller: sdre, tuning: Q2, deviation_20s_m: 1.1, recuperated_energy_J: 70000, regen_efficiency: 0.632}
+  - {scenario: s2_decel_1.18, controller: sdre, tuning: Q1, deviation_20s_m: 3.8, recuperated_energy_J: 122000, regen_efficiency: 0.61}
+  - {scenario: s2_decel_1.18, controller: sdre, tuning: Q2, deviation_20s_m: 1.8, recuperated_energy_J: 48000, regen_efficiency: 0.2335}
+  - {scenario: s3_decel_1.72, controller: sdre, tuning: Q1, deviation_20s_m: 10.2, recuperated_energy_J: 40000, regen_efficiency: 0.142}
+  - {scenario: s3_decel_1.72, controller: sdre, tuning: Q2, deviation_20s_m: 2.8, recuperated_energy_J: 47000, regen_efficiency: 0.168}

@@ -18,7 +18,7 @@ controllers:
   - name: phased_regen
   - name: nmpc
     tunings:
-      energy_ipopt: {solver: ipopt, horizon: 20, w_energy: 1.0, w_yaw: 10.0}
-      stability_ipopt: {solver: ipopt, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}
-      energy_rti: {solver: rti, horizon: 20, w_energy: 1.0, w_yaw: 10.0}
-      stability_rti: {solver: rti, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}
+      energy_ipopt: {preset: energy_rti, solver: ipopt}
+      stability_ipopt: {preset: stability_rti, solver: ipopt}
+      energy_rti: {preset: energy_rti}
+      stability_rti: {preset: stability_rti}

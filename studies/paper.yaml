@@ -36,10 +36,10 @@ controllers:
       # docs/modelling.md: Q on [u_f, v, r, phi, dphi] (the paper's four weights, 0 on dphi) with u_f, v
       # in m/s and r, phi, dphi in deg(/s); R on the five torques in kN m. Penalties and the
       # Kleinman limit are the SDRETuning defaults (controllers/sdre.py).
-      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05]}
+      Q1: {preset: Q1}
+      Q2: {preset: Q2}
       # the same Q2 with r, phi, dphi in rad(/s): the paper gives no units
-      Q2_SI: {Q: [1.0, 0.01, 0.01, 0.001, 0.0], R: [1.0, 1.0, 1.0, 1.0, 0.05], angle_unit: rad}
+      Q2_SI: {preset: Q2, angle_unit: rad}
 # The paper's results (section 4; docs/modelling.md), printed beside ours.
 paper_values:
   - {scenario: s1_decel_0.58, controller: sdre, tuning: Q1, deviation_20s_m: 1.5, recuperated_energy_J: 69777, regen_efficiency: 0.63}

@@ -12,8 +12,8 @@ scenarios:
 controllers:
   - name: sdre
     tunings:
-      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+      Q1: {preset: Q1}
+      Q2: {preset: Q2}
 sweep:
   axes:
     scenario.steering.lateral_accel_fraction: [0.5, 0.6, 0.7]

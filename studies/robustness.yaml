@@ -15,13 +15,13 @@ scenarios:
 controllers:
   - name: sdre
     tunings:
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+      Q2: {preset: Q2}
   - name: two_stage
     tunings:
-      stability_osqp: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: osqp}
+      stability_osqp: {preset: stability}
   - name: nmpc
     tunings:
-      stability_rti: {solver: rti, horizon: 20, w_energy: 0.1, w_yaw: 1000.0}
+      stability_rti: {preset: stability_rti}
 information:
   truth: {}
   estimated_state: {state: estimated}

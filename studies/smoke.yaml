@@ -14,9 +14,9 @@ controllers:
   - name: phased_regen
   - name: sdre
     tunings:
-      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+      Q1: {preset: Q1}
+      Q2: {preset: Q2}
   - name: two_stage
     tunings:
-      energy_osqp: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1, solver: osqp}
-      stability_clarabel: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0, solver: clarabel}
+      energy_osqp: {preset: energy}
+      stability_clarabel: {preset: stability, solver: clarabel}

@@ -10,11 +10,11 @@ scenarios:
 controllers:
   - name: phased_regen
   - name: sdre
-    tunings: {Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}}
+    tunings: {Q2: {preset: Q2}}
   - name: two_stage
-    tunings: {stability: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0}}
+    tunings: {stability: {preset: stability}}
   - name: nmpc
-    tunings: {stability_rti: {solver: rti, w_energy: 0.1, w_yaw: 1000.0}}
+    tunings: {stability_rti: {preset: stability_rti}}
 sweep:
   mode: product
   axes:

@@ -13,8 +13,8 @@ controllers:
   - name: phased_regen
   - name: sdre
     tunings:
-      Q1: {Q: [1.0, 0.0, 0.0, 0.0, 0.0]}
-      Q2: {Q: [1.0, 0.01, 0.01, 0.001, 0.0]}
+      Q1: {preset: Q1}
+      Q2: {preset: Q2}
       # the yaw-rate weight (deg/s units, docs/modelling.md) from a tenth to a hundred times Q2's
       Q_r_0.001: {Q: [1.0, 0.01, 0.001, 0.001, 0.0]}
       Q_r_0.1: {Q: [1.0, 0.01, 0.1, 0.001, 0.0]}
@@ -24,7 +24,7 @@ controllers:
     tunings:
       Q_r_1: {Q_beta: 0.1, Q_r: 1.0, w_M: 0.1}
       Q_r_10: {Q_beta: 1.0, Q_r: 10.0, w_M: 1.0}
-      Q_r_100: {Q_beta: 10.0, Q_r: 100.0, w_M: 10.0}
+      Q_r_100: {preset: stability}
       Q_r_1000: {Q_beta: 100.0, Q_r: 1000.0, w_M: 100.0}
   - name: nmpc
     tunings:

@@ -1,7 +1,11 @@
-"""Every existing study keeps its numbers: the paper and compare studies' summaries against the
-reference tables in ``results/reference/``, written at commit ca37346 (before the sensing
-chain; timing columns and run ids left out). With ``information: truth`` the controllers must
-see exactly what they saw before, so the metrics agree to rounding."""
+"""Every study keeps its numbers: each study's summary against the reference table in
+``results/reference/<study>_summary.csv``, written at commit c07e05f (before the architecture
+refactor of issue 14; timing columns and run ids left out). Refactoring must not move a metric
+beyond rounding.
+
+The quick studies run with ``-m slow`` (in CI); the long ones (minutes each: the standard
+manoeuvres, the friction sweep, the tuning sweep with its bound, the NMPC with ipopt, the
+robustness study) with ``-m reference``."""
 
 from __future__ import annotations
 
@@ -11,26 +15,53 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from workbench.sim.manoeuvres import STANDARD_COLUMNS
 from workbench.sim.metrics import DEFINITIONS
 from workbench.studies.load import load_study
-from workbench.studies.runner import run_all
+from workbench.studies.runner import BOUND_COLUMNS, TIMING_COLUMNS, run_all
 
 ROOT = Path(__file__).resolve().parents[1]
-KEYS = ["scenario", "controller", "tuning"]
+KEYS = ["scenario", "controller", "tuning", "information", "seed", "mu", "decel_cmd"]
+LABELS = {"run_id", "study", "status", "reason", "standard", "verdict", "manoeuvre",
+          "info_state", "info_mu", "controller_params"}  # fmt: skip
+QUICK = ["smoke", "paper", "compare", "paper_sensitivity"]
+LONG = ["standard", "sweep_mu", "tuning", "nmpc", "robustness"]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper", "compare"])
-def test_study_summary_unchanged(name, tmp_path):
+def _compare(name: str, tmp_path: Path) -> None:
     reference = pd.read_csv(ROOT / "results" / "reference" / f"{name}_summary.csv")
     loaded = load_study(ROOT / "studies" / f"{name}.yaml")
     summary = run_all(loaded.runs, tmp_path, jobs=2)
-    merged = reference.merge(summary, on=KEYS, suffixes=("_ref", ""), validate="one_to_one")
-    assert len(merged) == len(reference) == len(summary)
-    assert (merged["status"] == merged["status_ref"]).all()
-    metrics = [c for c in reference.columns if c in DEFINITIONS or c in ("mu", "decel_cmd")]
-    assert len(metrics) == len(reference.columns) - len(KEYS) - 3  # all but study, status, reason
-    for column in metrics:
+    # row by row in the study's run order (sweeps repeat a scenario's name with other values)
+    assert len(reference) == len(summary)
+    pd.testing.assert_frame_equal(reference[KEYS], summary[KEYS], check_dtype=False)
+    merged = summary.join(reference.add_suffix("_ref"))
+    for label in ("status", "verdict", "standard"):
+        if label in reference.columns:
+            assert (merged[label].fillna("") == merged[f"{label}_ref"].fillna("")).all(), label
+    numbers = [c for c in reference.columns if c not in LABELS and c not in KEYS]
+    known = {*DEFINITIONS, *STANDARD_COLUMNS, *BOUND_COLUMNS, "mu", "decel_cmd", "mu_believed"}
+    assert set(numbers) <= known - set(TIMING_COLUMNS), set(numbers) - known
+    for column in numbers:
         np.testing.assert_allclose(
             merged[column], merged[f"{column}_ref"], rtol=1e-9, atol=1e-9, err_msg=column
         )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", QUICK)
+def test_quick_study_summary_unchanged(name, tmp_path):
+    _compare(name, tmp_path)
+
+
+@pytest.mark.reference
+@pytest.mark.parametrize("name", LONG)
+def test_long_study_summary_unchanged(name, tmp_path):
+    _compare(name, tmp_path)
+
+
+def test_every_study_has_a_reference_table():
+    studies = {path.stem for path in (ROOT / "studies").glob("*.yaml")}
+    assert studies == set(QUICK) | set(LONG)
+    for name in studies:
+        assert (ROOT / "results" / "reference" / f"{name}_summary.csv").is_file(), name

@@ -44,7 +44,8 @@ REPEATS = 20
 
 @dataclass(frozen=True)
 class Entry:
-    """One benchmarked controller: its name in the report, family, tuning, rate, C or not."""
+    """One benchmarked step: its name in the report, family (or ``vse``), tuning, rate, C or
+    not."""
 
     name: str
     controller: str
@@ -54,49 +55,17 @@ class Entry:
     note: str = ""
 
 
-ENTRIES = (
-    Entry("sdre", "sdre", {"Q": [1.0, 0.01, 0.01, 0.001, 0.0]}, note="tuning Q2, Kleinman"),
-    Entry(
-        "sdre_scipy_care",
-        "sdre",
-        {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "riccati_solver": "scipy"},
-        generated=False,
-        note="tuning Q2, SciPy solve_continuous_are each step",
-    ),
-    Entry(
-        "two_stage",
-        "two_stage",
-        {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0},
-        note="stability; Python OSQP (persistent), C qrqp",
-    ),
-    Entry(
-        "two_stage_qrqp",
-        "two_stage",
-        {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "qrqp"},
-        generated=False,
-        note="stability; Python qrqp",
-    ),
-    Entry(
-        "nmpc_rti",
-        "nmpc",
-        {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
-        note="energy_rti, horizon 20 x 50 ms",
-    ),
-    Entry(
-        "vse",
-        "vse",
-        {},
-        note="VSE (EKF) step, state and friction estimated, phased_regen braking",
-    ),
-    Entry(
-        "nmpc_ipopt",
-        "nmpc",
-        {"solver": "ipopt", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0},
-        rate_hz=20.0,
-        generated=False,
-        note="as nmpc_rti, ipopt to convergence, 20 Hz",
-    ),
-)
+def entries() -> tuple[Entry, ...]:
+    """Every family's bench entries (:attr:`controllers.registry.ControllerSpec.bench`), then
+    the state estimator's."""
+    families = tuple(
+        Entry(e.name, spec.name, e.tuning, e.rate_hz, e.generated, e.note)
+        for spec in CONTROLLERS.values()
+        for e in spec.bench
+    )
+    note = "VSE (EKF) step, state and friction estimated, phased_regen braking"
+    vse = Entry("vse", VSE_TARGET, {}, note=note)
+    return (*families, vse)
 
 
 def percentiles(us: np.ndarray) -> dict[str, float]:
@@ -183,14 +152,14 @@ def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
 def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:
     """Every figure; the C packages are built under ``out / "packages"``."""
     controllers = {}
-    for entry in ENTRIES:
+    for entry in entries():
         if progress:
             progress(entry.name)
         controllers[entry.name] = controller_figures(car, entry, out / "packages")
     if progress:
         progress("simulation and paper study")
     figures = {"controllers": controllers, **simulation_figures(car, root)}
-    return figures | {"machine": machine(), "notes": {e.name: e.note for e in ENTRIES}}
+    return figures | {"machine": machine(), "notes": {e.name: e.note for e in entries()}}
 
 
 TARGETS = (

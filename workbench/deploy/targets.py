@@ -41,11 +41,8 @@ class DeployError(Exception):
 
 
 def deployable() -> list[str]:
-    """Target names: controllers with a ``deployment`` method, and the plant."""
-    return [n for n, s in CONTROLLERS.items() if hasattr(s.build, "deployment")] + [
-        VSE_TARGET,
-        PLANT,
-    ]
+    """Target names: the deployable controller families, the state estimator and the plant."""
+    return [name for name, spec in CONTROLLERS.items() if spec.deployable] + [VSE_TARGET, PLANT]
 
 
 def paper_scenario_2(shortened: bool = False) -> Scenario:

@@ -32,8 +32,9 @@ def _verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
         return (f"no run stays within {LANE_DEVIATION_M:g} m; the closest is {label(best)} "
                 f"({best.max_deviation_m:.2f} m)")  # fmt: skip
     best = ok.loc[ok["recuperated_energy_J"].idxmax()]
-    return (f"most energy within {LANE_DEVIATION_M:g} m: **{label(best)}** "
-            f"({best.recuperated_energy_J / 1e3:.1f} kJ, {best.max_deviation_m:.2f} m)")  # fmt: skip
+    energy = best.recuperated_energy_J / 1e3
+    return (f"most energy within {LANE_DEVIATION_M:g} m: **{label(best)}** ({energy:.1f} kJ, "
+            f"{best.max_deviation_m:.2f} m)")  # fmt: skip
 
 
 def glance_lines(summary: pd.DataFrame, label: Callable[[pd.Series], str]) -> list[str]:
@@ -57,8 +58,12 @@ def glance_lines(summary: pd.DataFrame, label: Callable[[pd.Series], str]) -> li
                   f"{group['solve_time_max_us'].max():.0f}")  # fmt: skip
         lines.append("| " + " | ".join([name, *(cells.get(s, "") for s in scenarios), timing])
                      + " |")  # fmt: skip
-    lines += ["", f"Verdict per scenario (the limit: a 1.8 m car in a 3.5 m lane has 0.85 m a "
-              f"side; {LANE_DEVIATION_M:g} m of maximum deviation keeps about its lane):", ""]
+    lines += [
+        "",
+        f"Verdict per scenario (the limit: a 1.8 m car in a 3.5 m lane has 0.85 m a "
+        f"side; {LANE_DEVIATION_M:g} m of maximum deviation keeps about its lane):",
+        "",
+    ]
     for scenario, group in runs.groupby("scenario", sort=False):
         lines.append(f"- `{scenario}`: {_verdict(group, label)}.")
     return [*lines, ""]

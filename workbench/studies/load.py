@@ -310,6 +310,22 @@ def _check_axes(study: Study, label: str) -> None:
                 )
 
 
+def _with_preset(label: str, family: str, name: str, values: dict[str, Any]) -> dict[str, Any]:
+    """A tuning's fields: ``{preset: NAME, ...}`` is the family's named tuning with the other
+    fields given set on top of it."""
+    if "preset" not in values:
+        return dict(values)
+    rest = {k: v for k, v in values.items() if k != "preset"}
+    presets = CONTROLLERS[family].presets
+    if values["preset"] not in presets:
+        known = ", ".join(presets) or "none"
+        raise StudyError(
+            f"{label}: 'controllers[{family}].tunings.{name}.preset' = {values['preset']!r}: "
+            f"{family} has no such named tuning; known: {known}."
+        )
+    return dict(presets[values["preset"]]) | rest
+
+
 def _tuning_label(name: str, applied: dict[str, Any]) -> str:
     if not applied:
         return name
@@ -336,9 +352,10 @@ def _expand(
     for scenario, entry, (info_name, (info, ecu_sha256)) in combos:
         spec = CONTROLLERS[entry.name]
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
+            values = _with_preset(label, entry.name, tuning_name, values)
             try:
                 scen, tun, applied = _apply(
-                    point, scenario.source(), dict(values), spec.tuning().model_dump(mode="json")
+                    point, scenario.source(), values, spec.tuning().model_dump(mode="json")
                 )
             except ValueError as exc:  # an index into a list of the scenario or the tuning
                 raise StudyError(

@@ -23,6 +23,7 @@ from models.tyre import MagicFormulaTyre
 from workbench.files import atomic_path
 from workbench.sim.metrics import DEFINITIONS
 from workbench.studies.degradation import degradation_lines, estimation_figure, has_conditions
+from workbench.studies.glance import glance_lines
 from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
@@ -366,6 +367,7 @@ def write_report(out_dir: Path) -> Path:
         for _, row in summary.iterrows()
         if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
     }
+    lines += glance_lines(summary, _label)
     lines += _paper_comparison(summary, out_dir, traces)
     lines += _tradeoffs(summary, folder)
     if has_manoeuvres(summary):

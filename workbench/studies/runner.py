@@ -315,13 +315,11 @@ def _results(
                 yield i, _failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
 
 
-# µs per controller step, measured by `workbench bench` / benchmarks/nmpc_step.py on a 2-core
-# Xeon (issue 7's note); the closed loop's own cost per 10 ms sample is ~130 µs
+# µs of the closed loop's own cost per 10 ms sample, of sensors + the VSE from Python, and of a
+# worker's start (spawn, imports, model build), measured by `workbench bench` (issue 7's note)
 SAMPLE_US = 130.0
-STEP_US = {"friction_only": 2.0, "phased_regen": 15.0, "sdre": 170.0, "two_stage": 250.0}
-NMPC_STEP_US = {"rti": 4000.0, "ipopt": 120000.0}  # horizon 20; roughly linear in the horizon
-VSE_STEP_US = 350.0  # sensors and the VSE's step from Python (workbench bench)
-WORKER_START_S = 3.0  # spawn, imports, model build
+VSE_STEP_US = 350.0
+WORKER_START_S = 3.0
 
 
 def estimated_wall_s(specs: list[RunSpec], jobs: int) -> float:
@@ -330,10 +328,8 @@ def estimated_wall_s(specs: list[RunSpec], jobs: int) -> float:
     for spec in specs:
         steps = spec.scenario.duration * spec.simulation.controller_rate_hz
         plant = SAMPLE_US * spec.simulation.sample_time / 0.01
-        if spec.controller == "nmpc":
-            step = NMPC_STEP_US[spec.tuning["solver"]] * spec.tuning["horizon"] / 20
-        else:
-            step = STEP_US.get(spec.controller, 200.0)
+        family = CONTROLLERS[spec.controller]
+        step = family.step_us(family.tuning.model_validate(spec.tuning))
         step += VSE_STEP_US if spec.information.uses_estimator else 0.0
         total += steps * (plant + step) * 1e-6
     workers = max(1, min(jobs, len(specs)))
