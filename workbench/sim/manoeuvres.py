@@ -46,6 +46,7 @@ from workbench.sim.standards import (
     settling_time,
     sine_with_dwell_outputs,
     sine_with_dwell_verdict,
+    steady_before,
     value_at,
 )
 
@@ -131,7 +132,7 @@ class ISO7975(_Template):
         at = onset + 1.0
         beta = np.degrees(np.arctan2(trace["v"].to_numpy(), trace["u_f"].to_numpy()))
         a_y = trace["a_y"].to_numpy()
-        steady_a_y = float(np.mean(a_y[(t >= onset - 0.5) & (t <= onset)]))
+        steady_a_y = steady_before(t, a_y, onset)
         return {
             "yaw_rate_ratio_1s": iso7975_yaw_ratio(t, trace["r"].to_numpy(), onset),
             "sideslip_1s_deg": value_at(t, beta, at),
@@ -187,9 +188,7 @@ class SineWithDwellManoeuvre(_Template):
         sign = 1.0 if self.direction == "left" else -1.0
         columns = (trace[c].to_numpy() for c in ("t", "r", "x", "y", "psi"))
         out = sine_with_dwell_outputs(*columns, self.t_start, 0.7, self.completion, sign)
-        out["peak_steer_deg"] = math.degrees(float(np.abs(trace["delta"]).max()))
-        out["peak_handwheel_deg"] = out["peak_steer_deg"] * vehicle.steering_ratio
-        return out | {"steer_completion_s": self.completion}
+        return out | _peak_steer(trace, vehicle) | {"steer_completion_s": self.completion}
 
     @property
     def judged(self) -> bool:
@@ -237,14 +236,11 @@ class SplitMu(_Template):
         t = trace["t"].to_numpy()
         braking = t >= self.brake_onset_s
         psi = trace["psi"].to_numpy()
-        peak_steer = math.degrees(float(np.abs(trace["delta"]).max()))
-        return {
+        return _peak_steer(trace, vehicle) | {
             "peak_yaw_rate": float(np.abs(trace["r"].to_numpy()[braking]).max()),
             "heading_change_deg": math.degrees(float(np.abs(psi[braking] - psi[0]).max())),
             "peak_lateral_deviation_m": float(np.abs(trace["y"].to_numpy()).max()),
             "mean_decel": _mean_decel(trace, self.brake_onset_s, t[-1]),
-            "peak_steer_deg": peak_steer,
-            "peak_handwheel_deg": peak_steer * vehicle.steering_ratio,
         }
 
 
@@ -296,6 +292,12 @@ class FrictionDrop(_Template):
             "drop_time_s": t_drop,
             "yaw_settling_s": settling_time(t, error, t_drop, YAW_SETTLE_RAD_S),
         }
+
+
+def _peak_steer(trace: pd.DataFrame, vehicle: VehicleParams) -> dict[str, float]:
+    """The largest front wheel angle of the run [deg], and at the hand wheel."""
+    peak = math.degrees(float(np.abs(trace["delta"]).max()))
+    return {"peak_steer_deg": peak, "peak_handwheel_deg": peak * vehicle.steering_ratio}
 
 
 def _mean_decel(trace: pd.DataFrame, start: float, end: float) -> float:

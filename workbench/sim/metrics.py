@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from workbench.sim.driver import Circle, Lane
+from workbench.sim.standards import value_at
 
 SATURATION_LEVEL = 0.95
 DEVIATION_TIME = 20.0
@@ -76,12 +77,6 @@ def path_deviation(
     return np.hypot(qx - s * sx, qy - s * sy).min(axis=1)
 
 
-def _value_at(t: np.ndarray, values: np.ndarray, at: float) -> float:
-    if len(t) == 0 or at < t[0] - 1e-9 or at > t[-1] + 1e-9:
-        return math.nan
-    return float(np.interp(at, t, values))
-
-
 def _phase_integral(t: np.ndarray, cumulative: np.ndarray, start: float) -> float:
     """Increase of a cumulative signal from ``start`` to the end of the trace."""
     if t[-1] <= start:
@@ -113,7 +108,7 @@ def run_metrics(trace: pd.DataFrame, braking_start: float, sample_time: float) -
         "stored_energy_J": stored,
         "braking_energy_J": braking,
         "regen_efficiency": recuperated / braking if braking > 0 else math.nan,
-        "deviation_20s_m": _value_at(t, deviation, DEVIATION_TIME),
+        "deviation_20s_m": value_at(t, deviation, DEVIATION_TIME),
         "max_deviation_m": finite_max(deviation),
         "max_sideslip_deg": finite_max(sideslip),
         "yaw_rate_rms_error": float(np.sqrt(np.nanmean(yaw_error**2))) if yaw_error.size else 0.0,

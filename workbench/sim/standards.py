@@ -84,12 +84,17 @@ def sine_with_dwell_verdict(outputs: dict[str, float], amplitude_A: float | None
     return ratios and (moved or not needs_displacement)
 
 
-def iso7975_yaw_ratio(t: np.ndarray, r: np.ndarray, brake_onset: float) -> float:
-    """The yaw rate 1 s after brake onset over its steady value before the onset (the mean
-    over the :data:`STEADY_WINDOW_S` before it)."""
+def steady_before(t: np.ndarray, values: np.ndarray, onset: float) -> float:
+    """The steady value of a signal before ``onset`` [s]: its mean over the
+    :data:`STEADY_WINDOW_S` before it."""
     t = np.asarray(t)
-    window = (t >= brake_onset - STEADY_WINDOW_S) & (t <= brake_onset)
-    steady = float(np.mean(np.asarray(r)[window]))
+    window = (t >= onset - STEADY_WINDOW_S) & (t <= onset)
+    return float(np.mean(np.asarray(values)[window]))
+
+
+def iso7975_yaw_ratio(t: np.ndarray, r: np.ndarray, brake_onset: float) -> float:
+    """The yaw rate 1 s after brake onset over its steady value before the onset."""
+    steady = steady_before(t, r, brake_onset)
     return value_at(t, r, brake_onset + ISO7975_RATIO_TIME_S) / steady
 
 

@@ -27,6 +27,7 @@ from workbench.studies.glance import glance_lines
 from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
+from workbench.studies.tables import COLOURS, cell
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -71,14 +72,6 @@ def _label(row: pd.Series) -> str:
     return label
 
 
-def _cell(value: float, scale: float, fmt: str) -> str:
-    return (
-        "–"
-        if value is None or (isinstance(value, float) and math.isnan(value))
-        else fmt.format(value * scale)
-    )
-
-
 def _save(fig: plt.Figure, path: Path) -> None:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
@@ -91,7 +84,6 @@ def _braking_start(trace: pd.DataFrame) -> float:
 
 
 Runs = list[tuple[str, pd.DataFrame]]
-COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
 def _coloured(runs: Runs) -> list[tuple[str, str, pd.DataFrame]]:
@@ -256,7 +248,7 @@ def _paper_comparison(
     for _, row in merged.iterrows():
         cells = [row.scenario, row.controller, row.tuning]
         for name, (_, scale, fmt) in PAPER_METRICS.items():
-            cells += [_cell(row[name], scale, fmt), _cell(row[f"{name}_paper"], scale, fmt)]
+            cells += [cell(row[name], scale, fmt), cell(row[f"{name}_paper"], scale, fmt)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     runs = [(row, traces[row.run_id]) for _, row in merged.iterrows() if row.run_id in traces]
     params = load_params()
@@ -387,7 +379,7 @@ def write_report(out_dir: Path) -> Path:
         runs = []
         for _, row in group.iterrows():
             cells = [_label(row), row.status] + [
-                _cell(row[col], scale, fmt) for col, (_, scale, fmt) in table.items()
+                cell(row[col], scale, fmt) for col, (_, scale, fmt) in table.items()
             ]
             lines.append("| " + " | ".join(str(c) for c in cells) + " |")
             if row.run_id in traces:

@@ -13,6 +13,7 @@ import pandas as pd
 
 from workbench.sim.manoeuvres import YAW_SETTLE_RAD_S
 from workbench.sim.standards import FMVSS126_YAW_RATIO_LIMITS
+from workbench.studies.tables import COLOURS, cell
 
 Label = Callable[[pd.Series], str]
 Save = Callable[[plt.Figure, Path], None]
@@ -86,12 +87,6 @@ def has_manoeuvres(summary: pd.DataFrame) -> bool:
     return "manoeuvre" in summary.columns and summary["manoeuvre"].notna().any()
 
 
-def _cell(value: object, scale: float, fmt: str) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "–"
-    return fmt.format(float(value) * scale)
-
-
 def _outcome(row: pd.Series) -> str:
     """A run's cell in the pass/fail matrix."""
     if row.verdict in ("pass", "fail"):
@@ -123,7 +118,7 @@ def _table(runs: pd.DataFrame, columns: list, label: Label) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, row in runs.iterrows():
         cells = [row.scenario, label(row), row.standard]
-        cells += [_cell(row[col], scale, fmt) for col, _, scale, fmt in columns]
+        cells += [cell(row[col], scale, fmt) for col, _, scale, fmt in columns]
         lines.append("| " + " | ".join([*cells, _outcome(row)]) + " |")
     return [*lines, ""]
 
@@ -153,7 +148,7 @@ def _yaw_with_limits(scenario: str, runs: list, folder: Path, save: Save) -> str
     """Yaw rate with each run's FMVSS 126 limits: |r| at 1.0 s and 1.75 s after completion of
     steer within 35 % and 20 % of its first peak."""
     fig, (ax,) = _figure(1, f"{scenario}: yaw rate and the FMVSS 126 limits")
-    for colour, (name, row, tr) in zip(_colours(), runs, strict=False):
+    for colour, (name, row, tr) in zip(COLOURS, runs, strict=False):
         ax.plot(tr["t"], tr["r"] * DEG, color=colour, label=name)
         peak, completion = abs(row.first_yaw_peak), row.steer_completion_s
         for after, limit in FMVSS126_YAW_RATIO_LIMITS.items():
@@ -170,7 +165,7 @@ def _yaw_with_limits(scenario: str, runs: list, folder: Path, save: Save) -> str
 def _signals(scenario: str, runs: list, signals: list, folder: Path, save: Save, kind: str) -> str:
     fig, axes = _figure(len(signals), f"{scenario}: {kind}")
     for ax, (ylabel, signal, threshold) in zip(axes, signals, strict=True):
-        for colour, (name, _, tr) in zip(_colours(), runs, strict=False):
+        for colour, (name, _, tr) in zip(COLOURS, runs, strict=False):
             ax.plot(tr["t"], signal(tr), color=colour, label=name)
         if threshold is not None:
             ax.axhline(threshold, color="k", ls=":", lw=1)
@@ -181,10 +176,6 @@ def _signals(scenario: str, runs: list, signals: list, folder: Path, save: Save,
     name = f"{scenario}_{kind.replace(' ', '_')}.png"
     save(fig, folder / name)
     return name
-
-
-def _colours() -> list[str]:
-    return plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
 PLOTS = {
