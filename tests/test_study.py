@@ -114,12 +114,14 @@ def test_same_study_twice_gives_identical_summary(tmp_path):
             ta.drop(columns="solve_time_us"), tb.drop(columns="solve_time_us")
         )
     contract = """run_id, study, scenario, controller, tuning, mu, decel_cmd, status, reason,
-        information, info_state, info_mu, mu_believed, controller_params, seed,
-        recuperated_energy_J, stored_energy_J, braking_energy_J, regen_efficiency, deviation_20s_m,
-        max_deviation_m, max_sideslip_deg, yaw_rate_rms_error, max_tyre_utilisation,
+        information, info_state, info_mu, mu_believed, controller_params, seed, params,
+        params_sha256, recuperated_energy_J, stored_energy_J, braking_energy_J, regen_efficiency,
+        deviation_20s_m, max_deviation_m, max_sideslip_deg, yaw_rate_rms_error,
+        max_tyre_utilisation,
         front_saturated_s, sideslip_est_rms_deg, yaw_rate_est_rms, mu_est_end, mean_nees,
-        vse_rejected, solve_time_median_us, solve_time_p99_us, solve_time_max_us,
-        wall_time_s"""
+        vse_rejected, braking_share_of_ke, motor_share, friction_left_minus_right_Nm,
+        front_slip_angle_deg, front_envelope, solve_time_median_us, solve_time_p99_us,
+        solve_time_max_us, wall_time_s"""
     assert a.splitlines()[0].split(",") == [c.strip() for c in contract.split(",")]
 
 

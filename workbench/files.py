@@ -33,7 +33,11 @@ def _jsonable(value: object) -> object:
     raise TypeError(f"cannot hash {type(value).__name__}")
 
 
+def canonical_json(value: object) -> str:
+    """``value`` as canonical JSON: keys sorted, arrays as lists."""
+    return json.dumps(value, sort_keys=True, default=_jsonable)
+
+
 def digest(value: object) -> str:
-    """SHA-256 of ``value`` as canonical JSON (keys sorted, arrays as lists)."""
-    text = json.dumps(value, sort_keys=True, default=_jsonable)
-    return hashlib.sha256(text.encode()).hexdigest()
+    """SHA-256 of ``value`` as canonical JSON (:func:`canonical_json`)."""
+    return hashlib.sha256(canonical_json(value).encode()).hexdigest()

@@ -10,6 +10,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from models.parameters import ModelParams
+from models.tyre import MagicFormulaTyre
 from workbench.sim.driver import Circle, Lane
 from workbench.sim.standards import value_at
 
@@ -46,6 +48,16 @@ DEFINITIONS: dict[str, str] = {
     "estimated states (6 with mu estimated, else 5; a consistent filter averages that many)",
     "vse_rejected": "measurement rows the VSE did not use over the run: rejected by its "
     "innovation gate, or wheel speeds of wheels at their quasi-static slip bound",
+    "braking_share_of_ke": "braking_energy_J over the kinetic energy the car loses from the "
+    "first sample with a braking command to the end of the run (the run's own mass; the rest "
+    "goes into the tyres' slip and the driving resistances)",
+    "motor_share": "the motor's share of all braking torque (motor and friction, summed over "
+    "the braking phase's samples) [-]",
+    "friction_left_minus_right_Nm": "mean left-minus-right friction brake torque over the "
+    "braking phase: a direct yaw moment to the left when > 0 [N m]",
+    "front_slip_angle_deg": "median |alpha_1r| over the braking phase [deg]",
+    "front_envelope": "the largest utilisation the run's own combined-slip tyre can reach at "
+    "that slip angle on that road (any longitudinal slip) [-]",
     "solve_time_median_us": "median wall time of the controller's step (perf_counter_ns)",
     "solve_time_p99_us": "99th percentile of the controller's step wall time",
     "solve_time_max_us": "largest controller step wall time",
@@ -117,6 +129,35 @@ def run_metrics(trace: pd.DataFrame, braking_start: float, sample_time: float) -
         "solve_time_median_us": float(np.median(solve)) if solve.size else math.nan,
         "solve_time_p99_us": float(np.percentile(solve, 99)) if solve.size else math.nan,
         "solve_time_max_us": float(solve.max()) if solve.size else math.nan,
+    }
+
+
+BRAKING_SPLIT_METRICS = ("braking_share_of_ke", "motor_share", "friction_left_minus_right_Nm",
+                         "front_slip_angle_deg", "front_envelope")  # fmt: skip
+FRICTION_TORQUES = ["M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l"]
+
+
+def braking_split_metrics(
+    trace: pd.DataFrame, braking_energy_J: float, params: ModelParams
+) -> dict[str, float]:
+    """How the run split its braking, on the run's own car ``params`` (the evidence the
+    report shows beside the paper; NaN without a braking command)."""
+    phase = trace[trace["decel_cmd"] > 0]
+    if phase.empty:
+        return {name: math.nan for name in BRAKING_SPLIT_METRICS}
+    speed2 = trace["u_f"] ** 2 + trace["v"] ** 2
+    drop = 0.5 * params.vehicle.m * (speed2.loc[phase.index[0]] - speed2.iloc[-1])
+    total = float(phase[[*FRICTION_TORQUES, "M_rb"]].sum(axis=1).sum())
+    left = phase["M_fr1l"] + phase["M_fr2l"]
+    right = phase["M_fr1r"] + phase["M_fr2r"]
+    alpha = float(phase["alpha_1r"].abs().median())
+    mu = float(phase["mu_1r"].median())
+    return {
+        "braking_share_of_ke": braking_energy_J / drop if drop > 0 else math.nan,
+        "motor_share": float(phase["M_rb"].sum()) / total if total > 0 else math.nan,
+        "friction_left_minus_right_Nm": float((left - right).mean()),
+        "front_slip_angle_deg": math.degrees(alpha),
+        "front_envelope": MagicFormulaTyre(params.tyre).combined_envelope(alpha, mu),
     }
 
 

@@ -7,7 +7,6 @@ Rendered from the saved results alone (``summary.csv`` and ``runs/*.parquet``), 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import matplotlib
@@ -18,8 +17,7 @@ import numpy as np
 import pandas as pd
 
 from models.layout import WHEEL_LABELS
-from models.parameters import ModelParams, load_params, load_sensors
-from models.tyre import MagicFormulaTyre
+from models.parameters import load_sensors
 from workbench.files import atomic_path
 from workbench.sim.metrics import DEFINITIONS
 from workbench.studies.degradation import degradation_lines, estimation_figure, has_conditions
@@ -230,9 +228,7 @@ def write_paper_values(values: list, out_dir: Path) -> None:
         frame.to_csv(tmp, index=False)
 
 
-def _paper_comparison(
-    summary: pd.DataFrame, out_dir: Path, traces: dict[str, pd.DataFrame]
-) -> list[str]:
+def _paper_comparison(summary: pd.DataFrame, out_dir: Path) -> list[str]:
     path = out_dir / PAPER_FILE
     if not path.exists():
         return []
@@ -250,50 +246,36 @@ def _paper_comparison(
         for name, (_, scale, fmt) in PAPER_METRICS.items():
             cells += [cell(row[name], scale, fmt), cell(row[f"{name}_paper"], scale, fmt)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
-    runs = [(row, traces[row.run_id]) for _, row in merged.iterrows() if row.run_id in traces]
-    params = load_params()
-    evidence = [*_bookkeeping(runs, params.vehicle.m), "", *_allocation(runs, params)]
+    evidence = [*_bookkeeping(merged), "", *_allocation(merged)]
     return [*lines, "", *paper_trends(summary, paper), "", *evidence, ""]
 
 
-def _bookkeeping(runs: list[tuple[pd.Series, pd.DataFrame]], mass: float) -> list[str]:
+def _bookkeeping(runs: pd.DataFrame) -> list[str]:
     """Evidence for the energy gap: the share of the kinetic energy lost that the brakes take."""
-    shares = []
-    for row, tr in runs:
-        braking = tr.index[tr.decel_cmd > 0]
-        if len(braking) == 0:
-            continue
-        speed2 = tr.u_f**2 + tr.v**2
-        drop = 0.5 * mass * (speed2.loc[braking[0]] - speed2.iloc[-1])
-        shares.append(f"{row.scenario} {row.tuning}: {row.braking_energy_J / drop:.2f}")
-    if not shares:
+    runs = runs.dropna(subset=["braking_share_of_ke"])
+    if runs.empty:
         return []
+    shares = [f"{row.scenario} {row.tuning}: {row.braking_share_of_ke:.2f}"
+              for row in runs.itertuples()]  # fmt: skip
     return [
-        "Braking energy as a share of the kinetic energy lost over the braking phase (default "
-        f"parameter set, m = {mass:g} kg): " + "; ".join(shares) + ". The paper's is "
-        "about 0.7 in all three scenarios (docs/modelling.md)."
+        "Braking energy as a share of the kinetic energy lost over the braking phase (each "
+        "run's own car): " + "; ".join(shares) + ". The paper's is about 0.7 in all three "
+        "scenarios (docs/modelling.md)."
     ]
 
 
-def _allocation(runs: list[tuple[pd.Series, pd.DataFrame]], params: ModelParams) -> list[str]:
-    """Evidence for the allocation: how each run split its braking, and the tyre's envelope."""
-    tyre = MagicFormulaTyre(params.tyre)
-    rows = []
-    for row, tr in runs:
-        phase = tr[tr.decel_cmd > 0]
-        if phase.empty:
-            continue
-        total = phase[["M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l", "M_rb"]].sum(axis=1)
-        motor = (phase.M_rb.sum() / total.sum()) if total.sum() > 0 else math.nan
-        left_right = ((phase.M_fr1l + phase.M_fr2l) - (phase.M_fr1r + phase.M_fr2r)).mean()
-        alpha = float(phase.alpha_1r.abs().median())
-        envelope = tyre.combined_envelope(alpha, float(row.mu))
-        rows.append(
-            f"| {row.scenario} | {row.tuning} | {100 * motor:.0f} | {left_right:.0f} | "
-            f"{np.degrees(alpha):.2f} | {envelope:.3f} | {row.max_tyre_utilisation:.3f} |"
-        )
-    if not rows:
+def _allocation(runs: pd.DataFrame) -> list[str]:
+    """Evidence for the allocation: how each run split its braking, and the tyre's envelope
+    (run metrics, on each run's own car)."""
+    runs = runs.dropna(subset=["motor_share"])
+    if runs.empty:
         return []
+    rows = [
+        f"| {row.scenario} | {row.tuning} | {100 * row.motor_share:.0f} | "
+        f"{row.friction_left_minus_right_Nm:.0f} | {row.front_slip_angle_deg:.2f} | "
+        f"{row.front_envelope:.3f} | {row.max_tyre_utilisation:.3f} |"
+        for row in runs.itertuples()
+    ]
     return [
         "How the braking was split over the braking phase: the motor's share of all braking "
         "torque, the mean left-minus-right friction torque (a direct yaw moment to the left "
@@ -360,7 +342,7 @@ def write_report(out_dir: Path) -> Path:
         if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
     }
     lines += glance_lines(summary, _label)
-    lines += _paper_comparison(summary, out_dir, traces)
+    lines += _paper_comparison(summary, out_dir)
     lines += _tradeoffs(summary, folder)
     if has_manoeuvres(summary):
         lines += manoeuvre_lines(summary, traces, folder, _label, _save)

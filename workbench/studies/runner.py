@@ -15,10 +15,12 @@ and ``summary.csv`` / ``summary.parquet`` are rebuilt from the rows of the study
 from __future__ import annotations
 
 import contextlib
+import importlib.metadata
 import json
 import math
 import multiprocessing
 import os
+import platform
 import sys
 import tempfile
 import traceback
@@ -32,11 +34,16 @@ import pandas as pd
 
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
-from models.parameters import load_params, load_sensors
-from workbench.files import atomic_path
+from models.parameters import ModelParams, load_params, load_sensors
+from workbench.files import atomic_path, canonical_json, digest
 from workbench.sim.information import InformationChain
 from workbench.sim.manoeuvres import STANDARD_COLUMNS
-from workbench.sim.metrics import DEFINITIONS, run_metrics, with_deviation
+from workbench.sim.metrics import (
+    DEFINITIONS,
+    braking_split_metrics,
+    run_metrics,
+    with_deviation,
+)
 from workbench.sim.scenarios import resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
 from workbench.studies.bound import energy_bound
@@ -44,10 +51,14 @@ from workbench.studies.load import RunSpec
 
 INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
                        "seed"]  # fmt: skip
+PROVENANCE_COLUMNS = ["params", "params_sha256"]  # the car's label and its content's digest
 SUMMARY_COLUMNS = [
     "run_id", "study", "scenario", "controller", "tuning", "mu", "decel_cmd", "status", "reason",
-    *INFORMATION_COLUMNS, *DEFINITIONS,
+    *INFORMATION_COLUMNS, *PROVENANCE_COLUMNS, *DEFINITIONS,
 ]  # fmt: skip
+DEFAULT_PARAMS_LABEL = "models/params (default)"
+VERSIONED = ("regen-workbench", "casadi", "numpy", "scipy", "pandas", "pydantic", "osqp",
+             "clarabel", "qpsolvers")  # fmt: skip
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
@@ -108,7 +119,58 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
         if spec.information.controller_params
         else "",
         "seed": spec.seed,
+        "params": Path(spec.params_path).name if spec.params_path else DEFAULT_PARAMS_LABEL,
+        "params_sha256": spec.params_sha256[:16],
     }
+
+
+def _versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in VERSIONED:
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            versions[name] = importlib.metadata.version(name)
+    return versions
+
+
+def run_record(spec: RunSpec, params: ModelParams) -> dict[str, object]:
+    """What the run was, resolved: the record stored with its row (``runs/<run_id>.json``,
+    key ``record``). The car is stored as content with its digest (the file a study named is
+    only a label: a file edited later does not change what this run ran), likewise the ECU's
+    model where the condition names one; the sensors and the estimator where a VSE runs."""
+    record: dict[str, object] = {
+        "run_id": spec.run_id,
+        "scenario": spec.scenario.model_dump(mode="json"),
+        "controller": spec.controller,
+        "tuning_name": spec.tuning_name,
+        "tuning": spec.tuning,
+        "simulation": spec.simulation.model_dump(mode="json"),
+        "params": {
+            "label": spec.params_path or DEFAULT_PARAMS_LABEL,
+            "sha256": digest(params.model_dump()),
+            "content": json.loads(canonical_json(params.model_dump())),
+        },
+        "information": {"name": spec.information_name} | spec.information.model_dump(mode="json"),
+        "seed": spec.seed,
+        "bound": spec.bound,
+        "versions": _versions(),
+    }
+    if spec.information.controller_params:
+        ecu = _car(spec.information.controller_params).params
+        record["controller_params"] = {
+            "label": spec.information.controller_params,
+            "sha256": digest(ecu.model_dump()),
+            "content": json.loads(canonical_json(ecu.model_dump())),
+        }
+    if spec.information.uses_estimator:
+        record["sensors"] = (spec.sensors or load_sensors()).model_dump(mode="json")
+        record["estimator"] = spec.estimator.model_dump(mode="json")
+    return record
+
+
+def stored_record(run_id: str, runs_dir: Path) -> dict[str, object] | None:
+    """The resolved record of a stored run (None for a run without one)."""
+    path = runs_dir / f"{run_id}.json"
+    return json.loads(path.read_text()).get("record") if path.is_file() else None
 
 
 def _standard_columns(
@@ -162,10 +224,12 @@ def _scalar(value: object) -> object:
     raise TypeError(f"not a summary value: {type(value).__name__}")
 
 
-def _finish(spec: RunSpec, runs_dir: Path, row: dict[str, object]) -> dict[str, object]:
-    """Write the run's summary row (its 'done' mark) and return it."""
+def _finish(
+    spec: RunSpec, runs_dir: Path, row: dict[str, object], record: dict[str, object]
+) -> dict[str, object]:
+    """Write the run's summary row (its 'done' mark) with its record, and return the row."""
     with atomic_path(runs_dir / f"{spec.run_id}.json") as tmp:
-        tmp.write_text(json.dumps(row, default=_scalar) + "\n")
+        tmp.write_text(json.dumps(row | {"record": record}, default=_scalar) + "\n")
     return row
 
 
@@ -175,6 +239,7 @@ def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
     if not path.is_file():
         return None
     row = json.loads(path.read_text())
+    row.pop("record", None)
     if row.get("status") == "ok" and not (runs_dir / f"{spec.run_id}.parquet").is_file():
         return None
     # the labels are the study's, not the run's: the same run may be in another study
@@ -204,8 +269,10 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     bound), makes the run a failed row with the error and where it arose; its time series, if
     written, stays."""
     simulated = False
+    record: dict[str, object] = {"run_id": spec.run_id}
     try:
         car, simulator = _simulator(spec.params_path, spec.simulation)
+        record = run_record(spec, car.params)
         driver = resolve_driver(car, spec.scenario)
         controller_spec = CONTROLLERS[spec.controller]
         tuning = controller_spec.tuning.model_validate(spec.tuning)
@@ -213,14 +280,14 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         with native_stdout_silenced():
             result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
         simulated = True
-        return _finish(spec, runs_dir, _evaluated(spec, car, driver, result, runs_dir))
+        return _finish(spec, runs_dir, _evaluated(spec, car, driver, result, runs_dir), record)
     except Exception as exc:  # a broken run is a failed row, not a broken study
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f"{Path(last.filename).name}:{last.lineno}"
         reason = f"{type(exc).__name__}: {exc} ({where})"
         if simulated:
             reason = f"after the simulation: {reason}"
-        return _finish(spec, runs_dir, _failed_row(spec, reason))
+        return _finish(spec, runs_dir, _failed_row(spec, reason), record)
 
 
 def _evaluated(spec: RunSpec, car: CarModel, driver, result, runs_dir: Path) -> dict[str, object]:
@@ -235,6 +302,7 @@ def _evaluated(spec: RunSpec, car: CarModel, driver, result, runs_dir: Path) -> 
     with atomic_path(runs_dir / f"{spec.run_id}.parquet") as tmp:
         trace.to_parquet(tmp, index=False)
     metrics = run_metrics(trace, driver.braking_start, spec.simulation.sample_time)
+    metrics |= braking_split_metrics(trace, metrics["braking_energy_J"], car.params)
     row = _row(spec, result.status, result.reason) | metrics
     row |= _standard_columns(spec, car, trace, result.reason)
     if spec.bound and result.status == "ok":
