@@ -101,7 +101,7 @@ class Allocator:
         self.eps_split = eps_split
         self.solver = solver
         self.api = api
-        self._persistent: dict[str, object] = {}
+        self._persistent: dict[str, PersistentOSQP | PersistentClarabel] = {}
 
     def tracking_qp(self, demand: Demand) -> QP:
         d = np.array([demand.F, demand.M_z])

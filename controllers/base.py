@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from models.build import CarModel
+from models.smooth import Expr
 
 
 class Tuning(BaseModel):
@@ -70,7 +71,7 @@ class Controller(Protocol):
         """Torques for the next sample period from the reduced state ``z``."""
 
 
-def braking_force_demand(car: CarModel, decel: float) -> float:
+def braking_force_demand(car: CarModel, decel: Expr) -> Expr:
     """Total longitudinal tyre force [N] that decelerates the car at ``decel`` [m/s^2].
 
     With the wheels decelerating along (quasi-static), the brakes also slow the wheels' inertia:

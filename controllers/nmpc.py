@@ -28,7 +28,7 @@ and dual solution; a failed solve applies the shifted previous plan and is count
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -89,7 +89,8 @@ class NMPC(Deployable):
         scale = ca.DM(Z_SCALE)
         # the objective is sum(residuals^2) + rest: the residuals give RTI its Gauss-Newton
         # Hessian, the rest (energy reward, friction and slack prices) only its gradient
-        residuals, rest = [], 0
+        residuals: list[Any] = []
+        rest: Any = 0.0
         # z_0 is pinned by its bounds (lbx = ubx); a second, equal row would make the QP's
         # active constraints dependent
         g, lbg, ubg = [], [], []
@@ -126,7 +127,7 @@ class NMPC(Deployable):
         res, G = ca.vertcat(*residuals), ca.vertcat(*g)
         J = ca.sumsqr(res) + rest
         if tu.solver == "ipopt":
-            opts = {
+            opts: dict[str, Any] = {
                 "ipopt.print_level": 0,
                 "print_time": False,
                 "ipopt.sb": "yes",
@@ -323,8 +324,8 @@ class NMPC(Deployable):
         ref = reference
         args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
                 ref.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
-        x0, x0_rti, lbx, ubx, par, limit = (np.asarray(v).ravel() for v in self.prepare(*args))
-        limit = float(limit[0])
+        x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
+        limit = float(limits[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
         if self.tuning.solver == "ipopt":
             x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from controllers.base import Controller, Tuning
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
@@ -44,13 +45,14 @@ class ControllerSpec:
 
     name: str
     tuning: type[Tuning]
-    build: Callable[[CarModel, Tuning], Controller]
+    # the controller class (or a factory): takes the car and the family's own tuning type
+    build: Callable[[CarModel, Any], Controller]
     summary: str
     # named tunings: ``workbench codegen --tuning NAME``, and ``{preset: NAME, ...}`` in a study
     # file's tunings; "default" is the schema's defaults
     presets: dict[str, dict] = field(default_factory=dict)
     # µs per Python step on this 2-core machine (measured by `workbench bench`), for --dry-run
-    step_us: Callable[[Tuning], float] = field(default=constant_cost(200.0))
+    step_us: Callable[[Any], float] = field(default=constant_cost(200.0))
     bench: tuple[BenchEntry, ...] = ()
 
     @property
@@ -68,7 +70,7 @@ class ControllerSpec:
         return self.tuning.model_validate(self.presets[name])
 
 
-def _nmpc_step_us(tuning: Tuning) -> float:
+def _nmpc_step_us(tuning: NMPCTuning) -> float:
     # horizon 20: the RTI ~4 ms, ipopt to convergence ~0.12 s; roughly linear in the horizon
     per_step = {"rti": 4000.0, "ipopt": 120000.0}[tuning.solver]
     return per_step * tuning.horizon / 20

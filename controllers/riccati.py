@@ -98,8 +98,8 @@ def _symmetric(entries: ca.SX, n: int) -> ca.SX:
     """The symmetric n x n matrix whose upper triangle, row by row, is ``entries``."""
     X = ca.SX(n, n)
     for k, (i, j) in enumerate(zip(*np.triu_indices(n), strict=True)):
-        X[i, j] = entries[k]
-        X[j, i] = entries[k]
+        X[int(i), int(j)] = entries[k]
+        X[int(j), int(i)] = entries[k]
     return X
 
 
@@ -111,7 +111,7 @@ def lyapunov_expression(Ac: ca.SX, M: ca.SX) -> ca.SX:
     x = ca.SX.sym("x", len(upper[0]))
     E = ca.mtimes(Ac.T, _symmetric(x, n))
     E = E + E.T + M
-    equations = ca.vertcat(*[E[i, j] for i, j in zip(*upper, strict=True)])
+    equations = ca.vertcat(*[E[int(i), int(j)] for i, j in zip(*upper, strict=True)])
     # the equations are linear in x: their Jacobian is the operator, their value at 0 is M
     operator = ca.jacobian(equations, x)
     constant = ca.substitute(equations, x, ca.DM.zeros(x.shape))

@@ -129,7 +129,10 @@ def _desired_state(car: CarModel, tuning, u_f, r_des, beta_des) -> ca.SX:
     return ca.vertcat(u_f, v_des, r_des, phi_des, 0.0)
 
 
-def _law_expressions(car: CarModel, tuning, A, B, w, q, r, limit, P, z, decel, r_des, beta_des):
+def _law_expressions(car: CarModel, tuning, point, P, z, reference):
+    """The law's outputs at an operating point (A, B, w, q, r, limit) and Riccati solution P."""
+    A, B, w, q, r, limit = point
+    decel, r_des, beta_des = reference
     unit = tuning.torque_unit
     z_des = _desired_state(car, tuning, z[Reduced.u_f], r_des, beta_des)
     upper = ca.vertcat(ca.DM.ones(4) * car.params.vehicle.max_friction_torque, limit)
@@ -167,14 +170,14 @@ def sdre_law(car: CarModel, tuning) -> SDRELaw:
     law = ca.Function(
         "sdre_law",
         [*symbols, P, z, *reference],
-        list(_law_expressions(car, tuning, *symbols, P, z, *reference)),
+        list(_law_expressions(car, tuning, symbols, P, z, reference)),
         [*point_names, "P", "z", *reference_names],
         law_names,
     )
     A, B, _, q, r, _ = point_out
     P_prev = ca.SX.sym("P_prev", n, n)
     P_new, residual = kleinman_expression(A, B, ca.diag(q), r, P_prev, tuning.kleinman_iterations)
-    out = _law_expressions(car, tuning, *point_out, P_new, z, *reference)
+    out = _law_expressions(car, tuning, point_out, P_new, z, reference)
     step = ca.Function(
         "sdre_step",
         [z, u_prev, kappa_prev, P_prev, delta, mu, *reference, charge],

@@ -132,12 +132,12 @@ class TwoStage(Deployable):
                 reference.beta_des, reference.charge_power_limit]  # fmt: skip
         status = "ok"
         if self._step is not None:
-            torques, M_z = (np.asarray(v).ravel() for v in self._step(*args))
-            self.last_call = (args, [torques, M_z])
-            M_z = float(M_z[0]) / KN
+            torques, yaw = (np.asarray(v).ravel() for v in self._step(*args))
+            self.last_call = (args, [torques, yaw])
+            M_z = float(yaw[0]) / KN
         else:
-            F, M_z, limit, capacity = (np.asarray(v).ravel() for v in self._demand(*args))
-            M_z = float(M_z[0])
+            F, yaw, limit, capacity = (np.asarray(v).ravel() for v in self._demand(*args))
+            M_z = float(yaw[0])
             demand = Demand(F=float(F[0]), M_z=M_z, motor_limit=float(limit[0]),
                             wheel_capacity=capacity)  # fmt: skip
             allocation = self.allocator.allocate(demand)
@@ -151,7 +151,7 @@ class TwoStage(Deployable):
                 torques = allocation.x * KN
                 self.last_call = (args, [torques, np.array([M_z * KN])])
         self.u_prev = torques
-        stats = {"M_z_demand": M_z * KN, "fallbacks": float(self.fallbacks)}
+        stats: dict[str, float] = {"M_z_demand": M_z * KN, "fallbacks": float(self.fallbacks)}
         return Command(torques, time.perf_counter_ns() - start, 0, status, stats)
 
 

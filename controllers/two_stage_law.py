@@ -23,6 +23,7 @@ from controllers.base import braking_force_demand
 from models.build import CarModel
 from models.layout import WHEEL_TORQUES, Input, Reduced
 from models.limits import KN, friction_torque_capacity, motor_torque_limit
+from models.smooth import Expr
 
 QP_OPTIONS = {"print_iter": False, "print_header": False, "print_info": False,
               "error_on_fail": False}  # fmt: skip
@@ -34,7 +35,7 @@ class TwoStageLaw(NamedTuple):
     step: ca.Function
 
 
-def interpolated_gain(speed: ca.SX, grid: np.ndarray, gains: np.ndarray) -> ca.SX:
+def interpolated_gain(speed: ca.SX, grid: np.ndarray, gains: np.ndarray) -> Expr:
     """Row k of ``gains`` at grid[k], linear in between, constant beyond the ends."""
     K = ca.DM(gains[0])
     for i in range(len(grid) - 1):

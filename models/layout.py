@@ -16,7 +16,9 @@ Sign conventions (the paper's, made explicit; docs/modelling.md), stated here on
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +44,14 @@ class Layout(IntEnum):
         for name, value in values.items():
             out[cls[name]] = value
         return out
+
+
+def runtime_layout(name: str, names: Sequence[str]) -> Any:
+    """A :class:`Layout` whose entries are known only at run time (e.g. the plant state
+    followed by further signals). Typed Any: a type checker cannot see members made at run
+    time, and would reject every ``Sim.u_f``."""
+    factory: Any = Layout
+    return factory(name, list(names), start=0)
 
 
 class State(Layout):

@@ -50,11 +50,12 @@ def sdc_function(model: VehicleModel, warm_start_steps: int | None = None) -> ca
     u = ca.SX.sym("u_lin", Input.size())  # the input that multiplies B
     du = ca.SX.sym("du")  # du_f/dt inside the quasi-static wheel forces
 
-    guess = ca.SX.sym("kappa_guess", 4) if warm_start_steps else None
-    if guess is None:
-        kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu)
-    else:
+    guess = None
+    if warm_start_steps:
+        guess = ca.SX.sym("kappa_guess", 4)
         kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu, warm_start_steps, guess)
+    else:
+        kappa_bar = quasi_static_slips(model, z_bar, u_prev, delta, mu)
     at_op = model.tyre_forces(z_bar, kappa_bar, delta, mu)
     C_x1, C_x2, C_y1, C_y2 = model.tyre.sdc_coefficients(kappa_bar, at_op.alpha, at_op.Fz, mu)
 

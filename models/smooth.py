@@ -6,12 +6,17 @@ a band ``|s| < RATIO_BAND`` through a Taylor expansion that matches the exact ra
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
+from typing import Any, TypeAlias
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
-Expr = ca.SX | ca.MX | ca.DM | float
+# A CasADi SX, MX or DM expression or a float. CasADi's type stubs do not type arithmetic that
+# mixes them (SX * float is fine at run time, a checker rejects SX | MX operands), so the
+# checker sees Any; the annotation still tells the reader what goes in.
+Expr: TypeAlias = Any
 
 RATIO_BAND = 1e-6
 
@@ -42,15 +47,15 @@ class CubicSplineBasis:
     evaluates with ``fmax`` only, so it is valid SX and generates to plain C.
     """
 
-    def __init__(self, grid: Sequence[float]) -> None:
-        grid = np.asarray(grid, dtype=float)
-        if grid.ndim != 1 or grid.size < 4 or np.any(np.diff(grid) <= 0):
+    def __init__(self, grid: ArrayLike) -> None:
+        points = np.asarray(grid, dtype=float)
+        if points.ndim != 1 or points.size < 4 or np.any(np.diff(points) <= 0):
             raise ValueError("a spline grid needs at least 4 strictly ascending points")
-        self.lo = float(grid[0])
-        self.span = float(grid[-1] - grid[0])
-        self.knots = (grid[2:-2] - self.lo) / self.span
-        self.size = grid.size
-        self.collocation = np.array([self.numeric(x) for x in grid])
+        self.lo = float(points[0])
+        self.span = float(points[-1] - points[0])
+        self.knots: np.ndarray = (points[2:-2] - self.lo) / self.span
+        self.size = points.size
+        self.collocation = np.array([self.numeric(x) for x in points])
 
     def _t(self, x: Expr) -> Expr:
         return ca.fmin(ca.fmax((x - self.lo) / self.span, 0.0), 1.0)
@@ -63,7 +68,7 @@ class CubicSplineBasis:
         return np.array([float(v) for v in self(ca.DM(x))])
 
 
-def spline_1d(grid: Sequence[float], values: Sequence[float]) -> Callable[[Expr], Expr]:
+def spline_1d(grid: ArrayLike, values: ArrayLike) -> Callable[[Expr], Expr]:
     """Interpolating C^2 cubic spline y(x) through (grid, values), as an expression builder."""
     basis = CubicSplineBasis(grid)
     coef = np.linalg.solve(basis.collocation, np.asarray(values, dtype=float))
@@ -75,7 +80,7 @@ def spline_1d(grid: Sequence[float], values: Sequence[float]) -> Callable[[Expr]
 
 
 def spline_2d(
-    grid_x: Sequence[float], grid_y: Sequence[float], values: np.ndarray
+    grid_x: ArrayLike, grid_y: ArrayLike, values: np.ndarray
 ) -> Callable[[Expr, Expr], Expr]:
     """Interpolating tensor-product C^2 cubic spline z(x, y) through values[i, j] at the grids."""
     bx, by = CubicSplineBasis(grid_x), CubicSplineBasis(grid_y)

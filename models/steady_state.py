@@ -101,12 +101,13 @@ class SteadyStateSolver:
         w0 = np.r_[0.0, speed * delta / p.L, 0.0, np.full(4, speed / p.R), 0.0]
         f = self._residual
 
-        sol = root(
-            lambda w: np.asarray(f(w, speed, delta, mu)[0]).ravel(),
-            w0,
-            jac=lambda w: np.asarray(f(w, speed, delta, mu)[1]),
-            tol=1e-12,
-        )
+        def residual_of(w: np.ndarray) -> np.ndarray:
+            return np.asarray(f(w, speed, delta, mu)[0]).ravel()
+
+        def jacobian_of(w: np.ndarray) -> np.ndarray:
+            return np.asarray(f(w, speed, delta, mu)[1])
+
+        sol = root(residual_of, w0, jac=jacobian_of, tol=1e-12)
         residual = np.abs(np.asarray(f(sol.x, speed, delta, mu)[0])).max()
         if not sol.success or residual > 1e-6:
             raise SteadyStateError(

@@ -118,7 +118,8 @@ def run(
         _fail(
             f"--executor {executor!r}: allowed are {' and '.join(map(repr, get_args(Executor)))}."
         )
-    if scheduler is not None and executor != "dask":
+    mode: Executor = "dask" if executor == "dask" else "local"
+    if scheduler is not None and mode != "dask":
         _fail("--scheduler needs --executor dask.")
     try:
         loaded = load_study(study)
@@ -145,7 +146,7 @@ def run(
             progress.advance(task)
 
         try:
-            summary = run_all(loaded.runs, out_dir, jobs, done, executor, scheduler)
+            summary = run_all(loaded.runs, out_dir, jobs, done, mode, scheduler)
         except SchedulerError as exc:
             _fail(f"--scheduler {scheduler}: {exc}")
         except OSError as exc:  # the output folder: permissions, a full disk

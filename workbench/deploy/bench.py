@@ -25,14 +25,7 @@ import numpy as np
 from controllers.registry import CONTROLLERS
 from models.build import CarModel
 from workbench.deploy import codegen
-from workbench.deploy.targets import (
-    PLANT_DRIVER,
-    VSE_TARGET,
-    estimating_chain,
-    generate,
-    paper_scenario_2,
-    vse_recording,
-)
+from workbench.deploy.targets import DRIVEN, PLANT_DRIVER, VSE_TARGET, generate, paper_scenario_2
 from workbench.files import atomic_path
 from workbench.sim.scenarios import resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
@@ -63,8 +56,7 @@ def entries() -> tuple[Entry, ...]:
         for spec in CONTROLLERS.values()
         for e in spec.bench
     )
-    note = "VSE (EKF) step, state and friction estimated, phased_regen braking"
-    vse = Entry("vse", VSE_TARGET, {}, note=note)
+    vse = Entry(VSE_TARGET, VSE_TARGET, {}, note=DRIVEN[VSE_TARGET].summary)
     return (*families, vse)
 
 
@@ -80,10 +72,12 @@ def _python_run(car: CarModel, entry: Entry) -> np.ndarray:
     settings = SimulationSettings(controller_rate_hz=entry.rate_hz)
     simulator = Simulator(car, settings)
     driver = resolve_driver(car, paper_scenario_2())
-    if entry.controller == VSE_TARGET:
-        spec = CONTROLLERS[PLANT_DRIVER]
-        chain = estimating_chain(car, settings)
-        return vse_recording(chain, spec.build(car, spec.tuning()), simulator, driver).step_us
+    if entry.controller in DRIVEN:
+        target, spec = DRIVEN[entry.controller], CONTROLLERS[PLANT_DRIVER]
+        controller = spec.build(car, spec.tuning())
+        _, step_us = target.record(target.build(car, settings), controller, simulator, driver)
+        assert step_us is not None  # the driven targets time their own steps
+        return step_us
     spec = CONTROLLERS[entry.controller]
     result = simulator.run(driver, spec.build(car, spec.tuning.model_validate(entry.tuning)))
     return result.trace["solve_time_us"].dropna().to_numpy()
@@ -95,7 +89,7 @@ def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
         return {"python_us": percentiles(_python_run(car, entry)), "c_us": None}
     tuning = (
         "default"
-        if entry.controller == VSE_TARGET
+        if entry.controller in DRIVEN
         else CONTROLLERS[entry.controller].tuning.model_validate(entry.tuning)
     )
     out = folder / entry.name

@@ -28,6 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -93,7 +94,7 @@ def record_intervals(run) -> Trace:
 
 def fingerprint(config: dict) -> str:
     """Hash of everything the package depends on (configuration, parameters, versions)."""
-    return digest(dict(config, format=FORMAT_VERSION, casadi=ca.__version__))
+    return digest(dict(config, format=FORMAT_VERSION, casadi=ca.CasadiMeta.version()))
 
 
 def _sizes(f: ca.Function, side: str) -> list[int]:
@@ -279,7 +280,7 @@ def write_package(
 def _dense(f: ca.Function) -> ca.Function:
     """``f`` with every result dense: the C structs hold full (column-major) arrays, while
     CasADi's C writes only a result's structural nonzeros."""
-    args = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    args: list[Any] = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
     results = [ca.densify(r) for r in f.call(args)]
     return ca.Function(f.name(), args, results, f.name_in(), f.name_out())
 
@@ -291,7 +292,8 @@ def _generated(f: ca.Function) -> tuple[str, str]:
         generator = ca.CodeGenerator(f"{f.name()}.c", {"with_header": True})
         generator.add(f)
         generator.generate(tmp + "/")
-        return tuple((Path(tmp) / f"{f.name()}.{ext}").read_text() for ext in ("c", "h"))
+        folder = Path(tmp)
+        return (folder / f"{f.name()}.c").read_text(), (folder / f"{f.name()}.h").read_text()
 
 
 def _sha(path: Path) -> str:

@@ -12,22 +12,29 @@ straight running, the steering ramp, the steady turn and the first 3 s of brakin
 from __future__ import annotations
 
 import importlib.metadata
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from controllers.base import Tuning
-from controllers.deployment import Deployment, Port
+from controllers.base import Controller, Tuning
+from controllers.deployment import Deployable, Deployment, Port
 from controllers.registry import CONTROLLERS
-from controllers.vse import VSETuning
+from controllers.vse import VSE, VSETuning
 from models.build import CarModel
 from models.parameters import load_sensors
 from workbench.deploy import codegen
 from workbench.files import digest
 from workbench.sim.closed_loop import OUTPUTS, Sim, interval_function
 from workbench.sim.information import Information, InformationChain
-from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
+from workbench.sim.scenarios import (
+    BrakingProfile,
+    Driver,
+    Scenario,
+    SteeringProfile,
+    resolve_driver,
+)
 from workbench.sim.simulator import SimulationSettings, Simulator
 
 PLANT = "plant"
@@ -41,8 +48,9 @@ class DeployError(Exception):
 
 
 def deployable() -> list[str]:
-    """Target names: the deployable controller families, the state estimator and the plant."""
-    return [name for name, spec in CONTROLLERS.items() if spec.deployable] + [VSE_TARGET, PLANT]
+    """Target names: the deployable controller families, then the driven targets (the state
+    estimator and the plant, :data:`DRIVEN`)."""
+    return [name for name, spec in CONTROLLERS.items() if spec.deployable] + list(DRIVEN)
 
 
 def paper_scenario_2(shortened: bool = False) -> Scenario:
@@ -71,55 +79,110 @@ class Generated:
     python_us: np.ndarray | None = None  # the Python step's wall time per recorded sample
 
 
-def plant_deployment(car: CarModel, settings: SimulationSettings) -> Deployment:
-    f = interval_function(car, settings.sample_time, settings.plant_step_s)
-    names = ", ".join(Sim.names())
-    return Deployment(
-        PLANT,
-        f,
-        (
-            Port("s", "SI", f"closed-loop state: {names}"),
-            Port("M_cmd", "N m", "commanded torques M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb"),
-            Port("delta_rate", "rad/s", "driver's steer rate over the interval"),
-            Port(
-                "road",
-                "m, -",
-                "the road: mu, then per patch x_min, x_max, y_min, y_max, "
-                "s_min, s_max, mu (workbench.sim.scenarios.road_vector)",
+class PlantStep(Deployable):
+    """The closed loop's sample interval as a deployable step (hardware-in-the-loop replay)."""
+
+    def __init__(self, car: CarModel, settings: SimulationSettings) -> None:
+        self.car, self.settings = car, settings
+
+    def deployment(self) -> Deployment:
+        settings = self.settings
+        f = interval_function(self.car, settings.sample_time, settings.plant_step_s)
+        names = ", ".join(Sim.names())
+        return Deployment(
+            PLANT,
+            f,
+            (
+                Port("s", "SI", f"closed-loop state: {names}"),
+                Port("M_cmd", "N m", "commanded torques M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb"),
+                Port("delta_rate", "rad/s", "driver's steer rate over the interval"),
+                Port(
+                    "road",
+                    "m, -",
+                    "the road: mu, then per patch x_min, x_max, y_min, y_max, "
+                    "s_min, s_max, mu (workbench.sim.scenarios.road_vector)",
+                ),
+                Port("tau", "s", "actuator time constant"),
             ),
-            Port("tau", "s", "actuator time constant"),
-        ),
-        (
-            Port("s_next", "SI", "closed-loop state one sample later (same layout as s)"),
-            Port("outputs", "SI", "signals at s_next: " + ", ".join(OUTPUTS)),
-        ),
-        f"8-DOF plant with combined-slip tyres, actuator lags, battery and energy integrals: one "
-        f"{settings.sample_time * 1e3:g} ms sample as "
-        f"{round(settings.sample_time / settings.plant_step_s)} RK4 steps",
-        tolerance=1e-9,
-        memory={"s_next": "s"},
-    )
+            (
+                Port("s_next", "SI", "closed-loop state one sample later (same layout as s)"),
+                Port("outputs", "SI", "signals at s_next: " + ", ".join(OUTPUTS)),
+            ),
+            f"8-DOF plant with combined-slip tyres, actuator lags, battery and energy integrals: "
+            f"one {settings.sample_time * 1e3:g} ms sample as "
+            f"{round(settings.sample_time / settings.plant_step_s)} RK4 steps",
+            tolerance=1e-9,
+            memory={"s_next": "s"},
+        )
 
 
-def estimating_chain(car: CarModel, settings: SimulationSettings) -> InformationChain:
-    """Sensors, VSE (default tuning) and supervisor with the state and friction estimated."""
-    return InformationChain(ESTIMATED, car, load_sensors(), VSETuning(), settings.sample_time)
+def estimating_chain(
+    car: CarModel, settings: SimulationSettings, vse: VSE | None = None
+) -> InformationChain:
+    """Sensors, VSE (default tuning, or ``vse``) and supervisor with the state and friction
+    estimated."""
+    sensors, dt = load_sensors(), settings.sample_time
+    return InformationChain(ESTIMATED, car, sensors, VSETuning(), dt, vse=vse)
 
 
-def vse_recording(
-    chain: InformationChain, controller, simulator: Simulator, driver
-) -> codegen.Trace:
-    """The VSE's step calls (and their Python wall times) in one run of ``controller``."""
-    vse = chain.vse
+def _vse(car: CarModel, settings: SimulationSettings) -> VSE:
+    vse = estimating_chain(car, settings).vse
+    assert vse is not None  # the chain estimates, so it has its VSE
+    return vse
+
+
+def _record_vse(vse: Deployable, controller: Controller, simulator: Simulator, driver: Driver):
+    assert isinstance(vse, VSE)
+    chain = estimating_chain(simulator.car, simulator.settings, vse)
 
     def run_with(recorder) -> None:
-        chain.vse = recorder
-        try:
-            simulator.run(driver, controller, information=chain)
-        finally:
-            chain.vse = vse
+        chain.vse = recorder  # the recorder steps the VSE and keeps each call
+        simulator.run(driver, controller, information=chain)
 
-    return codegen.record(vse, run_with)
+    trace = codegen.record(vse, run_with)
+    return trace, trace.step_us  # the VSE's own step times
+
+
+def _record_plant(plant: Deployable, controller: Controller, simulator: Simulator, driver: Driver):
+    runs = []
+    trace = codegen.record_intervals(
+        lambda observer: runs.append(simulator.run(driver, controller, observer))
+    )
+    return trace, runs[0].trace["solve_time_us"].dropna().to_numpy()
+
+
+Recorder = Callable[
+    [Deployable, Controller, Simulator, Driver], tuple[codegen.Trace, np.ndarray | None]
+]
+
+
+@dataclass(frozen=True)
+class DrivenTarget:
+    """A deployable step that is not a controller (the VSE, the plant): generated from
+    ``build`` and verified on a run that :data:`PLANT_DRIVER` drives; ``record`` makes that
+    run's trace and the Python step times."""
+
+    summary: str
+    build: Callable[[CarModel, SimulationSettings], Deployable]
+    record: Recorder
+
+
+DRIVEN: dict[str, DrivenTarget] = {
+    VSE_TARGET: DrivenTarget(
+        "VSE (EKF) step, state and friction estimated, phased_regen braking", _vse, _record_vse
+    ),
+    PLANT: DrivenTarget(
+        "the closed loop's sample interval (8-DOF plant, actuators, battery)",
+        PlantStep,
+        _record_plant,
+    ),
+}
+
+
+def _record_controller(controller, _: Controller, simulator: Simulator, driver: Driver):
+    runs = []
+    trace = codegen.record(controller, lambda c: runs.append(simulator.run(driver, c)))
+    return trace, runs[0].trace["solve_time_us"].dropna().to_numpy()
 
 
 def generate(
@@ -137,24 +200,21 @@ def generate(
     tuning_name = tuning if isinstance(tuning, str) else "given"
     if target not in deployable():
         raise DeployError(f"no code generation for {target!r}; targets: {', '.join(deployable())}")
-    driven = target in (PLANT, VSE_TARGET)  # the target is not the controller
+    driven = DRIVEN.get(target)  # the target is not the controller
     spec = CONTROLLERS[PLANT_DRIVER if driven else target]
-    if target == VSE_TARGET and tuning not in ("default", VSETuning()):
-        raise DeployError("vse has one tuning, 'default' (controllers.vse.VSETuning)")
+    if driven is not None and tuning != "default":
+        raise DeployError(f"{target} has one tuning, 'default'")
     if isinstance(tuning, str):
         try:
             tuning = spec.preset("default" if driven else tuning)
         except KeyError as exc:
             raise DeployError(exc.args[0]) from None
     controller = spec.build(car, tuning)
-    chain = estimating_chain(car, settings) if target == VSE_TARGET else None
+    step = driven.build(car, settings) if driven else controller
+    if not isinstance(step, Deployable):  # deployable() lists only Deployable families
+        raise DeployError(f"{target} cannot be generated to C")
     try:
-        if target == PLANT:
-            deployment = plant_deployment(car, settings)
-        elif chain is not None:
-            deployment = chain.vse.deployment()
-        else:
-            deployment = controller.deployment()
+        deployment = step.deployment()
     except ValueError as exc:  # a tuning this target cannot generate
         known = ", ".join(spec.presets) or "none"
         raise DeployError(
@@ -172,17 +232,8 @@ def generate(
         return Generated(out, False, 0, deployment)
     simulator = Simulator(car, settings)
     driver = resolve_driver(car, scenario)
-    runs = []
-    if target == PLANT:
-        trace = codegen.record_intervals(
-            lambda observer: runs.append(simulator.run(driver, controller, observer))
-        )
-    elif chain is not None:
-        trace = vse_recording(chain, controller, simulator, driver)
-    else:
-        trace = codegen.record(controller, lambda c: runs.append(simulator.run(driver, c)))
-    # the VSE's own step times; a controller's (or the plant driver's) from its run
-    python_us = trace.step_us if chain else runs[0].trace["solve_time_us"].dropna().to_numpy()
+    record = driven.record if driven else _record_controller
+    trace, python_us = record(step, controller, simulator, driver)
     meta = {
         "target": target,
         "tuning": tuning_name if not driven else "-",

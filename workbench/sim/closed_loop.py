@@ -24,7 +24,7 @@ import casadi as ca
 from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
-from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Layout, Reduced, State
+from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Reduced, State, runtime_layout
 from models.limits import motor_torque_limit
 from models.steady_state import reference_model
 from workbench.sim.scenarios import MAX_PATCHES, PATCH_FIELDS
@@ -33,7 +33,7 @@ from workbench.sim.scenarios import MAX_PATCHES, PATCH_FIELDS
 # after the actuator lag [N m], the front wheel steer angle [rad], the battery SoC, the nominal
 # path's heading [rad] and position [m], the energies since t = 0 [J] and the distance the car
 # has travelled [m] (where road patches that begin at a distance start).
-Sim = Layout(
+Sim = runtime_layout(
     "Sim",
     [
         *State.names(),
@@ -48,7 +48,6 @@ Sim = Layout(
         "E_stored",
         "s_path",
     ],
-    start=0,
 )
 
 PLANT = slice(0, State.size())

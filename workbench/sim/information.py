@@ -78,7 +78,7 @@ class Information(Strict):
             return road_mu
         if self.mu == "believed" and self.mu_believed is not None:
             return self.mu_believed
-        if self.mu == "believed":
+        if self.mu == "believed" and self.mu_believed_factor is not None:
             return self.mu_believed_factor * road_mu
         return None
 
@@ -103,7 +103,9 @@ class InformationChain:
         estimator: VSETuning,
         sample_time: float,
         supervisor: Supervisor | None = None,
+        vse: VSE | None = None,
     ) -> None:
+        """``vse``: a filter already built for this ECU and estimator (else one is built)."""
         self.information = information
         self.sensor_set = sensors
         self.sample_time = sample_time
@@ -113,7 +115,7 @@ class InformationChain:
             # the filter runs as far behind as its slowest measurement (the ECU knows its sensors)
             specs = [sensors.a_x, sensors.a_y, sensors.r, sensors.omega, sensors.delta]
             latency = max(delay_samples(s, sample_time) for s in specs)
-            self.vse = VSE(ecu, estimator, sample_time, latency)
+            self.vse = vse or VSE(ecu, estimator, sample_time, latency)
 
     def start(self, samples: int, seed: int, road_mu: float) -> None:
         """Prepare a run of ``samples`` samples from friction ``road_mu``; noise from ``seed``."""
@@ -135,9 +137,9 @@ class InformationChain:
         z, delta = z_true, float(s[Sim.delta])
         estimates = np.full(len(ESTIMATED) + 4, np.nan)
         if self.vse is not None:
-            estimate = self._estimate(k, z_true, held, road_mu)
+            estimate = self._estimate(self.vse, k, z_true, held, road_mu)
             x, std = estimate.x, estimate.std
-            estimates = np.r_[x, std[-1], self._nees(estimate, k), estimate.nis,
+            estimates = np.r_[x, std[-1], self._nees(estimate, k - self.vse.latency), estimate.nis,
                               estimate.rejected]  # fmt: skip
             if self.information.state == "estimated":
                 z, delta = x[: Reduced.size()].copy(), float(held[MEASURED.index("delta")])
@@ -152,8 +154,7 @@ class InformationChain:
         """The command the controller sent at this sample (the VSE's input at the next)."""
         self.u_prev = np.asarray(torques, dtype=float).copy()
 
-    def _estimate(self, k: int, z_true: np.ndarray, held: np.ndarray, road_mu: float):
-        vse = self.vse
+    def _estimate(self, vse: VSE, k: int, z_true: np.ndarray, held: np.ndarray, road_mu: float):
         self.truth.append(np.r_[z_true, road_mu])
         delta_index = MEASURED.index("delta")
         if k == 0:
@@ -170,9 +171,8 @@ class InformationChain:
         return vse.step(taken[_ROWS], available, float(delta_m), float(held[delta_index]),
                         self.u_prev, self.mu_known)  # fmt: skip
 
-    def _nees(self, estimate, k: int) -> float:
-        """NEES of the posterior of the measurement instant over the estimated states."""
-        m = k - self.vse.latency
+    def _nees(self, estimate, m: int) -> float:
+        """NEES of the posterior of measurement instant ``m`` over the estimated states."""
         if m < 0 or not np.isfinite(estimate.nis):
             return np.nan
         truth = self.truth[m]

@@ -186,8 +186,8 @@ class SineWithDwellManoeuvre(_Template):
 
     def outputs(self, trace: pd.DataFrame, vehicle: VehicleParams) -> dict[str, float]:
         sign = 1.0 if self.direction == "left" else -1.0
-        columns = (trace[c].to_numpy() for c in ("t", "r", "x", "y", "psi"))
-        out = sine_with_dwell_outputs(*columns, self.t_start, 0.7, self.completion, sign)
+        t, r, x, y, psi = (trace[c].to_numpy() for c in ("t", "r", "x", "y", "psi"))
+        out = sine_with_dwell_outputs(t, r, x, y, psi, self.t_start, 0.7, self.completion, sign)
         return out | _peak_steer(trace, vehicle) | {"steer_completion_s": self.completion}
 
     @property

@@ -192,6 +192,8 @@ def with_deviation(
     entry line, the circle the car runs at t = 0, or the driver's ``path``."""
     x, y = trace["x"].to_numpy(), trace["y"].to_numpy()
     if reference == "driver_path":
+        if path is None:
+            raise ValueError("deviation_reference 'driver_path' needs the driver's path")
         return trace.assign(deviation=path.distance(x, y))
     if reference == "entry_line":
         return trace.assign(deviation=Lane(kind="lane").distance(x, y))

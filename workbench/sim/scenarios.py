@@ -159,7 +159,7 @@ class Road(Strict):
     patches: list[Patch] = Field(min_length=1, max_length=MAX_PATCHES)
 
 
-DEVIATION_REFERENCES = ("nominal", "entry_line", "initial_circle", "driver_path")
+DeviationReference = Literal["nominal", "entry_line", "initial_circle", "driver_path"]
 
 
 class Scenario(Strict):
@@ -185,7 +185,7 @@ class Scenario(Strict):
     driver: PreviewDriver | None = None
     braking: BrakingProfile
     duration: float = Field(default=20.0, gt=0.0, le=600.0)
-    deviation_reference: Literal[DEVIATION_REFERENCES] | None = None
+    deviation_reference: DeviationReference | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -301,17 +301,19 @@ def _resolve_amplitude(car: CarModel, scenario: Scenario) -> Driver:
     if isinstance(s, SineWithDwell):
         if s.amplitude_rad is not None:
             return Driver(scenario, s.amplitude_rad)
-        a_y = s.A_lateral_accel or 0.3 * G_STANDARD
+        a_y: float = s.A_lateral_accel or 0.3 * G_STANDARD
         if s.A_lateral_accel_fraction is not None:
             a_y = s.A_lateral_accel_fraction * scenario.mu * g
-        return Driver(scenario, s.amplitude_A * _steady_delta(car, scenario, a_y))
+        amplitude = s.amplitude_A
+        assert amplitude is not None  # the validator asks for exactly one of the two
+        return Driver(scenario, amplitude * _steady_delta(car, scenario, a_y))
     if s.delta_0 is not None:
         return Driver(scenario, s.delta_0)
     if s.radius_m is not None:
         return Driver(scenario, _steady_delta(car, scenario, speed**2 / s.radius_m))
-    return Driver(
-        scenario, _steady_delta(car, scenario, s.lateral_accel_fraction * scenario.mu * g)
-    )
+    fraction = s.lateral_accel_fraction
+    assert fraction is not None  # the validator asks for exactly one of the three
+    return Driver(scenario, _steady_delta(car, scenario, fraction * scenario.mu * g))
 
 
 def _steady_delta(car: CarModel, scenario: Scenario, a_y: float) -> float:

@@ -21,6 +21,7 @@ The intervals are ``dt`` = 0.05 s (the NMPC's), the power integrated as piecewis
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -72,9 +73,14 @@ def energy_bound(
     nz, nu, nk = Reduced.size(), Input.size(), 4
     per = nu + nk + nz + 3
     w = ca.MX.sym("w", N * per)
-    z_k = ca.DM([at[name][0] for name in Reduced.names()])
-    pos_k = ca.DM([at["x"][0], at["y"][0], at["psi"][0]])
-    J, energy, g, lbg, ubg = 0, 0, [], [], []
+    # the first stage's state is the trace's (DM), every later one a decision (MX)
+    z_k: Any = ca.DM([at[name][0] for name in Reduced.names()])
+    pos_k: Any = ca.DM([at["x"][0], at["y"][0], at["psi"][0]])
+    J: Any = 0.0
+    energy: Any = 0.0
+    g: list[Any] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
     peak = float(car.vehicle.tyre.peak_slips(mu)[0])
     lbw, ubw, w0 = [], [], []
     torques = trace[[f"{n}_cmd" for n in Input.names()]].ffill().fillna(0.0)
@@ -119,8 +125,9 @@ def energy_bound(
         w0 += [*guess_u, *np.zeros(nk), *guess_z, at["x"][k + 1], at["y"][k + 1], at["psi"][k + 1]]
         z_k, pos_k = z_next, pos_next
     nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
-    options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "expand": True,
-               "ipopt.max_iter": 500, "ipopt.tol": 1e-8}  # fmt: skip
+    options: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                               "expand": True, "ipopt.max_iter": 500,
+                               "ipopt.tol": 1e-8}  # fmt: skip
     solver = ca.nlpsol("energy_bound", "ipopt", nlp, options)
     w0 = np.clip(np.array(w0, dtype=float), np.array(lbw), np.array(ubw))
     solution = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -47,7 +48,7 @@ def degradation(summary: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-def _fmt(value: float, fmt: str) -> str:
+def _fmt(value: Any, fmt: str) -> str:
     return "–" if value is None or not np.isfinite(value) else fmt.format(value)
 
 

@@ -31,7 +31,7 @@ def _verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
         best = closest.iloc[0]
         return (f"no run stays within {LANE_DEVIATION_M:g} m; the closest is {label(best)} "
                 f"({best.max_deviation_m:.2f} m)")  # fmt: skip
-    best = ok.loc[ok["recuperated_energy_J"].idxmax()]
+    best = ok.nlargest(1, "recuperated_energy_J").iloc[0]
     energy = best.recuperated_energy_J / 1e3
     return (f"most energy within {LANE_DEVIATION_M:g} m: **{label(best)}** ({energy:.1f} kJ, "
             f"{best.max_deviation_m:.2f} m)")  # fmt: skip

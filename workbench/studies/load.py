@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import itertools
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -54,11 +55,14 @@ class StudyError(ValueError):
     """A study file cannot be read or does not describe a valid study."""
 
 
+_DEFAULT_TUNINGS: dict[str, dict[str, Any]] = {"default": {}}
+
+
 class ControllerEntry(Strict):
     """A controller family and its named tunings (each a mapping of tuning fields)."""
 
     name: str
-    tunings: dict[str, dict[str, Any]] = Field(default_factory=lambda: {"default": {}})
+    tunings: dict[str, dict[str, Any]] = Field(default_factory=lambda: _DEFAULT_TUNINGS.copy())
 
     @field_validator("name")
     @classmethod
@@ -83,15 +87,18 @@ class Space(Strict):
     def _one(self) -> Space:
         if (self.linspace is None) == (self.logspace is None):
             raise ValueError("give exactly one of linspace and logspace")
-        n = (self.linspace or self.logspace)[2]
+        (_, _, n) = self.linspace or self.logspace or (0.0, 0.0, 0)
         if n < 1:
             raise ValueError("the number of points must be >= 1")
         return self
 
     def values(self) -> list[float]:
         if self.linspace is not None:
-            return [float(v) for v in np.linspace(*self.linspace)]
-        return [float(v) for v in np.logspace(*self.logspace)]
+            start, stop, n = self.linspace
+            return [float(v) for v in np.linspace(start, stop, n)]
+        assert self.logspace is not None  # the validator asks for exactly one
+        start, stop, n = self.logspace
+        return [float(v) for v in np.logspace(start, stop, n)]
 
 
 class Sweep(Strict):
@@ -118,7 +125,7 @@ class Sweep(Strict):
             lengths = {len(v) for v in values}
             if len(lengths) != 1:
                 raise StudyError(f"sweep mode zip needs axes of equal length, got {lengths}")
-            combos = zip(*values, strict=True)
+            combos: Iterable[tuple[Any, ...]] = zip(*values, strict=True)
         else:
             combos = itertools.product(*values)
         return [dict(zip(names, c, strict=True)) for c in combos]

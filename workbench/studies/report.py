@@ -271,10 +271,10 @@ def _allocation(runs: pd.DataFrame) -> list[str]:
     if runs.empty:
         return []
     rows = [
-        f"| {row.scenario} | {row.tuning} | {100 * row.motor_share:.0f} | "
-        f"{row.friction_left_minus_right_Nm:.0f} | {row.front_slip_angle_deg:.2f} | "
-        f"{row.front_envelope:.3f} | {row.max_tyre_utilisation:.3f} |"
-        for row in runs.itertuples()
+        f"| {row['scenario']} | {row['tuning']} | {100 * row['motor_share']:.0f} | "
+        f"{row['friction_left_minus_right_Nm']:.0f} | {row['front_slip_angle_deg']:.2f} | "
+        f"{row['front_envelope']:.3f} | {row['max_tyre_utilisation']:.3f} |"
+        for row in runs.to_dict("records")
     ]
     return [
         "How the braking was split over the braking phase: the motor's share of all braking "

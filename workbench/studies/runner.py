@@ -191,11 +191,12 @@ def _standard_columns(
         verdict = "fail" if reason.startswith("spin-out") else ""
     elif manoeuvre.judged:
         verdict = "pass" if manoeuvre.verdict(outputs) else "fail"
-    return {
+    labels: dict[str, object] = {
         "manoeuvre": manoeuvre.kind,
         "standard": manoeuvre.standard,
         "verdict": verdict,
-    } | outputs
+    }
+    return labels | outputs
 
 
 def _failed_row(spec: RunSpec, reason: str) -> dict[str, object]:
@@ -439,9 +440,11 @@ def run_all(
     for i, spec in enumerate(specs):
         if rows[i] is None:  # a duplicate of a run above: its row, under this spec's labels
             source = rows[first[spec.run_id]]
-            rows[i] = source | _row(spec, str(source["status"]), str(source["reason"]))
+            assert source is not None  # the first spec of each content address has its row
+            duplicate = source | _row(spec, str(source["status"]), str(source["reason"]))
+            rows[i] = duplicate
             if on_done:
-                on_done(rows[i])
+                on_done(duplicate)
     columns = SUMMARY_COLUMNS + (BOUND_COLUMNS if any(s.bound for s in specs) else [])
     columns += STANDARD_COLUMNS if any(s.scenario.manoeuvre for s in specs) else []
     summary = pd.DataFrame(rows, columns=columns)

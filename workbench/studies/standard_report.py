@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -84,7 +85,7 @@ STABILITY = {
 
 
 def has_manoeuvres(summary: pd.DataFrame) -> bool:
-    return "manoeuvre" in summary.columns and summary["manoeuvre"].notna().any()
+    return "manoeuvre" in summary.columns and bool(summary["manoeuvre"].notna().any())
 
 
 def _outcome(row: pd.Series) -> str:
@@ -129,8 +130,8 @@ def _leaders(runs: pd.DataFrame, kind: str, label: Label) -> list[str]:
     column, what, fmt = STABILITY[kind]
     lines = []
     for scenario, group in runs[runs["status"] == "ok"].groupby("scenario", sort=False):
-        steady = group.loc[group[column].abs().idxmin()]
-        energy = group.loc[group["recuperated_energy_J"].idxmax()]
+        steady = group.iloc[int(np.nanargmin(group[column].abs().to_numpy()))]
+        energy = group.nlargest(1, "recuperated_energy_J").iloc[0]
         lines.append(
             f"- `{scenario}`: least {what}: {label(steady)} ({fmt.format(abs(steady[column]))});"
             f" most energy: {label(energy)} ({energy.recuperated_energy_J / 1e3:.1f} kJ)."
@@ -162,7 +163,9 @@ def _yaw_with_limits(scenario: str, runs: list, folder: Path, save: Save) -> str
     return name
 
 
-def _signals(scenario: str, runs: list, signals: list, folder: Path, save: Save, kind: str) -> str:
+def _signals(
+    scenario: str, runs: list, signals: list[Signal], folder: Path, save: Save, kind: str
+) -> str:
     fig, axes = _figure(len(signals), f"{scenario}: {kind}")
     for ax, (ylabel, signal, threshold) in zip(axes, signals, strict=True):
         for colour, (name, _, tr) in zip(COLOURS, runs, strict=False):
@@ -178,7 +181,9 @@ def _signals(scenario: str, runs: list, signals: list, folder: Path, save: Save,
     return name
 
 
-PLOTS = {
+# a plotted signal: axis label, the signal from a run's time series, a limit line (or None)
+Signal = tuple[str, Callable[[pd.DataFrame], Any], float | None]
+PLOTS: dict[str, tuple[str, list[Signal]]] = {
     "iso7975": (
         "yaw rate and side slip",
         [

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import matplotlib.pyplot as plt
 
 COLOURS: list[str] = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def cell(value: object, scale: float, fmt: str) -> str:
+def cell(value: Any, scale: float, fmt: str) -> str:
     """``value`` times ``scale`` in ``fmt``, or "–" where there is none (None or NaN)."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
