@@ -46,6 +46,9 @@ class Demand:
 
 @dataclass(frozen=True)
 class Allocation:
+    """An allocation: the torques ``x`` [kN m] and the braking force [kN] and yaw moment [kN m] they
+    deliver."""
+
     x: np.ndarray  # [kN m]
     F: float  # delivered [kN]
     M_z: float  # delivered [kN m]
@@ -104,12 +107,16 @@ class Allocator:
         self._persistent: dict[str, PersistentOSQP | PersistentClarabel] = {}
 
     def tracking_qp(self, demand: Demand) -> QP:
+        """Step 1: the torques that track the demanded braking force and yaw moment best (weighted
+        least squares)."""
         d = np.array([demand.F, demand.M_z])
         P = 2.0 * (self.D.T @ self.W @ self.D + self.eps_tracking * np.eye(N))
         q = -2.0 * self.D.T @ self.W @ d
         return QP(P, q, *_constraints(self.D, demand, None))
 
     def regen_qp(self, demand: Demand, achieved: np.ndarray) -> QP:
+        """Step 2: among the torques that deliver what step 1 ``achieved``, those with the least
+        friction braking (the most regeneration)."""
         P = 2.0 * self.eps_split * np.diag(FRICTION)
         return QP(P, FRICTION.copy(), *_constraints(self.D, demand, achieved))
 
@@ -167,6 +174,7 @@ class PersistentOSQP:
         )  # fmt: skip
 
     def solve(self, qp: QP) -> np.ndarray | None:
+        """The solution, warm started from the previous one; None unless OSQP solved it."""
         self.solver.update(q=qp.q, l=qp.lower, u=qp.upper)
         result = self.solver.solve(raise_error=False)
         if result.info.status_val not in (1, 2):  # solved / solved inaccurate
@@ -201,6 +209,7 @@ class PersistentClarabel:
         return sp.csc_matrix(A), b
 
     def solve(self, qp: QP) -> np.ndarray | None:
+        """The solution; None unless Clarabel solved it."""
         _, b = self._cone_form(qp)
         self.solver.update(q=qp.q, b=b)
         result = self.solver.solve()

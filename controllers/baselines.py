@@ -19,14 +19,26 @@ class FrictionOnlyTuning(Tuning):
     """``front_share``: fraction of the braking torque on the front axle; default (None) is the
     static axle-load share b / (a + b)."""
 
-    front_share: float | None = Field(default=None, ge=0.0, le=1.0)
+    front_share: float | None = Field(
+        default=None,
+        ge=0.0,
+        le=1.0,
+        description="share of the braking torque on the front axle; none: the static axle-load "
+        "share b / (a + b) [-]",
+    )
 
 
 class PhasedRegenTuning(Tuning):
     """``front_capacity_fraction``: the front axle (motor + friction) takes torque up to this
     fraction of its straight-line friction capacity mu Fz_front R before the rear brakes start."""
 
-    front_capacity_fraction: float = Field(default=1.0, gt=0.0, le=1.5)
+    front_capacity_fraction: float = Field(
+        default=1.0,
+        gt=0.0,
+        le=1.5,
+        description="the front axle takes torque up to this fraction of its straight-line "
+        "friction capacity mu Fz_front R before the rear brakes start [-]",
+    )
 
 
 def _split(front: float, rear: float, regen: float) -> np.ndarray:
@@ -51,10 +63,12 @@ class FrictionOnly:
         self.front_share = tuning.front_share if tuning.front_share is not None else p.b / p.L
 
     def reset(self, context: ControlContext) -> None:
+        """Keep the run's context (the baseline has no memory)."""
         self.context = context
 
     @timed
     def step(self, t: float, z: np.ndarray, reference: Reference):
+        """The demanded braking torque on the friction brakes, split by ``front_share``."""
         total = braking_force_demand(self.car, reference.decel_cmd) * self.car.params.vehicle.R
         return _split(self.front_share * total, (1 - self.front_share) * total, 0.0), 0, "ok", {}
 
@@ -68,10 +82,13 @@ class PhasedRegen:
         self.tuning = tuning
 
     def reset(self, context: ControlContext) -> None:
+        """Keep the run's context (the baseline has no memory)."""
         self.context = context
 
     @timed
     def step(self, t: float, z: np.ndarray, reference: Reference):
+        """Motor first, then the front friction brakes up to the front axle's capacity, then the
+        rear."""
         R = self.car.params.vehicle.R
         front_load = float(self.car.vehicle.Fz_static[:2].sum())
         # the front axle's capacity at the friction the car believes now

@@ -48,25 +48,55 @@ KAPPA_SCALE = 0.05
 class NMPCTuning(Tuning):
     """Horizon, weights, envelopes and the solver of the NMPC."""
 
-    horizon: int = Field(default=20, ge=2, le=100)
-    dt: float = Field(default=0.05, gt=0.0, le=0.5)
-    solver: Literal["ipopt", "rti"] = "ipopt"
-    max_iter: int = Field(default=100, ge=0)  # ipopt iterations per sample
-    tolerance: float = Field(default=1e-8, gt=0.0)  # ipopt's tol (its default)
-    rti_iterations: int = Field(default=1, ge=1)  # SQP steps per sample (1: real-time iteration)
-    rti_regularization: float = Field(default=1e-4, ge=0.0)  # added to the Gauss-Newton Hessian
-    step_tolerance: float = Field(default=1e-10, gt=0.0)  # RTI stops early below this step
+    horizon: int = Field(default=20, ge=2, le=100, description="shooting intervals N [-]")
+    dt: float = Field(default=0.05, gt=0.0, le=0.5, description="interval length [s]")
+    solver: Literal["ipopt", "rti"] = Field(
+        default="ipopt",
+        description="ipopt to convergence, or the real-time iteration (Gauss-Newton SQP "
+        "steps on one QP each) [-]",
+    )
+    max_iter: int = Field(default=100, ge=0, description="ipopt iterations per sample [-]")
+    tolerance: float = Field(default=1e-8, gt=0.0, description="ipopt's tol (its default) [-]")
+    rti_iterations: int = Field(
+        default=1, ge=1, description="SQP steps per sample (1: the real-time iteration) [-]"
+    )
+    rti_regularization: float = Field(
+        default=1e-4, ge=0.0, description="added to the Gauss-Newton Hessian's diagonal [-]"
+    )
+    step_tolerance: float = Field(
+        default=1e-10, gt=0.0, description="the RTI stops early below this step norm [-]"
+    )
     # the deceleration is the driver's: tracked hard, so that the energy reward only chooses
     # how it is delivered, never asks for more braking than demanded
-    w_decel: float = Field(default=1000.0, ge=0.0)  # per (m/s^2)^2
-    w_yaw: float = Field(default=100.0, ge=0.0)  # per (rad/s)^2
-    w_sideslip: float = Field(default=1.0, ge=0.0)  # per (m/s)^2 of v
-    w_energy: float = Field(default=1.0, ge=0.0)  # per 10 kW recovered
-    w_friction: float = Field(default=0.1, ge=0.0)  # per kN m of friction torque
-    w_rate: float = Field(default=1.0, ge=0.0)  # per (kN m)^2 change between intervals
-    yaw_error_bound: float = Field(default=0.05, gt=0.0)  # rad/s, soft
-    sideslip_bound: float = Field(default=0.5, gt=0.0)  # m/s of v, soft
-    w_slack: float = Field(default=1e3, gt=0.0)  # exact penalty per unit of slack
+    w_decel: float = Field(
+        default=1000.0, ge=0.0, description="weight on the deceleration error [1/(m/s^2)^2]"
+    )
+    w_yaw: float = Field(
+        default=100.0, ge=0.0, description="weight on the yaw-rate error [1/(rad/s)^2]"
+    )
+    w_sideslip: float = Field(
+        default=1.0, ge=0.0, description="weight on the lateral-speed error [1/(m/s)^2]"
+    )
+    w_energy: float = Field(
+        default=1.0, ge=0.0, description="reward per recovered electrical power [1/(10 kW)]"
+    )
+    w_friction: float = Field(
+        default=0.1, ge=0.0, description="price of friction-brake torque [1/(kN m)]"
+    )
+    w_rate: float = Field(
+        default=1.0,
+        ge=0.0,
+        description="weight on the torque change between intervals [1/(kN m)^2]",
+    )
+    yaw_error_bound: float = Field(
+        default=0.05, gt=0.0, description="soft bound on |r - r_des| [rad/s]"
+    )
+    sideslip_bound: float = Field(
+        default=0.5, gt=0.0, description="soft bound on the lateral-speed error [m/s]"
+    )
+    w_slack: float = Field(
+        default=1e3, gt=0.0, description="exact penalty per unit of slack [1/slack unit]"
+    )
 
 
 class NMPC(Deployable):
@@ -200,6 +230,7 @@ class NMPC(Deployable):
         )
 
     def reset(self, context: ControlContext) -> None:
+        """Forget the previous plan and its multipliers (the next step starts cold)."""
         self.last_call: tuple[list, list] | None = None
         self.x_prev: np.ndarray | None = None
         self.lam_x: np.ndarray | None = None
@@ -314,6 +345,8 @@ class NMPC(Deployable):
         return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory)
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        """Solve the horizon's OCP (ipopt, or one RTI step) warm started from the shifted plan; its
+        first torques."""
         start = time.perf_counter_ns()
         nz, nu, nk, ns, per, N = self.sizes
         initialised = self.x_prev is not None

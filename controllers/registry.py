@@ -31,7 +31,12 @@ class BenchEntry:
 
 def constant_cost(us: float) -> Callable[[Tuning], float]:
     """A step-cost estimate that does not depend on the tuning."""
-    return lambda tuning: us
+
+    def step_us(tuning: Tuning) -> float:
+        """The step's cost [µs], whatever the tuning."""
+        return us
+
+    return step_us
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,12 @@
 """The continuous algebraic Riccati equation A^T P + P A - P B R^-1 B^T P + Q = 0 (paper eq 34).
 
-:func:`kleinman` is the paper's solver: Newton-Kleinman iteration (each step one Lyapunov
-equation, SciPy's Bartels-Stewart) with a maximum number of iterations, warm-started from the
-previous sample's P. :func:`care_reference` is the reference path (python-control's ``care``,
-SLICOT when slycot is installed) for tests and benchmarks. :func:`kleinman_expression` is the
-same iteration as a CasADi expression with a fixed number of steps, for the generated step.
+:func:`kleinman` is the paper's solver: a fixed number of Newton-Kleinman steps, warm-started
+from the previous sample's P (SciPy's direct CARE solve only where that P does not stabilise).
+Each step solves one Lyapunov equation as a linear system in the n(n+1)/2 entries of the
+symmetric unknown (:func:`lyapunov_expression`), so :func:`kleinman_expression` is one CasADi
+expression: the very code the generated step runs, which :func:`kleinman` evaluates too.
+:func:`care_reference` is the reference path (python-control's ``care``, SLICOT when slycot is
+installed) for tests and benchmarks.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ FLUSH_BELOW = 1e-150
 
 @dataclass(frozen=True)
 class RiccatiSolution:
+    """An ARE solution with how it was reached."""
+
     P: np.ndarray
     iterations: int
     residual: float  # relative: ||ARE(P)||_F / (||A^T P||_F + ||P B R^-1 B^T P||_F + ||Q||_F)
@@ -39,6 +43,7 @@ def are_residual(
 
 
 def is_hurwitz(M: np.ndarray) -> bool:
+    """Whether every eigenvalue of ``M`` has a negative real part."""
     return bool(np.max(np.linalg.eigvals(M).real) < 0.0)
 
 

@@ -66,32 +66,90 @@ RESTART_RESIDUAL = 1e-6
 class Penalty(Tuning):
     """w = rho / (h^2 + sigma^2); rho = 0 switches the penalty off."""
 
-    rho: float = Field(ge=0.0)
-    sigma: float = Field(gt=0.0)
+    rho: float = Field(
+        ge=0.0, description="scale, in the units of the weight times h^2; 0: off [weight h^2]"
+    )
+    sigma: float = Field(gt=0.0, description="width of the penalty, in the units of h [h]")
 
 
 class SDRETuning(Tuning):
     """Weights, scaling, iteration limit and the constraint penalties of the SDRE controller."""
 
-    Q: tuple[float, float, float, float, float] = (1.0, 0.01, 0.01, 0.001, 0.0)
-    R: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 0.05)
-    torque_unit: float = Field(default=1000.0, gt=0.0)  # N m per input unit of R
-    # Newton-Kleinman steps per sample, a fixed count (what generated code runs)
-    kleinman_iterations: int = Field(default=3, ge=1, le=50)
-    # Newton steps for the operating point's wheel slips, from the previous sample's slips
-    # (measured: 3 warm steps reproduce the paper study to 0.2 kJ; 10 cold ones cost 2.7x)
-    slip_newton_steps: int = Field(default=3, ge=1, le=20)
-    # the ARE solver: the paper's Newton-Kleinman, or a reference (SciPy, python-control/SLICOT)
-    riccati_solver: Literal["kleinman", "scipy", "care"] = "kleinman"
-    angle_unit: str = Field(default="deg", pattern="^(deg|rad)$")  # units Q's r, phi, dphi act in
-    roll_reference: str = Field(default="steady", pattern="^(steady|zero)$")
-    sideslip_reference: str = Field(default="steady", pattern="^(steady|zero)$")
-    motor_penalty: Penalty = Penalty(rho=1e-5, sigma=0.01)  # h in torque units
-    tyre_penalty: Penalty = Penalty(rho=1e-5, sigma=0.01)  # h in torque units
-    yaw_error_bound: float = Field(default=0.1, gt=0.0)  # rad/s
-    yaw_penalty: Penalty = Penalty(rho=1e-6, sigma=0.02)  # h in rad/s
-    sideslip_bound_deg: float = Field(default=3.0, gt=0.0)
-    sideslip_penalty: Penalty = Penalty(rho=1e-6, sigma=0.1)  # h in m/s of v
+    Q: tuple[float, float, float, float, float] = Field(
+        default=(1.0, 0.01, 0.01, 0.001, 0.0),
+        description="state weights on the errors of u_f, v, r, phi, dphi (the paper's Q) "
+        "[per squared SI unit of each state; r, phi, dphi in angle_unit]",
+    )
+    R: tuple[float, float, float, float, float] = Field(
+        default=(1.0, 1.0, 1.0, 1.0, 0.05),
+        description="input weights on M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb (the paper's R) "
+        "[1/torque_unit^2]",
+    )
+    torque_unit: float = Field(
+        default=1000.0, gt=0.0, description="torque of one input unit in R [N m]"
+    )
+    kleinman_iterations: int = Field(
+        default=3,
+        ge=1,
+        le=50,
+        description="Newton-Kleinman steps per sample, a fixed count (what generated code "
+        "runs) [-]",
+    )
+    # measured: 3 warm steps reproduce the paper study to 0.2 kJ; 10 cold ones cost 2.7x
+    slip_newton_steps: int = Field(
+        default=3,
+        ge=1,
+        le=20,
+        description="Newton steps for the operating point's wheel slips, from the previous "
+        "sample's slips [-]",
+    )
+    riccati_solver: Literal["kleinman", "scipy", "care"] = Field(
+        default="kleinman",
+        description="the ARE solver: the paper's Newton-Kleinman, or a reference (SciPy, "
+        "python-control/SLICOT) [-]",
+    )
+    angle_unit: str = Field(
+        default="deg",
+        pattern="^(deg|rad)$",
+        description="the unit Q's r, phi and dphi errors are weighted in (deg or rad) [-]",
+    )
+    roll_reference: str = Field(
+        default="steady",
+        pattern="^(steady|zero)$",
+        description="roll angle target: the steady roll at r_des, or zero [-]",
+    )
+    sideslip_reference: str = Field(
+        default="steady",
+        pattern="^(steady|zero)$",
+        description="side-slip target: the linear bicycle's steady side slip at r_des, or zero [-]",
+    )
+    motor_penalty: Penalty = Field(
+        default=Penalty(rho=1e-5, sigma=0.01),
+        description="adds rho / (h^2 + sigma^2) to R of M_rb, h the motor torque's margin to "
+        "its limit [h in torque_unit]",
+    )
+    tyre_penalty: Penalty = Field(
+        default=Penalty(rho=1e-5, sigma=0.01),
+        description="adds rho / (h^2 + sigma^2) to R of each wheel torque (and of M_rb, for the "
+        "smaller front margin), h its margin to the wheel's friction capacity "
+        "[h in torque_unit]",
+    )
+    yaw_error_bound: float = Field(
+        default=0.1, gt=0.0, description="yaw-rate error the yaw penalty holds to [rad/s]"
+    )
+    yaw_penalty: Penalty = Field(
+        default=Penalty(rho=1e-6, sigma=0.02),
+        description="adds rho / (h^2 + sigma^2) to Q of r, h = yaw_error_bound - |r - r_des| "
+        "[h in rad/s]",
+    )
+    sideslip_bound_deg: float = Field(
+        default=3.0, gt=0.0, description="side slip the side-slip penalty holds to [deg]"
+    )
+    sideslip_penalty: Penalty = Field(
+        default=Penalty(rho=1e-6, sigma=0.1),
+        description="adds rho / (h^2 + sigma^2) to Q of v, h = tan(sideslip_bound_deg) u_f - "
+        "|v| [h in m/s]",
+    )
 
 
 class SDRE(Deployable):
@@ -110,6 +168,7 @@ class SDRE(Deployable):
         self.Q, self.R = (np.diag(d) for d in base_weights(tuning))  # before the penalties
 
     def reset(self, context: ControlContext) -> None:
+        """Forget the previous ARE solution, command and slips (the next step starts cold)."""
         self.P: np.ndarray | None = None
         self.u_prev = np.zeros(Input.size())
         self.kappa = np.zeros(4)  # the previous sample's operating-point slips
@@ -198,6 +257,8 @@ class SDRE(Deployable):
         return [np.asarray(v) for v in out], sol
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        """The SDRE law at this sample: the SDC model at the state, the ARE warm started from the
+        previous sample, the steady target and the bounded feedback."""
         start = time.perf_counter_ns()
         out, sol = self._solve(z, reference)
         torques, clipped, target_v, target_r, _ = out

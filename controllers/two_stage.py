@@ -39,17 +39,34 @@ from models.limits import KN
 class TwoStageTuning(Tuning):
     """LQR weights on [beta (rad), r (rad/s)] and M_z (kN m); allocation weights and solver."""
 
-    Q_beta: float = Field(default=1.0, ge=0.0)
-    Q_r: float = Field(default=10.0, ge=0.0)
-    R_Mz: float = Field(default=1.0, gt=0.0)
-    speed_grid: tuple[float, ...] = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
-    max_yaw_moment: float = Field(default=1.5, gt=0.0)  # kN m
-    w_F: float = Field(default=1.0, gt=0.0)  # per kN^2 of braking-force error
-    w_M: float = Field(default=1.0, ge=0.0)  # per (kN m)^2 of yaw-moment error
-    # any qpsolvers backend; osqp and clarabel also have direct APIs; qrqp is CasADi's
-    # active-set solver inside the step Function (the code `workbench codegen` emits)
-    solver: str = "osqp"
-    api: Literal["direct", "qpsolvers"] = "direct"
+    Q_beta: float = Field(default=1.0, ge=0.0, description="LQR weight on beta [1/rad^2]")
+    Q_r: float = Field(default=10.0, ge=0.0, description="LQR weight on r [1/(rad/s)^2]")
+    R_Mz: float = Field(default=1.0, gt=0.0, description="LQR weight on M_z [1/(kN m)^2]")
+    speed_grid: tuple[float, ...] = Field(
+        default=(5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0),
+        description="forward speeds of the gain schedule, linear between [m/s]",
+    )
+    max_yaw_moment: float = Field(
+        default=1.5, gt=0.0, description="limit of the yaw-moment demand [kN m]"
+    )
+    w_F: float = Field(
+        default=1.0, gt=0.0, description="allocation weight on the braking-force error [1/kN^2]"
+    )
+    w_M: float = Field(
+        default=1.0,
+        ge=0.0,
+        description="allocation weight on the yaw-moment error [1/(kN m)^2]",
+    )
+    solver: str = Field(
+        default="osqp",
+        description="the QP solver: any qpsolvers backend (osqp and clarabel also through their "
+        "own APIs), or qrqp, CasADi's active-set solver inside the step Function (the code "
+        "`workbench codegen` emits) [-]",
+    )
+    api: Literal["direct", "qpsolvers"] = Field(
+        default="direct",
+        description="osqp / clarabel through their own persistent APIs, or through qpsolvers [-]",
+    )
 
     @field_validator("solver")
     @classmethod
@@ -109,6 +126,7 @@ class TwoStage(Deployable):
         return np.asarray(self._gain(speed)).ravel()
 
     def reset(self, context: ControlContext) -> None:
+        """Forget the previous command and the fallback count."""
         self.u_prev = np.zeros(Input.size())
         self.fallbacks = 0
         self.last_call: tuple[list, list] | None = None
@@ -126,6 +144,8 @@ class TwoStage(Deployable):
                           {"torques": "u_prev"})  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
+        """The LQR yaw-moment demand at the state, then the two QPs of the allocation (or the phased
+        split where a QP fails)."""
         start = time.perf_counter_ns()
         p = self.car.params.vehicle
         args = [z, self.u_prev, reference.delta, reference.mu, reference.decel_cmd, reference.r_des,
@@ -156,6 +176,7 @@ class TwoStage(Deployable):
 
 
 def two_stage_ports() -> tuple[tuple[Port, ...], tuple[Port, ...]]:
+    """The documented arguments and results of the ``two_stage_step`` Function."""
     torque = TORQUES
     inputs = ports(
         "z",

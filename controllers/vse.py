@@ -83,25 +83,43 @@ class VSETuning(Tuning):
 
     # ASSUMED: per 10 ms about 1 cm/s of u_f, 0.5 cm/s of v, 0.002 rad/s of r, 1e-4 rad of
     # roll, 0.005 rad/s of roll rate; mu may move 0.1 in a second (a change of road).
-    q: tuple[Density, Density, Density, Density, Density, Density] = (
-        1e-2,
-        2.5e-3,
-        4e-4,
-        1e-6,
-        2.5e-3,
-        1e-2,
+    q: tuple[Density, Density, Density, Density, Density, Density] = Field(
+        default=(1e-2, 2.5e-3, 4e-4, 1e-6, 2.5e-3, 1e-2),
+        description="process noise spectral densities of u_f, v, r, phi, dphi, mu "
+        "[squared SI unit of each per s]",
     )
     # ASSUMED: sensor noise and bias of models/params/sensors.yaml plus the model's error
-    r: tuple[Sigma, Sigma, Sigma, Sigma] = (0.15, 0.15, 0.005, 0.1)
-    gate: float = Field(default=4.0, gt=0.0)  # reject |innovation| > gate sqrt(S_ii)
-    mu_prior: float = Field(default=0.5, gt=0.0, le=1.5)  # ASSUMED: between ice and dry
-    mu_prior_std: float = Field(default=0.3, gt=0.0)
-    mu_min: float = Field(default=0.05, gt=0.0)
-    mu_max: float = Field(default=1.5, gt=0.0)
-    # initial 1-sigma of [u_f, v, r, phi, dphi]: u_f comes from the wheel speeds
-    z0_std: tuple[Sigma, Sigma, Sigma, Sigma, Sigma] = (0.3, 0.2, 0.01, 0.005, 0.01)
+    r: tuple[Sigma, Sigma, Sigma, Sigma] = Field(
+        default=(0.15, 0.15, 0.005, 0.1),
+        description="measurement noise 1-sigma of the accelerometers' f_x, f_y, of r and of each "
+        "wheel speed "
+        "[m/s^2, m/s^2, rad/s, rad/s]",
+    )
+    gate: float = Field(
+        default=4.0,
+        gt=0.0,
+        description="innovation gate: a row with |innovation| > gate sqrt(S_ii) is not used [-]",
+    )
+    mu_prior: float = Field(
+        default=0.5,
+        gt=0.0,
+        le=1.5,
+        description="initial friction estimate (ASSUMED: between ice and dry) [-]",
+    )
+    mu_prior_std: float = Field(
+        default=0.3, gt=0.0, description="1-sigma of the initial friction estimate [-]"
+    )
+    mu_min: float = Field(default=0.05, gt=0.0, description="lowest friction estimate [-]")
+    mu_max: float = Field(default=1.5, gt=0.0, description="highest friction estimate [-]")
+    z0_std: tuple[Sigma, Sigma, Sigma, Sigma, Sigma] = Field(
+        default=(0.3, 0.2, 0.01, 0.005, 0.01),
+        description="initial 1-sigma of u_f (from the wheel speeds), v, r, phi, dphi "
+        "[m/s, m/s, rad/s, rad, rad/s]",
+    )
     # ASSUMED: the ECU's model of its actuators, the simulator's default lag
-    actuator_tau_s: float = Field(default=0.1, gt=0.0)
+    actuator_tau_s: float = Field(
+        default=0.1, gt=0.0, description="the ECU model's actuator time constant [s]"
+    )
 
 
 @dataclass(frozen=True)

@@ -28,10 +28,12 @@ class Layout(IntEnum):
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
+        """The entries' names, in vector order."""
         return tuple(member.name for member in cls)
 
     @classmethod
     def size(cls) -> int:
+        """The vector's length."""
         return len(cls)
 
     @classmethod

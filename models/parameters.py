@@ -108,6 +108,8 @@ class CombinedSlip(_Frozen):
 
 
 class SimilarityReference(_Frozen):
+    """The book tyre's pure-slip curves that the combined-slip weighting normalises slips to."""
+
     lateral: ReferenceCurve
     longitudinal: ReferenceCurve
 

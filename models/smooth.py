@@ -65,6 +65,7 @@ class CubicSplineBasis:
         return [1.0, t, t * t, t * t * t] + [ca.fmax(t - k, 0.0) ** 3 for k in self.knots]
 
     def numeric(self, x: float) -> np.ndarray:
+        """The basis at a number ``x`` (numpy), as used to fit the coefficients."""
         return np.array([float(v) for v in self(ca.DM(x))])
 
 

@@ -88,7 +88,7 @@ def test_every_tuning_field_has_a_description_with_its_unit(family, schema):
 
 @pytest.mark.parametrize("family", ["sdre", "nmpc", "two_stage"])
 def test_list_tunings_prints_every_field_with_its_default_and_description(family):
-    result = CliRunner().invoke(app, ["list", "--tunings", family])
+    result = CliRunner().invoke(app, ["list", "--tunings", family], env={"COLUMNS": "400"})
     assert result.exit_code == 0, result.output
     text = " ".join(result.output.split())
     schema = CONTROLLERS[family].tuning

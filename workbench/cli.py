@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, get_args
+from types import UnionType
+from typing import Annotated, Literal, Union, get_args, get_origin
 
 import typer
+from pydantic import BaseModel
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -270,14 +272,65 @@ def report(
     typer.echo(str(write_report(folder)))
 
 
+def _type_name(annotation: object) -> str:
+    """A tuning field's type as a reader writes it: ``tuple[float, ...]``, ``float | None``."""
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated:
+        return _type_name(args[0])
+    if origin is Literal:
+        return " | ".join(repr(a) for a in args)
+    if origin in (Union, UnionType):
+        return " | ".join(_type_name(a) for a in args)
+    if origin is not None:
+        inner = ", ".join("..." if a is Ellipsis else _type_name(a) for a in args)
+        return f"{getattr(origin, '__name__', origin)}[{inner}]"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def _print_tunings(console: Console, family: str) -> None:
+    """Every tuning field of ``family`` (or of the VSE: ``vse``) with its type, default and
+    description, then the family's named tunings."""
+    from controllers.registry import CONTROLLERS
+    from controllers.vse import VSETuning
+
+    if family != "vse" and family not in CONTROLLERS:
+        known = ", ".join([*CONTROLLERS, "vse"])
+        _fail(f"--tunings {family!r}: no such controller family; known: {known}.")
+    spec = CONTROLLERS.get(family)
+    schema = spec.tuning if spec else VSETuning
+    where = "a study's estimator" if spec is None else f"a study's {family} tunings"
+    table = Table(title=f"{family} tuning fields ({where})", title_justify="left")
+    for name in ("field", "type", "default", escape("meaning [unit]")):
+        table.add_column(name, overflow="fold")
+    for name, info in schema.model_fields.items():
+        kind = _type_name(info.annotation)
+        default = info.get_default(call_default_factory=True)
+        shown = default.model_dump() if isinstance(default, BaseModel) else default
+        table.add_row(
+            escape(name), escape(kind), escape(repr(shown)), escape(info.description or "")
+        )
+    console.print(table)
+    if spec is not None:
+        console.print("named tunings ({preset: NAME} in a study): default (the defaults above)")
+        for name, values in spec.presets.items():
+            console.print(escape(f"  {name}: {values}"), highlight=False)
+
+
 @app.command(name="list")
 def list_known(
     studies: Annotated[Path, typer.Option(help="Folder of study files.")] = Path("studies"),
+    tunings: Annotated[
+        str | None,
+        typer.Option(help="A family (or vse): its tuning fields, units and named tunings."),
+    ] = None,
 ) -> None:
     """The studies, controllers and tunings the workbench knows."""
     from controllers.registry import CONTROLLERS
 
     console = Console()
+    if tunings is not None:
+        _print_tunings(console, tunings)
+        return
     table = Table(title="controllers", title_justify="left")
     for name in ("name", "tuning fields (defaults)", "named tunings", "what it does"):
         table.add_column(name, overflow="fold")

@@ -61,6 +61,7 @@ def entries() -> tuple[Entry, ...]:
 
 
 def percentiles(us: np.ndarray) -> dict[str, float]:
+    """Median, 99th percentile and maximum of ``us`` [µs]."""
     return {
         "median": float(np.median(us)),
         "p99": float(np.percentile(us, 99)),
@@ -112,6 +113,7 @@ def _command(args: list[str]) -> str:
 
 
 def machine() -> dict[str, str]:
+    """The machine and library versions the figures were measured with."""
     cpu = platform.processor()
     info = Path("/proc/cpuinfo")
     if info.exists():
@@ -130,6 +132,8 @@ def machine() -> dict[str, str]:
 
 
 def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
+    """The simulator's real-time factor (scenario 2, phased_regen, median of 3 runs) and the paper
+    study's wall time on 2 workers [s]."""
     spec = CONTROLLERS["phased_regen"]
     simulator = Simulator(car, SimulationSettings())
     driver = resolve_driver(car, paper_scenario_2())
@@ -177,6 +181,8 @@ def _ratio(figures: dict, slow: str, slow_kind: str, fast: str, fast_kind: str) 
 
 
 def markdown(figures: dict) -> str:
+    """The figures as the Markdown report ``bench.md``."""
+
     def cell(p: dict | None) -> str:
         return "-" if p is None else f"{p['median']:.1f} / {p['p99']:.1f} / {p['max']:.1f}"
 
@@ -213,6 +219,7 @@ def markdown(figures: dict) -> str:
 
 
 def write(figures: dict, out: Path) -> Path:
+    """Write ``bench.json`` and ``bench.md`` into ``out``; return the report's path."""
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "bench.json") as tmp:
         tmp.write_text(json.dumps(figures, indent=2) + "\n")

@@ -67,11 +67,15 @@ def paper_scenario_2(shortened: bool = False) -> Scenario:
 
 
 def trace_scenario() -> Scenario:
+    """The scenario a package's trace is recorded on: the paper's scenario 2, shortened to 5 s."""
     return paper_scenario_2(shortened=True)
 
 
 @dataclass(frozen=True)
 class Generated:
+    """What ``generate`` did: the package folder, whether it wrote it, the samples recorded, the
+    deployment and the Python step times."""
+
     out: Path
     written: bool  # False: the folder already held this package
     steps: int  # samples recorded (0 when nothing was written)

@@ -63,9 +63,11 @@ class Circle(Strict):
 
     @property
     def centre(self) -> tuple[float, float]:
+        """The circle's centre [m] (the entry line runs along y = 0 to x = entry_m)."""
         return self.entry_m, self.radius_m
 
     def point(self, s: float) -> tuple[float, float]:
+        """The path's point [m] at arc length ``s`` [m]."""
         if s <= self.entry_m:
             return s, 0.0
         R = self.radius_m
@@ -73,6 +75,7 @@ class Circle(Strict):
         return self.entry_m + abs(R) * math.sin(theta), R - R * math.cos(theta)
 
     def arc_length(self, x: float, y: float, s_hint: float) -> float:
+        """Arc length [m] of the path's point nearest (x, y), ``s_hint`` the previous one."""
         if s_hint <= self.entry_m and x <= self.entry_m:
             return x
         cx, cy = self.centre
@@ -83,6 +86,7 @@ class Circle(Strict):
         return self.entry_m + R * max(theta + 2 * math.pi * laps, 0.0)
 
     def distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance [m] of each (x, y) to the path."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         cx, cy = self.centre
         on_entry = np.hypot(np.fmax(x - self.entry_m, 0.0), y)

@@ -70,6 +70,7 @@ class Information(Strict):
 
     @property
     def uses_estimator(self) -> bool:
+        """Whether the condition runs the VSE (an estimated state or friction)."""
         return self.state == "estimated" or self.mu == "estimated"
 
     def mu_known(self, road_mu: float) -> float | None:

@@ -102,6 +102,7 @@ class ISO7975(_Template):
 
     @property
     def a_y(self) -> float:
+        """The steady lateral acceleration of the initial circle [m/s^2]."""
         if self.lateral_accel_fraction is not None:
             return self.lateral_accel_fraction * self.mu * G_STANDARD
         return 5.0 if self.lateral_accel is None else self.lateral_accel
@@ -163,6 +164,7 @@ class SineWithDwellManoeuvre(_Template):
 
     @property
     def completion(self) -> float:
+        """Time of the steer's completion (end of the dwell) [s]."""
         return self.t_start + 1.0 / 0.7 + 0.5
 
     def scenario_fields(self) -> dict[str, Any]:

@@ -66,6 +66,7 @@ class SteadyHold(_SteadyAngle):
     kind: Literal["hold"]
 
     def angle(self, t: float, amplitude: float) -> float:
+        """Front wheel steer angle [rad]: ``amplitude`` at every time."""
         return amplitude
 
 
@@ -278,6 +279,7 @@ class Driver:
 
     @property
     def braking_start(self) -> float:
+        """Time the braking command starts [s]."""
         return self.scenario.braking.t_start
 
 

@@ -62,6 +62,7 @@ class SimulationSettings(Strict):
 
     @property
     def sample_time(self) -> float:
+        """The controller's sample time [s]."""
         return 1.0 / self.controller_rate_hz
 
 
@@ -94,6 +95,8 @@ class Simulator:
         return self._truth
 
     def initial_state(self, driver: Driver) -> np.ndarray:
+        """The simulation state at t = 0: the driver's start (free rolling straight, or its steady
+        turn), energies and path at zero."""
         s = np.zeros(Sim.size())
         s[: State.size()] = (
             free_rolling_state(self.car.vehicle, driver.speed) if driver.x0 is None else driver.x0

@@ -38,6 +38,8 @@ SPEED_TOLERANCE = 1e-3  # m/s: the run's speed profile, held to this
 
 @dataclass(frozen=True)
 class Bound:
+    """The clairvoyant energy bound of one run and how ipopt reached it."""
+
     energy_J: float  # the most electrical energy into the battery over the braking phase
     status: str  # ipopt's return status
     intervals: int

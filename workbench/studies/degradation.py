@@ -22,6 +22,7 @@ _KEYS = ["scenario", "controller", "tuning", "information"]
 
 
 def has_conditions(summary: pd.DataFrame) -> bool:
+    """Whether the study has more than one information condition."""
     return "information" in summary and summary["information"].nunique() > 1
 
 

@@ -40,6 +40,7 @@ class Description:
     sections: dict[str, list[Figure]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
+        """The figures as JSON-ready nested dicts, section by section."""
         return {
             "mu": self.mu,
             **{

@@ -80,6 +80,8 @@ class ControllerEntry(Strict):
 
 
 class Space(Strict):
+    """A sweep axis as evenly spaced values: ``linspace`` or ``logspace`` (start, stop, count)."""
+
     linspace: tuple[float, float, int] | None = None
     logspace: tuple[float, float, int] | None = None
 
@@ -93,6 +95,7 @@ class Space(Strict):
         return self
 
     def values(self) -> list[float]:
+        """The axis' values."""
         if self.linspace is not None:
             start, stop, n = self.linspace
             return [float(v) for v in np.linspace(start, stop, n)]
@@ -102,6 +105,8 @@ class Space(Strict):
 
 
 class Sweep(Strict):
+    """Sweep axes (path: values) combined as a product or zipped."""
+
     axes: dict[str, list[float | int | str | bool] | Space] = Field(min_length=1)
     mode: Literal["product", "zip"] = "product"
 
@@ -143,6 +148,8 @@ class PaperValue(Strict):
 
 
 class Study(Strict):
+    """A study file, validated (docs/studies.md)."""
+
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
     description: str = ""
     output: str | None = None
@@ -227,12 +234,15 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class LoadedStudy:
+    """A validated study with its runs expanded."""
+
     study: Study
     path: Path
     runs: list[RunSpec]
 
     @property
     def output(self) -> Path:
+        """The output folder: the study's ``output`` or ``results/<name>``."""
         return Path(self.study.output) if self.study.output else Path("results") / self.study.name
 
 

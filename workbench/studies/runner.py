@@ -453,6 +453,7 @@ def run_all(
 
 
 def write_summary(summary: pd.DataFrame, out_dir: Path) -> None:
+    """Write ``summary.csv`` and ``summary.parquet`` into ``out_dir`` (atomically)."""
     with atomic_path(out_dir / "summary.csv") as tmp:
         summary.to_csv(tmp, index=False)
     with atomic_path(out_dir / "summary.parquet") as tmp:

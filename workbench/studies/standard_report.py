@@ -85,6 +85,7 @@ STABILITY = {
 
 
 def has_manoeuvres(summary: pd.DataFrame) -> bool:
+    """Whether the summary has standard-manoeuvre runs."""
     return "manoeuvre" in summary.columns and bool(summary["manoeuvre"].notna().any())
 
 
