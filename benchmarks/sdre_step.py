@@ -1,9 +1,10 @@
-"""SDRE per-step cost: SDC evaluation, the Riccati solve and the whole step, by ARE solver.
+"""The SDRE step split: the SDC evaluation vs the Riccati solve, by ARE solver (each solver's
+whole step is in ``workbench bench``).
 
 Run: ``.venv/bin/python benchmarks/sdre_step.py``. Records the states of one paper run
 (scenario 2, tuning Q2), then replays them through fresh controllers: the paper's warm-started
 Newton-Kleinman, SciPy's ``solve_continuous_are`` and python-control's ``care`` (SLICOT).
-Prints median / p99 / max µs per step. Figures are measurements, not asserted anywhere.
+Prints median / p99 / max µs per part. Figures are measurements, not asserted anywhere.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def main() -> None:
     for solver in ("kleinman", "scipy", "care"):
         controller = SDRE(car, tuning.model_copy(update={"riccati_solver": solver}))
         controller.reset(ControlContext(0.01))
-        sdc_us, are_us, step_us = [], [], []
+        sdc_us, are_us = [], []
         for z, ref in zip(states, refs, strict=True):
             t0 = time.perf_counter_ns()
             pt = controller.operating_point(z, ref)
@@ -58,11 +59,10 @@ def main() -> None:
             solve_are(solver, pt["A"], pt["B"], pt["Q"], np.diag(pt["r"].ravel()), controller.P,
                       tuning.kleinman_iterations)  # fmt: skip
             are_us.append((time.perf_counter_ns() - t0) / 1e3)
-            step_us.append(controller.step(ref.t, z, ref).wall_time_ns / 1e3)
+            controller.step(ref.t, z, ref)  # the next sample's warm start
         if solver == "kleinman":
             print(f"{'SDC + penalties (CasADi call)':34s} {stats(sdc_us)}")
         print(f"{'ARE, ' + solver:34s} {stats(are_us)}")
-        print(f"{'whole step, ' + solver:34s} {stats(step_us)}")
 
 
 if __name__ == "__main__":

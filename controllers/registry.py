@@ -118,6 +118,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                     generated=False,
                     note="tuning Q2, SciPy solve_continuous_are each step",
                 ),
+                BenchEntry(
+                    "sdre_slicot_care",
+                    Q2 | {"riccati_solver": "care"},
+                    generated=False,
+                    note="tuning Q2, python-control's care (SLICOT) each step",
+                ),
             ),
         ),
         ControllerSpec(
@@ -139,6 +145,18 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                     STABILITY | {"solver": "qrqp"},
                     generated=False,
                     note="stability; Python qrqp",
+                ),
+                BenchEntry(
+                    "two_stage_clarabel",
+                    STABILITY | {"solver": "clarabel"},
+                    generated=False,
+                    note="stability; Python Clarabel (persistent)",
+                ),
+                BenchEntry(
+                    "two_stage_osqp_qpsolvers",
+                    STABILITY | {"api": "qpsolvers"},
+                    generated=False,
+                    note="stability; OSQP through qpsolvers (set up every call)",
                 ),
             ),
         ),

@@ -52,3 +52,17 @@ def test_the_readme_driver_and_manoeuvre_examples_are_valid_scenarios():
     manoeuvres = yaml.safe_load(_yaml_blocks("### Standard manoeuvres")[0])["scenarios"]
     kinds = [Scenario.model_validate(s).manoeuvre.kind for s in manoeuvres]
     assert kinds == ["iso7975", "sine_with_dwell", "sine_with_dwell", "split_mu", "friction_drop"]
+
+
+def test_the_module_tables_name_every_module_and_only_modules_that_exist():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## What is here", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"`((?:models|controllers|workbench)/[a-z_/]+\.py)`", section))
+    modules = {
+        str(path.relative_to(ROOT))
+        for package in ("models", "controllers", "workbench")
+        for path in (ROOT / package).rglob("*.py")
+        if path.name != "__init__.py"
+    }
+    assert sorted(modules - named) == [], "modules the README's tables do not name"
+    assert sorted(named - modules) == [], "modules the README's tables name that do not exist"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from types import UnionType
-from typing import Annotated, Literal, Union, get_args, get_origin
+from typing import Annotated, Literal, NoReturn, Union, get_args, get_origin
 
 import typer
 from pydantic import BaseModel
@@ -29,7 +29,7 @@ def main() -> None:
     """Compare braking controllers on the shared CasADi model of the paper's car."""
 
 
-def _fail(message: str) -> None:
+def _fail(message: str) -> NoReturn:
     Console(stderr=True, soft_wrap=True).print(
         f"[bold red]error:[/] {escape(message)}", highlight=False
     )
@@ -85,6 +85,12 @@ def describe(
         console.print(table)
 
 
+BENCH_OPTION = typer.Option(
+    help="A `workbench bench` bench.json: the report's at-a-glance table shows each family's "
+    "C step time from it (kept with the results)."
+)
+
+
 @app.command()
 def run(
     study: Annotated[Path, typer.Argument(help="Study YAML file.")],
@@ -102,11 +108,13 @@ def run(
         str | None,
         typer.Option(help="Dask scheduler address; default: a LocalCluster of --jobs workers."),
     ] = None,
+    bench: Annotated[Path | None, BENCH_OPTION] = None,
 ) -> None:
     """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots. Runs that
     already have a result in the output folder are not run again."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
+    from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_estimator, write_paper_values, write_report
     from workbench.studies.runner import (
         Executor,
@@ -116,6 +124,7 @@ def run(
         run_all,
     )
 
+    c_times = _c_times(bench)
     if executor not in get_args(Executor):
         _fail(
             f"--executor {executor!r}: allowed are {' and '.join(map(repr, get_args(Executor)))}."
@@ -155,6 +164,8 @@ def run(
             _fail(f"cannot write the results to {out_dir}: {exc}")
     write_paper_values(loaded.study.paper_values, out_dir)
     write_estimator(loaded, out_dir)
+    if bench is not None and c_times is not None:
+        write_c_times(c_times, bench, out_dir)
     report = write_report(out_dir)
     _print_summary(summary)
     console.print(f"wrote {out_dir / 'summary.csv'}, {out_dir / 'runs'}/, {report}")
@@ -263,13 +274,30 @@ def bench(
 @app.command()
 def report(
     folder: Annotated[Path, typer.Argument(help="A study's output folder.")],
+    bench: Annotated[Path | None, BENCH_OPTION] = None,
 ) -> None:
     """Re-render report.md and its plots from a study's saved results."""
+    from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_report
 
     if not (folder / "summary.csv").is_file():
         _fail(f"{folder}: no summary.csv here; give the output folder of a study run.")
+    c_times = _c_times(bench)
+    if bench is not None and c_times is not None:
+        write_c_times(c_times, bench, folder)
     typer.echo(str(write_report(folder)))
+
+
+def _c_times(bench: Path | None) -> dict[str, dict] | None:
+    """The C step times of ``--bench FILE`` (None without one); a bad file ends the command."""
+    from workbench.studies.glance import read_c_times
+
+    if bench is None:
+        return None
+    try:
+        return read_c_times(bench)
+    except ValueError as exc:
+        _fail(str(exc))
 
 
 def _type_name(annotation: object) -> str:

@@ -153,7 +153,8 @@ def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:
     for entry in entries():
         if progress:
             progress(entry.name)
-        controllers[entry.name] = controller_figures(car, entry, out / "packages")
+        figures = controller_figures(car, entry, out / "packages")
+        controllers[entry.name] = figures | {"family": entry.controller, "tuning": entry.tuning}
     if progress:
         progress("simulation and paper study")
     figures = {"controllers": controllers, **simulation_figures(car, root)}

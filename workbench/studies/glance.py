@@ -3,14 +3,63 @@ per scenario computed from the same numbers."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import pandas as pd
+
+from workbench.files import atomic_path
 
 # A car 1.8 m wide in a 3.5 m lane has 0.85 m on each side; a controller whose maximum path
 # deviation stays within 1.0 m keeps (about) its lane. The verdict's limit, stated in the report.
 LANE_DEVIATION_M = 1.0
+C_TIMES_FILE = "c_step_times.json"  # in a study's output folder, from `--bench FILE`
+
+
+def c_step_times(bench: dict) -> dict[str, dict]:
+    """Per controller family, the generated C step's median and max [µs] of its first
+    ``workbench bench`` entry that has C (bench.json's ``controllers``). ValueError for a file
+    that is not a bench.json."""
+    entries = bench.get("controllers") if isinstance(bench, dict) else None
+    if not isinstance(entries, dict):
+        raise ValueError("no 'controllers' figures: not the bench.json of `workbench bench`")
+    times: dict[str, dict] = {}
+    for name, figures in entries.items():
+        family, c = figures.get("family"), figures.get("c_us")
+        if family is None:
+            raise ValueError(f"entry {name!r} has no 'family': run `workbench bench` again")
+        if c is not None and family not in times:
+            times[family] = {"entry": name, "median": c["median"], "max": c["max"]}
+    return times
+
+
+def read_c_times(bench_file: Path) -> dict[str, dict]:
+    """:func:`c_step_times` of a bench.json file; ValueError naming the file if it is not one."""
+    try:
+        bench = json.loads(bench_file.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--bench {bench_file}: cannot read it as JSON ({exc}).") from None
+    try:
+        return c_step_times(bench)
+    except ValueError as exc:
+        raise ValueError(f"--bench {bench_file}: {exc}.") from None
+
+
+def write_c_times(times: dict[str, dict], source: Path, out_dir: Path) -> None:
+    """Keep C step times (:func:`read_c_times` of ``source``) beside a study's results
+    (``c_step_times.json``), so that every rendering of its report shows them."""
+    with atomic_path(out_dir / C_TIMES_FILE) as tmp:
+        tmp.write_text(json.dumps({"source": str(source), "families": times}, indent=2) + "\n")
+
+
+def _c_times(out_dir: Path) -> tuple[dict[str, dict], str] | None:
+    path = out_dir / C_TIMES_FILE
+    if not path.is_file():
+        return None
+    stored = json.loads(path.read_text())
+    return stored["families"], stored["source"]
 
 
 def _cell(row: pd.Series) -> str:
@@ -37,27 +86,42 @@ def _verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
             f"{best.max_deviation_m:.2f} m)")  # fmt: skip
 
 
-def glance_lines(summary: pd.DataFrame, label: Callable[[pd.Series], str]) -> list[str]:
+def glance_lines(
+    summary: pd.DataFrame, label: Callable[[pd.Series], str], out_dir: Path
+) -> list[str]:
     """The section: one row per controller and tuning, one column per scenario (recuperated
     energy, max deviation, max side slip, and the share of the bound where computed), the
-    Python step's median / max solve time, then the verdict of each scenario."""
+    Python step's median / max solve time and the generated C step's (where the study was
+    given a bench file, :func:`write_c_times`), then the verdict of each scenario."""
     runs = summary[summary["manoeuvre"].isna()] if "manoeuvre" in summary.columns else summary
     if runs.empty or runs["scenario"].nunique() * runs.apply(label, axis=1).nunique() < 2:
         return []
     scenarios = list(dict.fromkeys(runs["scenario"]))
-    header = ["controller", *(f"`{s}`" for s in scenarios), "solve median / max [µs]"]
+    stored = _c_times(out_dir)
+    c_times, source = stored if stored else ({}, "")
+    header = ["controller", *(f"`{s}`" for s in scenarios), "Python step median / max [µs]",
+              "C step median / max [µs]"]  # fmt: skip
+    if stored:
+        about_c = (f"C: the family's generated step replayed by `workbench bench` on the "
+                   f"paper's scenario 2 (its bench entry in brackets; from `{source}`)."
+                   )  # fmt: skip
+    else:
+        about_c = ("C: run `workbench bench`, then give its `bench.json` to `workbench run` or "
+                   "`workbench report` with `--bench`.")  # fmt: skip
     lines = ["## At a glance", "",
              "Per scenario: recuperated energy · max path deviation · max side slip (and the "
-             "share of the clairvoyant bound where computed). Solve time: the Python step, "
-             "median / max over the scenarios' samples (`workbench bench` times the generated "
-             "C).", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]  # fmt: skip
+             "share of the clairvoyant bound where computed). Python step: median / max over "
+             f"the scenarios' samples. {about_c}", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]  # fmt: skip
     labels = runs.apply(label, axis=1)
     for name, group in runs.groupby(labels, sort=False):
         cells = {row.scenario: _cell(row) for _, row in group.iterrows()}
         timing = (f"{group['solve_time_median_us'].median():.0f} / "
                   f"{group['solve_time_max_us'].max():.0f}")  # fmt: skip
-        lines.append("| " + " | ".join([name, *(cells.get(s, "") for s in scenarios), timing])
-                     + " |")  # fmt: skip
+        c = c_times.get(str(group["controller"].iloc[0]))
+        c_timing = f"{c['median']:.1f} / {c['max']:.0f} ({c['entry']})" if c else "–"
+        row = [str(name), *(cells.get(s, "") for s in scenarios), timing, c_timing]
+        lines.append("| " + " | ".join(row) + " |")
     lines += [
         "",
         f"Verdict per scenario (the limit: a 1.8 m car in a 3.5 m lane has 0.85 m a "

@@ -341,7 +341,7 @@ def write_report(out_dir: Path) -> Path:
         for _, row in summary.iterrows()
         if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
     }
-    lines += glance_lines(summary, _label)
+    lines += glance_lines(summary, _label, out_dir)
     lines += _paper_comparison(summary, out_dir)
     lines += _tradeoffs(summary, folder)
     if has_manoeuvres(summary):

@@ -1,0 +1,98 @@
+"""The comparison at a glance: the verdict is computed from the table's own numbers, and the C
+step times come from a bench file given with --bench (a bad one is the one-paragraph error)."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+from typer.testing import CliRunner
+
+from workbench.cli import app
+from workbench.studies.glance import C_TIMES_FILE, glance_lines
+
+runner = CliRunner()
+
+
+def _summary(rows):
+    columns = ["scenario", "controller", "tuning", "status", "recuperated_energy_J",
+               "max_deviation_m", "max_sideslip_deg", "solve_time_median_us",
+               "solve_time_max_us"]  # fmt: skip
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _label(row):
+    return f"{row.controller} / {row.tuning}"
+
+
+def test_the_verdict_is_the_most_energy_within_the_lane_and_says_so_when_none_is(tmp_path):
+    summary = _summary([
+        ("s1", "sdre", "Q1", "ok", 90e3, 1.4, 1.0, 100, 300),  # most energy, out of the lane
+        ("s1", "sdre", "Q2", "ok", 70e3, 0.6, 0.8, 100, 300),
+        ("s1", "nmpc", "rti", "ok", 75e3, 0.9, 0.7, 4000, 9000),  # the winner within 1.0 m
+        ("s2", "sdre", "Q1", "ok", 50e3, 2.5, 1.0, 100, 300),
+        ("s2", "sdre", "Q2", "failed", float("nan"), float("nan"), float("nan"), 100, 300),
+        ("s2", "nmpc", "rti", "ok", 40e3, 1.8, 0.7, 4000, 9000),
+    ])  # fmt: skip
+    text = "\n".join(glance_lines(summary, _label, tmp_path))
+    assert "- `s1`: most energy within 1 m: **nmpc / rti** (75.0 kJ, 0.90 m)." in text
+    assert "- `s2`: no run stays within 1 m; the closest is nmpc / rti (1.80 m)." in text
+    assert "| sdre / Q2 | 70.0 kJ · 0.60 m · 0.80° | failed | 100 / 300 | – |" in text
+
+
+def _bench(path, families):
+    controllers = {
+        name: {"family": family, "python_us": {"median": 1, "p99": 2, "max": 3},
+               "c_us": None if c is None else {"median": c[0], "p99": c[0], "max": c[1]}}
+        for name, family, c in families
+    }  # fmt: skip
+    path.write_text(json.dumps({"controllers": controllers}))
+    return path
+
+
+STUDY = """\
+name: glance
+scenarios:
+  - {name: a, speed_kmh: 100, mu: 0.3, duration: 2.0,
+     steering: {t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6},
+     braking: {t_start: 1.0, ramp_s: 0.3, decel: 1.72}}
+  - {name: b, speed_kmh: 100, mu: 0.3, duration: 2.0,
+     steering: {t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6},
+     braking: {t_start: 1.0, ramp_s: 0.3, decel: 1.18}}
+controllers:
+  - name: friction_only
+  - name: phased_regen
+"""
+
+
+def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_path):
+    study, out = tmp_path / "glance.yaml", tmp_path / "out"
+    study.write_text(STUDY)
+    result = runner.invoke(app, ["run", str(study), "--out", str(out), "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    assert "C: run `workbench bench`" in (out / "report.md").read_text()
+    bench = _bench(tmp_path / "bench.json", [("friction_only_py", "friction_only", None),
+                                             ("phased", "phased_regen", (7.25, 31.0))])  # fmt: skip
+    result = runner.invoke(app, ["report", str(out), "--bench", str(bench)])
+    assert result.exit_code == 0, result.output
+    bench.unlink()  # the times are kept with the results: a re-rendering still shows them
+    assert runner.invoke(app, ["report", str(out)]).exit_code == 0
+    lines = (out / "report.md").read_text().splitlines()
+    phased = next(line for line in lines if line.startswith("| phased_regen"))
+    assert phased.endswith("| 7.2 / 31 (phased) |")  # no C for friction_only: a dash
+    assert next(line for line in lines if line.startswith("| friction_only")).endswith("| – |")
+
+
+def test_a_bad_bench_file_is_one_paragraph_and_nothing_is_written(tmp_path):
+    study, out = tmp_path / "glance.yaml", tmp_path / "out"
+    study.write_text(STUDY)
+    (tmp_path / "bench.json").write_text('{"figures": []}')
+    result = runner.invoke(
+        app, ["run", str(study), "--out", str(out), "--bench", str(tmp_path / "bench.json")]
+    )
+    assert result.exit_code == 2
+    assert "--bench" in result.output and "not the bench.json" in result.output
+    assert "Traceback" not in result.output and not out.exists()
+    result = runner.invoke(app, ["run", str(study), "--bench", str(tmp_path / "nowhere.json")])
+    assert result.exit_code == 2 and "cannot read it" in result.output
+    assert not (out / C_TIMES_FILE).exists()
