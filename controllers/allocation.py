@@ -22,6 +22,7 @@ Clarabel: ``update`` q and b) for the closed loop.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -150,12 +151,14 @@ def solve_with_qpsolvers(qp: QP, solver: str) -> np.ndarray | None:
     G = np.vstack([rest_A[~equal], -rest_A[~equal]])
     h = np.concatenate([rest_u[~equal], -rest_l[~equal]])
     keep = np.abs(h) < BIG / 2
-    x = qpsolvers.solve_qp(
-        sp.csc_matrix(qp.P), qp.q, G=sp.csc_matrix(G[keep]), h=h[keep],
-        A=sp.csc_matrix(rest_A[equal]) if equal.any() else None,
-        b=rest_u[equal] if equal.any() else None,
-        lb=lb, ub=np.minimum(ub, BIG), solver=solver,
-    )  # fmt: skip
+    with warnings.catch_warnings():  # a failed solve is the caller's fallback, counted there
+        warnings.simplefilter("ignore", UserWarning)
+        x = qpsolvers.solve_qp(
+            sp.csc_matrix(qp.P), qp.q, G=sp.csc_matrix(G[keep]), h=h[keep],
+            A=sp.csc_matrix(rest_A[equal]) if equal.any() else None,
+            b=rest_u[equal] if equal.any() else None,
+            lb=lb, ub=np.minimum(ub, BIG), solver=solver,
+        )  # fmt: skip
     return None if x is None else np.asarray(x, dtype=float)
 
 

@@ -13,7 +13,8 @@ from models.parameters import load_params
 from models.tyre import MagicFormulaTyre
 from workbench.files import digest
 from workbench.studies.load import load_study
-from workbench.studies.runner import run_all, stored_record
+from workbench.studies.record import stored_record
+from workbench.studies.runner import run_all
 
 STUDY = """\
 name: provenance
@@ -84,3 +85,20 @@ def test_evidence_is_computed_on_each_runs_own_car(tmp_path):
     np.testing.assert_allclose(heavy.front_envelope, own)
     assert abs(own - other) > 0.01, (own, other)
     assert 0.0 <= heavy.motor_share <= 1.0 and default.motor_share == 0.0  # friction only
+
+
+def test_the_record_holds_the_ecu_model_a_condition_names(tmp_path):
+    (tmp_path / "heavy.yaml").write_text(HEAVY)
+    path = tmp_path / "study_ecu.yaml"
+    text = (
+        STUDY.format(params="null") + "information:\n  heavier: {controller_params: heavy.yaml}\n"
+    )
+    path.write_text(textwrap.dedent(text))
+    loaded = load_study(path)
+    summary = run_all(loaded.runs, tmp_path / "ecu", jobs=1)
+    assert (summary["status"] == "ok").all()
+    record = stored_record(loaded.runs[0].run_id, tmp_path / "ecu" / "runs")
+    assert record["information"]["name"] == "heavier"
+    assert record["params"]["content"]["vehicle"]["m"] == 1737.0  # the plant: the default car
+    assert record["controller_params"]["content"]["vehicle"]["m"] == 2431.8  # the ECU's model
+    assert record["controller_params"]["sha256"] == loaded.runs[0].controller_params_sha256

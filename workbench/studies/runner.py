@@ -15,12 +15,10 @@ and ``summary.csv`` / ``summary.parquet`` are rebuilt from the rows of the study
 from __future__ import annotations
 
 import contextlib
-import importlib.metadata
 import json
 import math
 import multiprocessing
 import os
-import platform
 import sys
 import tempfile
 import traceback
@@ -34,8 +32,8 @@ import pandas as pd
 
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
-from models.parameters import ModelParams, load_params, load_sensors
-from workbench.files import atomic_path, canonical_json, digest
+from models.parameters import load_params, load_sensors
+from workbench.files import atomic_path
 from workbench.sim.information import InformationChain
 from workbench.sim.manoeuvres import STANDARD_COLUMNS
 from workbench.sim.metrics import (
@@ -48,6 +46,7 @@ from workbench.sim.scenarios import resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import RunSpec
+from workbench.studies.record import params_label, run_record
 
 INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
                        "seed"]  # fmt: skip
@@ -56,9 +55,6 @@ SUMMARY_COLUMNS = [
     "run_id", "study", "scenario", "controller", "tuning", "mu", "decel_cmd", "status", "reason",
     *INFORMATION_COLUMNS, *PROVENANCE_COLUMNS, *DEFINITIONS,
 ]  # fmt: skip
-DEFAULT_PARAMS_LABEL = "models/params (default)"
-VERSIONED = ("regen-workbench", "casadi", "numpy", "scipy", "pandas", "pydantic", "osqp",
-             "clarabel", "qpsolvers")  # fmt: skip
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
@@ -119,58 +115,9 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
         if spec.information.controller_params
         else "",
         "seed": spec.seed,
-        "params": Path(spec.params_path).name if spec.params_path else DEFAULT_PARAMS_LABEL,
+        "params": params_label(spec),
         "params_sha256": spec.params_sha256[:16],
     }
-
-
-def _versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
-    for name in VERSIONED:
-        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
-            versions[name] = importlib.metadata.version(name)
-    return versions
-
-
-def run_record(spec: RunSpec, params: ModelParams) -> dict[str, object]:
-    """What the run was, resolved: the record stored with its row (``runs/<run_id>.json``,
-    key ``record``). The car is stored as content with its digest (the file a study named is
-    only a label: a file edited later does not change what this run ran), likewise the ECU's
-    model where the condition names one; the sensors and the estimator where a VSE runs."""
-    record: dict[str, object] = {
-        "run_id": spec.run_id,
-        "scenario": spec.scenario.model_dump(mode="json"),
-        "controller": spec.controller,
-        "tuning_name": spec.tuning_name,
-        "tuning": spec.tuning,
-        "simulation": spec.simulation.model_dump(mode="json"),
-        "params": {
-            "label": spec.params_path or DEFAULT_PARAMS_LABEL,
-            "sha256": digest(params.model_dump()),
-            "content": json.loads(canonical_json(params.model_dump())),
-        },
-        "information": {"name": spec.information_name} | spec.information.model_dump(mode="json"),
-        "seed": spec.seed,
-        "bound": spec.bound,
-        "versions": _versions(),
-    }
-    if spec.information.controller_params:
-        ecu = _car(spec.information.controller_params).params
-        record["controller_params"] = {
-            "label": spec.information.controller_params,
-            "sha256": digest(ecu.model_dump()),
-            "content": json.loads(canonical_json(ecu.model_dump())),
-        }
-    if spec.information.uses_estimator:
-        record["sensors"] = (spec.sensors or load_sensors()).model_dump(mode="json")
-        record["estimator"] = spec.estimator.model_dump(mode="json")
-    return record
-
-
-def stored_record(run_id: str, runs_dir: Path) -> dict[str, object] | None:
-    """The resolved record of a stored run (None for a run without one)."""
-    path = runs_dir / f"{run_id}.json"
-    return json.loads(path.read_text()).get("record") if path.is_file() else None
 
 
 def _standard_columns(
@@ -273,7 +220,8 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     record: dict[str, object] = {"run_id": spec.run_id}
     try:
         car, simulator = _simulator(spec.params_path, spec.simulation)
-        record = run_record(spec, car.params)
+        ecu = _ecu(spec).params if spec.information.controller_params else None
+        record = run_record(spec, car.params, ecu)
         driver = resolve_driver(car, spec.scenario)
         controller_spec = CONTROLLERS[spec.controller]
         tuning = controller_spec.tuning.model_validate(spec.tuning)
