@@ -251,7 +251,9 @@ class NMPC(Deployable):
 
     def _rti(self, x0, par, lbx, ubx):
         """``rti_iterations`` full SQP steps with the Gauss-Newton Hessian, each a QP in the
-        step d: min 1/2 d'Hd + grad'd, lbg <= g + A d <= ubg, lbx <= x + d <= ubx.
+        step d: min 1/2 d'Hd + grad'd, lbg <= g + A d <= ubg, lbx <= x + d <= ubx. Returns the
+        plan, its multipliers, success, the SQP steps taken and the QPs' active-set iterations
+        (the step's ``iterations``: what its cost grows with).
 
         The first linearisation is at the shifted plan, whose z_0 is the predicted state, so it
         needs no measurement (preparation); the measured z_0 enters through the bounds on d
@@ -259,6 +261,7 @@ class NMPC(Deployable):
         """
         x = x0.copy()
         nx, ng = x.size, self.lbg.size
+        qp_iterations = 0  # the active-set iterations of this sample's QPs (its cost driver)
         lam_x = np.zeros(nx) if self.lam_x is None else self.lam_x
         lam_g = np.zeros(ng) if self.lam_g is None else self.lam_g
         self.phase_ns = [0, 0]
@@ -270,19 +273,21 @@ class NMPC(Deployable):
             prepared = time.perf_counter_ns()
             if not np.all(np.isfinite(g)):  # the plan left the model's domain: no QP to solve
                 self.diverged = True
-                return x, lam_x, lam_g, False, iteration
+                return x, lam_x, lam_g, False, iteration, qp_iterations
             sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g,
                           lbx=lbx - x, ubx=ubx - x, lam_x0=lam_x, lam_a0=lam_g)  # fmt: skip
             if iteration == 1:
                 self.phase_ns = [prepared - start, time.perf_counter_ns() - prepared]
-            if not self.qp.stats()["success"]:
-                return x, lam_x, lam_g, False, iteration
+            stats = self.qp.stats()
+            qp_iterations += int(stats.get("iter_count", 0))
+            if not stats["success"]:
+                return x, lam_x, lam_g, False, iteration, qp_iterations
             d = np.asarray(sol["x"]).ravel()
             x = x + d
             lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_a"]).ravel()
             if np.max(np.abs(d)) < self.tuning.step_tolerance:
                 break
-        return x, lam_x, lam_g, bool(np.all(np.isfinite(x))), iteration
+        return x, lam_x, lam_g, bool(np.all(np.isfinite(x))), iteration, qp_iterations
 
     def deployment(self) -> Deployment:
         """The real-time iteration for code generation: ``nmpc_rti_step`` = prepare, the
@@ -360,10 +365,11 @@ class NMPC(Deployable):
         x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
         limit = float(limits[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
+        sqp_steps = 0
         if self.tuning.solver == "ipopt":
             x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)
         else:
-            x, lam_x, lam_g, ok, iterations = self._rti(x0_rti, par, lbx, ubx)
+            x, lam_x, lam_g, ok, sqp_steps, iterations = self._rti(x0_rti, par, lbx, ubx)
         status = "ok"
         self.last_call = None
         if ok:
@@ -391,5 +397,6 @@ class NMPC(Deployable):
             info |= {
                 "preparation_us": self.phase_ns[0] / 1e3,
                 "feedback_us": self.phase_ns[1] / 1e3,
+                "sqp_steps": float(sqp_steps),
             }
         return Command(u, time.perf_counter_ns() - start, iterations, status, info)

@@ -114,3 +114,16 @@ def test_cmake_build_and_ctest(packages, tmp_path):
     subprocess.run(["cmake", "-S", str(source), "-B", str(build)], check=True, capture_output=True)
     subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
     subprocess.run(["ctest", "--test-dir", str(build)], check=True, capture_output=True)
+
+
+def test_harness_times_each_samples_fastest_replay_and_names_the_slowest(packages):
+    report = codegen.check(packages["sdre"], repeats=3)
+    assert report["repeats"] == 3
+    fastest, every = report["us_min"], report["us"]
+    # each sample's fastest replay is at most any of its replays: so are their order statistics
+    assert fastest["median"] <= every["median"] and fastest["max"] <= every["max"]
+    worst = report["worst"]
+    samples = [k for k, _ in worst]
+    assert len(set(samples)) == 5 and all(0 <= k < report["steps"] for k in samples)
+    times = [us for _, us in worst]
+    assert times == sorted(times, reverse=True) and times[0] == pytest.approx(fastest["max"])

@@ -32,7 +32,8 @@ def test_rti_iterated_to_convergence_is_the_ipopt_solution(car):
     ipopt, a = solve_once(car, solver="ipopt", tolerance=1e-12)
     sqp, b = solve_once(car, solver="rti", rti_iterations=50)
     assert ipopt.status == "ok" and sqp.status == "ok"
-    assert sqp.iterations < 50  # it stopped on a step below step_tolerance, not on the count
+    assert sqp.stats["sqp_steps"] < 50  # it stopped on a step below step_tolerance, not the count
+    assert sqp.iterations >= sqp.stats["sqp_steps"]  # the QPs' active-set iterations
     np.testing.assert_allclose(b.x_prev, a.x_prev, atol=1e-6)
     np.testing.assert_allclose(sqp.torques, ipopt.torques, atol=1e-3)  # N m
     assert ipopt.torques.sum() > 100  # it brakes

@@ -16,6 +16,7 @@ import platform
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -98,11 +99,22 @@ def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
     codegen.build(out)
     report = codegen.check(out, REPEATS)
     python = result.python_us if result.python_us is not None else _python_run(car, entry)
-    return {
+    iterations = result.iterations
+    worst = [
+        [int(k), float(us), int(iterations[k]) if iterations is not None else None]
+        for k, us in report["worst"]
+    ]
+    figures = {
         "python_us": percentiles(python),
-        "c_us": report["us"],
+        "c_us": report["us_min"],  # per sample, the fastest of the replays: what targets judge
+        "c_us_raw": report["us"],  # every replayed step
+        "c_worst": worst,  # [recorded sample, µs (fastest replay), solver iterations]
         "c_max_rel_error": report["max_rel_error"],
     }
+    if iterations is not None and iterations.any():
+        figures["iterations"] = {"median": float(np.median(iterations)),
+                                 "max": float(iterations.max())}  # fmt: skip
+    return figures
 
 
 def _command(args: list[str]) -> str:
@@ -161,24 +173,35 @@ def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:
     return figures | {"machine": machine(), "notes": {e.name: e.note for e in entries()}}
 
 
-TARGETS = (
-    ("SDRE step in C <= 10 µs", lambda f: f["controllers"]["sdre"]["c_us"]["median"] <= 10.0),
-    ("SDRE C >= 40x faster than the Python step with SciPy's ARE",
-     lambda f: _ratio(f, "sdre_scipy_care", "python_us", "sdre", "c_us") >= 40),
-    ("two-stage step in C <= 30 µs",
-     lambda f: f["controllers"]["two_stage"]["c_us"]["median"] <= 30.0),
-    ("NMPC RTI step in C (horizon 20) <= 1 ms",
-     lambda f: f["controllers"]["nmpc_rti"]["c_us"]["median"] <= 1000.0),
-    ("NMPC RTI C >= 20x faster than ipopt to convergence",
-     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us") >= 20),
-    ("VSE step in C <= 20 µs (issue 15's target)",
-     lambda f: f["controllers"]["vse"]["c_us"]["median"] <= 20.0),
-)  # fmt: skip
+def _c(figures: dict, name: str, stat: str) -> float:
+    return figures["controllers"][name]["c_us"][stat]
 
 
 def _ratio(figures: dict, slow: str, slow_kind: str, fast: str, fast_kind: str) -> float:
     c = figures["controllers"]
     return c[slow][slow_kind]["median"] / c[fast][fast_kind]["median"]
+
+
+def _worst_p99_ratio(figures: dict) -> float:
+    return max(f["c_us"]["p99"] / f["c_us"]["median"]
+               for f in figures["controllers"].values() if f["c_us"])  # fmt: skip
+
+
+# issue 15's targets on the C steps' per-sample minima over the replays: (label, the measured
+# value, the limit, whether the value must be at most (True) or at least (False) the limit)
+TARGETS: tuple[tuple[str, Callable[[dict], float], float, bool], ...] = (
+    ("NMPC RTI in C (horizon 20), median [µs]", lambda f: _c(f, "nmpc_rti", "median"), 200.0,
+     True),
+    ("NMPC RTI in C (horizon 20), max [µs]", lambda f: _c(f, "nmpc_rti", "max"), 1000.0, True),
+    ("NMPC RTI in C vs Python ipopt to convergence, speed-up [x]",
+     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us"), 100.0, False),
+    ("two-stage in C, median [µs]", lambda f: _c(f, "two_stage", "median"), 10.0, True),
+    ("two-stage in C, max [µs]", lambda f: _c(f, "two_stage", "max"), 100.0, True),
+    ("SDRE in C, median [µs]", lambda f: _c(f, "sdre", "median"), 5.0, True),
+    ("SDRE in C, max [µs]", lambda f: _c(f, "sdre", "max"), 50.0, True),
+    ("VSE (EKF step) in C, median [µs]", lambda f: _c(f, "vse", "median"), 20.0, True),
+    ("every C step, p99 / median (the largest) [x]", _worst_p99_ratio, 2.0, True),
+)  # fmt: skip
 
 
 def markdown(figures: dict) -> str:
@@ -192,28 +215,50 @@ def markdown(figures: dict) -> str:
         "",
         "Paper scenario 2 (1.18 m/s^2 while cornering on mu 0.3, 20 s, 100 Hz unless noted); "
         f"Python: the run's own step times; C: the same steps replayed {REPEATS}x through the "
-        "generated package. µs per step, median / p99 / max.",
+        "generated package, per sample the fastest of the replays (a single replay's maximum "
+        "on a shared, non-real-time machine measures the operating system as much as the "
+        "code), every replayed step beside it. µs per step, median / p99 / max.",
         "",
-        "| controller | Python µs | C µs | speed-up (median) | C max rel. error | note |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| controller | Python µs | C µs (per-sample min) | C µs (every replay) | speed-up "
+        "(median) | C max rel. error | note |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, f in figures["controllers"].items():
         c = f["c_us"]
         ratio = f"{f['python_us']['median'] / c['median']:.0f}x" if c else "-"
         error = f"{f['c_max_rel_error']:.1e}" if c else "-"
-        lines.append(f"| {name} | {cell(f['python_us'])} | {cell(c)} | {ratio} | {error} | "
+        lines.append(f"| {name} | {cell(f['python_us'])} | {cell(c)} | "
+                     f"{cell(f.get('c_us_raw'))} | {ratio} | {error} | "
                      f"{figures['notes'][name]} |")  # fmt: skip
+    lines += [
+        "",
+        "The slowest C samples (recorded sample: µs of its fastest replay, the "
+        "solver's iterations there; for the NMPC RTI the QP's active-set iterations):",
+        "",
+    ]
+    for name, f in figures["controllers"].items():
+        if not f.get("c_worst"):
+            continue
+        worst = "; ".join(f"{k}: {us:.1f} µs" + (f", {it} it." if it is not None else "")
+                          for k, us, it in f["c_worst"])  # fmt: skip
+        its = f.get("iterations")
+        typical = f" (median {its['median']:.0f}, max {its['max']:.0f} it.)" if its else ""
+        lines.append(f"- {name}{typical}: {worst}")
     lines += [
         "",
         f"Simulation real-time factor (scenario 2, phased_regen, median of 3): "
         f"{figures['sim_realtime_factor']:.0f}x. Paper study (15 runs, 2 workers): "
         f"{figures['paper_study_wall_s']:.1f} s.",
         "",
-        "## Targets (issues 7 and 15)",
+        "## Targets (issue 15; C on the per-sample minima)",
         "",
     ]
-    for label, check in TARGETS:
-        lines.append(f"- {'met' if check(figures) else '**missed**'}: {label}")
+    for label, value, limit, at_most in TARGETS:
+        measured = value(figures)
+        met = measured <= limit if at_most else measured >= limit
+        relation = "<=" if at_most else ">="
+        lines.append(f"- {'met' if met else '**missed**'}: {label} {measured:.1f} "
+                     f"(target {relation} {limit:g})")  # fmt: skip
     lines += ["", "## Machine", ""]
     lines += [f"- {k}: `{v}`" for k, v in figures["machine"].items()]
     return "\n".join(lines) + "\n"

@@ -36,7 +36,7 @@ import numpy as np
 from controllers.deployment import Deployment, flat
 from workbench.files import atomic_path, digest
 
-FORMAT_VERSION = 1  # bump when the package layout changes: every fingerprint changes with it
+FORMAT_VERSION = 2  # bump when the package layout changes: every fingerprint changes with it
 CFLAGS = "-std=c99 -Wall -Wextra -Werror -O2"
 # CasADi's generated entry points take work arrays (iw, w, mem) that a given Function may not
 # use; the pragma keeps -Wextra -Werror on everything else
@@ -50,6 +50,7 @@ class Trace:
     args: np.ndarray  # (steps, total argument size)
     results: np.ndarray  # (steps, total result size)
     step_us: np.ndarray | None = None  # wall time of each recorded Python step [µs]
+    iterations: np.ndarray | None = None  # the solver iterations of each recorded step
 
 
 def record(stepper, run) -> Trace:
@@ -57,7 +58,7 @@ def record(stepper, run) -> Trace:
     ``stepper`` (a controller, or the VSE) reports in ``last_call`` after each ``step`` (steps
     it made otherwise are skipped). The recorder stands in for the stepper: it passes every
     other attribute through."""
-    args, results, step_us = [], [], []
+    args, results, step_us, iterations = [], [], [], []
 
     class Recorder:
         def __getattr__(self, name):
@@ -72,12 +73,13 @@ def record(stepper, run) -> Trace:
                 args.append(flat(a))
                 results.append(flat(r))
                 step_us.append(elapsed / 1e3)
+                iterations.append(getattr(out, "iterations", 0))
             return out
 
     run(Recorder())
     if not args:
         raise ValueError("the run recorded no step of the deployed Function")
-    return Trace(np.vstack(args), np.vstack(results), np.array(step_us))
+    return Trace(np.vstack(args), np.vstack(results), np.array(step_us), np.array(iterations))
 
 
 def record_intervals(run) -> Trace:

@@ -81,6 +81,7 @@ class Generated:
     steps: int  # samples recorded (0 when nothing was written)
     deployment: Deployment
     python_us: np.ndarray | None = None  # the Python step's wall time per recorded sample
+    iterations: np.ndarray | None = None  # the solver iterations of each recorded sample
 
 
 class PlantStep(Deployable):
@@ -246,4 +247,4 @@ def generate(
         "fingerprint": codegen.fingerprint(config)[:16],
     }
     codegen.write_package(deployment, trace, out, config, meta)
-    return Generated(out, True, len(trace.args), deployment, python_us)
+    return Generated(out, True, len(trace.args), deployment, python_us, trace.iterations)

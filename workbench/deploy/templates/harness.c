@@ -2,7 +2,10 @@
    Usage: harness TRACE [REPEATS]. Prints one JSON line: the steps, the largest error of every
    result relative to max(|expected|, FLOOR * the largest magnitude of its result vector over
    the trace: elements near zero are compared on their vector's scale), and the wall time per
-   step in microseconds. Exits 1 if a relative error exceeds TOLERANCE. */
+   step in microseconds: over every replayed step ("us"), and over each sample's fastest of the
+   REPEATS replays ("us_min": on a shared, non-real-time machine a single replay's maximum
+   measures the operating system as much as the code), with the slowest samples by that
+   minimum ("worst": sample index and µs). Exits 1 if a relative error exceeds TOLERANCE. */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
@@ -16,6 +19,7 @@
 #define TOLERANCE ${tolerance}
 #define N_PORTS ${n_ports}
 #define FLOOR 1e-3
+#define N_WORST 5
 
 /* which result vector each result element belongs to */
 static const int PORT[N_OUT] = {${ports}};
@@ -48,7 +52,10 @@ int main(int argc, char** argv) {
     size_t row_size = sizeof(double) * (N_IN + N_OUT);
     double* data = malloc(row_size * steps);
     double* times = malloc(sizeof(double) * steps * repeats);
-    if (!data || !times || fread(data, row_size, steps, file) != (size_t)steps) {
+    double* fastest = malloc(sizeof(double) * steps);
+    double* sorted = malloc(sizeof(double) * steps);
+    if (!data || !times || !fastest || !sorted
+        || fread(data, row_size, steps, file) != (size_t)steps) {
         fprintf(stderr, "%s: truncated\n", argv[1]);
         return 2;
     }
@@ -70,7 +77,9 @@ int main(int argc, char** argv) {
             memcpy(&in, row, sizeof in);
             double start = now_us();
             int status = ${prefix}_step(&in, &out, &work);
-            times[n_times++] = now_us() - start;
+            double elapsed = now_us() - start;
+            times[n_times++] = elapsed;
+            if (rep == 0 || elapsed < fastest[k]) fastest[k] = elapsed;
             if (status != 0) {
                 fprintf(stderr, "step %ld returned %d\n", k, status);
                 return 1;
@@ -89,11 +98,27 @@ int main(int argc, char** argv) {
     for (int j = 0; j < N_OUT; ++j)
         if (!(worst_rel[j] <= max_rel)) max_rel = worst_rel[j];
     qsort(times, n_times, sizeof(double), by_value);
-    printf("{\"steps\": %ld, \"max_rel_error\": %.3e, \"max_abs_error\": [", steps, max_rel);
+    memcpy(sorted, fastest, sizeof(double) * steps);
+    qsort(sorted, steps, sizeof(double), by_value);
+    printf("{\"steps\": %ld, \"repeats\": %d, \"max_rel_error\": %.3e, \"max_abs_error\": [",
+           steps, repeats, max_rel);
     for (int j = 0; j < N_OUT; ++j) printf("%s%.3e", j ? ", " : "", worst_abs[j]);
-    printf("], \"us\": {\"median\": %.3f, \"p99\": %.3f, \"max\": %.3f}}\n",
+    printf("], \"us\": {\"median\": %.3f, \"p99\": %.3f, \"max\": %.3f}",
            times[n_times / 2], times[(long)(0.99 * (n_times - 1))], times[n_times - 1]);
+    printf(", \"us_min\": {\"median\": %.3f, \"p99\": %.3f, \"max\": %.3f}, \"worst\": [",
+           sorted[steps / 2], sorted[(long)(0.99 * (steps - 1))], sorted[steps - 1]);
+    /* the slowest samples by their fastest replay, slowest first */
+    for (int w = 0; w < N_WORST && w < steps; ++w) {
+        long pick = 0;
+        for (long k = 1; k < steps; ++k)
+            if (fastest[k] > fastest[pick]) pick = k;
+        printf("%s[%ld, %.3f]", w ? ", " : "", pick, fastest[pick]);
+        fastest[pick] = -1.0; /* taken: the next round finds the next slowest */
+    }
+    printf("]}\n");
     free(data);
     free(times);
+    free(fastest);
+    free(sorted);
     return max_rel <= TOLERANCE ? 0 : 1;
 }
