@@ -27,6 +27,7 @@ and dual solution; a failed solve applies the shifted previous plan and is count
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any, Literal
 
@@ -36,6 +37,7 @@ from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.deployment import TORQUES, Deployable, Deployment, Port, ports
+from controllers.nmpc_step import kkt_function, rti_step_function
 from models.build import CarModel
 from models.layout import Input, Reduced
 from models.limits import KN, motor_torque_limit
@@ -65,6 +67,22 @@ class NMPCTuning(Tuning):
     )
     step_tolerance: float = Field(
         default=1e-10, gt=0.0, description="the RTI stops early below this step norm [-]"
+    )
+    qp_max_iter: int | None = Field(
+        default=None,
+        ge=1,
+        description="the RTI's iteration budget: qrqp's active-set iterations per QP; a QP it "
+        "stops short is a fallback, judged by the same KKT test in Python and the generated C "
+        "(controllers.nmpc_step); none: qrqp's own limit (1000) and its success flag [-]",
+    )
+    # measured: qrqp reports success on a few QPs whose result misses the KKT conditions by up
+    # to ~0.09 (a bound violated by 6e-4; paper scenario 2 near the end of braking, 0.057 in
+    # tests/test_nmpc.py's run), the rest are at ~1e-11; 0.1 accepts all of qrqp's successes,
+    # and also iterates a budget stopped short within it (benchmarks/nmpc_budget.py)
+    kkt_tolerance: float = Field(
+        default=0.1,
+        gt=0.0,
+        description="the largest KKT residual of an accepted RTI QP result (scaled variables) [-]",
     )
     # the deceleration is the driver's: tracked hard, so that the energy reward only chooses
     # how it is delivered, never asks for more braking than demanded
@@ -180,9 +198,14 @@ class NMPC(Deployable):
                 "nmpc_qp_data", [w, par], [hessian, ca.gradient(J, w), G, ca.jacobian(G, w)]
             )
             sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(3)}
-            qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
-                       "error_on_fail": False}  # fmt: skip
+            qp_opts: dict[str, Any] = {"print_iter": False, "print_header": False,
+                                       "print_info": False, "error_on_fail": False}  # fmt: skip
+            self.qp_cold = None
+            if tu.qp_max_iter is not None:  # the cold start keeps qrqp's own limit
+                self.qp_cold = ca.conic("nmpc_qp_cold", "qrqp", sparsity, qp_opts)
+                qp_opts["max_iter"] = tu.qp_max_iter
             self.qp = ca.conic("nmpc_qp", "qrqp", sparsity, qp_opts)
+            self.kkt = kkt_function(self.qp_data, len(lbg))
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.sizes = (nz, nu, nk, ns, per, N)
         self.prepare = self._prepare_function()
@@ -229,6 +252,15 @@ class NMPC(Deployable):
             ["x0", "x0_rti", "lbx", "ubx", "par", "limit"],
         )
 
+    @functools.cached_property
+    def rti_step(self) -> ca.Function:
+        """The real-time iteration as one Function (:mod:`controllers.nmpc_step`): what the
+        generated C runs, and with ``qp_max_iter`` what :meth:`step` runs."""
+        return rti_step_function(
+            self.prepare, self.qp_data, self.qp, self.qp_cold, self.lbg, self.ubg, self.sizes,
+            self.car.params.vehicle.max_friction_torque, self.tuning.kkt_tolerance,
+        )  # fmt: skip
+
     def reset(self, context: ControlContext) -> None:
         """Forget the previous plan and its multipliers (the next step starts cold)."""
         self.last_call: tuple[list, list] | None = None
@@ -238,6 +270,27 @@ class NMPC(Deployable):
         self.u_prev = np.zeros(Input.size())
         self.failures = 0
         self.diverged = False  # the last RTI found the plan outside the model's domain
+
+    def _budgeted(self, start: int, args: list) -> Command:
+        """One real-time iteration through :attr:`rti_step` (the generated C's code), its QP
+        within the ``qp_max_iter`` budget; a fallback is the step's own. (The Function does not
+        report the QP's iterations: the step's ``iterations`` are 0.)"""
+        out = self.rti_step(*args)
+        torques, x, lam_x, lam_g, kept, slack, fallback, residual = (
+            np.asarray(v).ravel() for v in out
+        )
+        status = "ok"
+        if fallback[0] > 0.5:
+            self.failures += 1
+            status = "fallback"
+        self.x_prev = x if kept[0] > 0.5 else None
+        self.lam_x, self.lam_g = lam_x, lam_g
+        self.last_call = (args, [torques, x, lam_x, lam_g, kept, slack, fallback, residual])
+        self.u_prev = torques
+        info = {"failures": float(self.failures), "slack_yaw": float(slack[0]),
+                "slack_sideslip": float(slack[1]), "fallback": float(fallback[0]),
+                "kkt_residual": float(residual[0])}  # fmt: skip
+        return Command(torques, time.perf_counter_ns() - start, 0, status, info)
 
     def _ipopt(self, x0, par, lbx, ubx):
         args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
@@ -280,6 +333,10 @@ class NMPC(Deployable):
                 self.phase_ns = [prepared - start, time.perf_counter_ns() - prepared]
             stats = self.qp.stats()
             qp_iterations += int(stats.get("iter_count", 0))
+            if iteration == 1:  # the residual the generated step reports
+                self.residual = float(self.kkt(H, A, grad, sol["x"], sol["lam_x"], sol["lam_a"],
+                                               self.lbg - g, self.ubg - g, lbx - x,
+                                               ubx - x))  # fmt: skip
             if not stats["success"]:
                 return x, lam_x, lam_g, False, iteration, qp_iterations
             d = np.asarray(sol["x"]).ravel()
@@ -295,27 +352,14 @@ class NMPC(Deployable):
         if self.tuning.solver != "rti" or self.tuning.rti_iterations != 1:
             raise ValueError("code generation is for the real-time iteration: solver rti, "
                              "rti_iterations 1")  # fmt: skip
-        nz, nu, nk, _, per, N = self.sizes
-        f = self.prepare
-        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-        lam_x0 = ca.MX.sym("lam_x_prev", nz + N * per)
-        lam_g0 = ca.MX.sym("lam_g_prev", self.lbg.size)
-        _, x0, lbx, ubx, par, limit = f(*args)
-        H, grad, g, A = self.qp_data(x0, par)
-        sol = self.qp(h=H, g=grad, a=A, lba=self.lbg - g, uba=self.ubg - g, lbx=lbx - x0,
-                      ubx=ubx - x0, lam_x0=lam_x0, lam_a0=lam_g0)  # fmt: skip
-        x = x0 + sol["x"]
-        upper = ca.vertcat(ca.DM.ones(4) * self.car.params.vehicle.max_friction_torque, limit)
-        torques = ca.fmin(ca.fmax(x[nz : nz + nu] * KN, 0.0), upper)
-        names_in = [*f.name_in(), "lam_x_prev", "lam_g_prev"]
-        names_out = ["torques", "x", "lam_x", "lam_g", "initialised_next", "slack"]
-        step = ca.Function(
-            "nmpc_rti_step",
-            [*args, lam_x0, lam_g0],
-            [torques, x, sol["lam_x"], sol["lam_a"], ca.DM.ones(1), x[nz + nu + nk : nz + per]],
-            names_in,
-            names_out,
-        )
+        if self.tuning.qp_max_iter is not None:
+            # measured: CasADi's generated qrqp returns -1 when it stops at max_iter, and the
+            # generated caller returns on any nonzero flag, so the C step would end there
+            raise ValueError("a QP iteration budget (qp_max_iter) cannot be generated yet: "
+                             "CasADi's C returns from the whole step when qrqp stops at its "
+                             "budget; the budget runs in Python only")  # fmt: skip
+        nz, _, _, _, per, N = self.sizes
+        step = self.rti_step
         torque = TORQUES
         n_w = nz + N * per
         plan = f"{n_w} (z_0, then per interval u, kappa, slacks, z_next; scaled)"
@@ -340,6 +384,13 @@ class NMPC(Deployable):
             Port("lam_g", "-", "constraint multipliers"),
             Port("initialised_next", "-", "1: feed back as initialised"),
             Port("slack", "rad/s, m/s", "soft-envelope slacks (yaw-rate error, side slip)"),
+            Port(
+                "fallback",
+                "-",
+                "1: the QP's result failed the KKT test, the shifted plan "
+                "was applied (controllers.nmpc_step)",
+            ),
+            Port("kkt_residual", "-", "the KKT residual of the QP's result"),
         )
         memory = {"torques": "u_prev", "x": "x_prev", "lam_x": "lam_x_prev",
                   "lam_g": "lam_g_prev", "initialised_next": "initialised"}  # fmt: skip
@@ -365,6 +416,8 @@ class NMPC(Deployable):
         x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
         limit = float(limits[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
+        if self.tuning.solver == "rti" and self.tuning.qp_max_iter is not None:
+            return self._budgeted(start, args + memory[1:])
         sqp_steps = 0
         if self.tuning.solver == "ipopt":
             x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)
@@ -383,10 +436,11 @@ class NMPC(Deployable):
             # a plan whose model went non-finite is dropped: the next step starts cold
             self.x_prev = x0 if initialised and not self.diverged else None
         u = np.clip(u, 0.0, np.r_[np.full(4, self.car.params.vehicle.max_friction_torque), limit])
-        slack = x[nz + nu + nk : nz + per] if ok else np.zeros(ns)
+        slack = x[nz + nu + nk : nz + nu + nk + ns] if ok else np.zeros(ns)
         if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:
             self.last_call = (args + memory[1:],
-                              [u, x, lam_x, lam_g, np.ones(1), slack])  # fmt: skip
+                              [u, x, lam_x, lam_g, np.ones(1), slack, np.zeros(1),
+                               np.array([self.residual])])  # fmt: skip
         self.u_prev = u
         info = {
             "failures": float(self.failures),

@@ -127,3 +127,13 @@ def test_harness_times_each_samples_fastest_replay_and_names_the_slowest(package
     assert len(set(samples)) == 5 and all(0 <= k < report["steps"] for k in samples)
     times = [us for _, us in worst]
     assert times == sorted(times, reverse=True) and times[0] == pytest.approx(fastest["max"])
+
+
+def test_a_qp_budget_is_refused_with_its_reason(car, tmp_path):
+    from controllers.registry import CONTROLLERS
+    from workbench.deploy.targets import DeployError
+
+    tuning = CONTROLLERS["nmpc"].preset("energy_rti").model_copy(update={"qp_max_iter": 5})
+    with pytest.raises(DeployError, match="qp_max_iter"):
+        generate(car, "nmpc", tuning, tmp_path / "nmpc_budget", SimulationSettings())
+    assert not (tmp_path / "nmpc_budget").exists()

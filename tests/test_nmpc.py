@@ -99,3 +99,22 @@ def test_long_horizon_recovers_at_least_what_phased_regen_does(car, sim20):
         decel *= m_n["braking_energy_J"] / m_p["braking_energy_J"]
     assert m_n["braking_energy_J"] == pytest.approx(m_p["braking_energy_J"], rel=1e-4)
     assert m_n["recuperated_energy_J"] >= m_p["recuperated_energy_J"]
+
+
+def _braking_run(car, sim20, **tuning):
+    nmpc = NMPC(car, NMPCTuning(solver="rti", horizon=10, **tuning))
+    return sim20.run(resolve_driver(car, short(1.72)), nmpc), nmpc
+
+
+def test_a_generous_qp_budget_is_the_unbudgeted_loop_and_a_tight_one_falls_back(car, sim20):
+    """Through the one-Function step (controllers.nmpc_step) with a budget qrqp never reaches,
+    every QP passes the KKT test and the closed loop is the unbudgeted one; with a budget of
+    one iteration the samples that need more fall back (the shifted plan), counted, and the
+    run completes."""
+    free, _ = _braking_run(car, sim20)
+    generous, g = _braking_run(car, sim20, qp_max_iter=1000)
+    assert g.failures == 0
+    np.testing.assert_allclose(generous.trace["M_rb_cmd"], free.trace["M_rb_cmd"], atol=1e-6)
+    tight, t = _braking_run(car, sim20, qp_max_iter=1)
+    assert tight.status == "ok" and t.failures > 0
+    assert t.failures == int((tight.trace["stat_fallback"] > 0.5).sum())

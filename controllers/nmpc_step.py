@@ -1,0 +1,133 @@
+"""The NMPC's real-time iteration as one CasADi Function: the step the generated C runs and,
+with an iteration budget, the step the Python controller runs too (the same code, so the same
+fallbacks in both).
+
+One sample: prepare (bounds, parameters, the shifted plan), the Gauss-Newton QP at the shifted
+plan, one ``qrqp`` solve warm started from the previous multipliers, then the acceptance test:
+the QP's result is used only if it satisfies the QP's KKT conditions to a tolerance (primal
+feasibility, stationarity, multiplier signs and complementarity; any NaN fails). A QP that the
+iteration budget stopped short, or one that failed, is a **fallback**: the torques of the
+shifted previous plan (before the first solve: the previous command), that plan and the
+previous multipliers kept for the next sample; the step says so in its ``fallback`` result.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+
+from models.limits import KN
+
+BIG = 1e9  # a bound beyond this is infinite: distances are capped at it (inf * 0 is NaN)
+
+
+def kkt_residual(
+    H: Any,
+    grad: Any,
+    A: Any,
+    d: Any,
+    lam_x: Any,
+    lam_a: Any,
+    lba: Any,
+    uba: Any,
+    lbd: Any,
+    ubd: Any,
+) -> Any:
+    """The largest violation of the KKT conditions of min 1/2 d'Hd + grad'd subject to
+    lba <= A d <= uba, lbd <= d <= ubd at (d, lam_x, lam_a), in CasADi's sign convention (a
+    multiplier > 0 at an upper bound, < 0 at a lower one): primal infeasibility, stationarity
+    H d + grad + A'lam_a + lam_x, and each multiplier times its distance to the bound it
+    belongs to (which also catches a wrong sign). +inf where anything is NaN."""
+    Ad = ca.mtimes(A, d)
+    stationarity = ca.mtimes(H, d) + grad + ca.mtimes(A.T, lam_a) + lam_x
+    parts = [ca.mmax(ca.fabs(stationarity))]
+    for value, lower, upper, lam in ((Ad, lba, uba, lam_a), (d, lbd, ubd, lam_x)):
+        lo, hi = ca.fmax(lower, -BIG), ca.fmin(upper, BIG)
+        parts += [
+            ca.mmax(ca.fmax(lo - value, 0.0)),
+            ca.mmax(ca.fmax(value - hi, 0.0)),
+            ca.mmax(ca.fmax(lam, 0.0) * ca.fmin(ca.fabs(hi - value), BIG)),
+            ca.mmax(ca.fmax(-lam, 0.0) * ca.fmin(ca.fabs(value - lo), BIG)),
+        ]
+    worst = parts[0]
+    for part in parts[1:]:
+        worst = ca.fmax(worst, part)
+    # fmax and mmax pass NaN over: count NaNs in the data and fail on any
+    nans = sum(ca.sum1(v != v) for v in (d, lam_x, lam_a, stationarity, Ad))
+    return ca.if_else(nans > 0, ca.inf, worst)
+
+
+def kkt_function(qp_data: ca.Function, n_g: int) -> ca.Function:
+    """:func:`kkt_residual` as a Function of (H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    with the QP data's sparsity (what the Python RTI reports beside the C step's)."""
+    H = ca.MX.sym("H", qp_data.sparsity_out(0))
+    A = ca.MX.sym("A", qp_data.sparsity_out(3))
+    n = H.shape[0]
+    vectors = [ca.MX.sym(name, size) for name, size in (
+        ("grad", n), ("d", n), ("lam_x", n), ("lam_a", n_g), ("lba", n_g), ("uba", n_g),
+        ("lbd", n), ("ubd", n))]  # fmt: skip
+    grad, d, lam_x, lam_a, lba, uba, lbd, ubd = vectors
+    residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    return ca.Function("nmpc_kkt", [H, A, *vectors], [residual])
+
+
+def rti_step_function(
+    prepare: ca.Function,
+    qp_data: ca.Function,
+    qp: ca.Function,
+    qp_cold: ca.Function | None,
+    lbg: Any,
+    ubg: Any,
+    sizes: tuple[int, ...],
+    max_friction_torque: float,
+    tolerance: float,
+) -> ca.Function:
+    """``nmpc_rti_step``: prepare's arguments and the previous multipliers -> torques [N m],
+    the plan, its multipliers, ``initialised_next``, the slacks, ``fallback`` (1: the QP's
+    result was not accepted, see the module docstring) and the KKT residual. ``qp_cold``: the
+    QP solver of the first sample (a cold start needs many more iterations than a warm one:
+    137 against a median of 1 on the paper's scenario 2), else ``qp`` for every sample."""
+    nz, nu, nk, ns, per, N = sizes
+    args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
+    named = dict(zip(prepare.name_in(), args, strict=True))
+    lam_x0 = ca.MX.sym("lam_x_prev", nz + N * per)
+    lam_g0 = ca.MX.sym("lam_g_prev", len(lbg))
+    x0, x0_rti, lbx, ubx, par, limit = prepare(*args)
+    H, grad, g, A = qp_data(x0_rti, par)
+    lba, uba, lbd, ubd = lbg - g, ubg - g, lbx - x0_rti, ubx - x0_rti
+    qp_args = [H, grad, A, lba, uba, lbd, ubd, ca.MX(), lam_x0, lam_g0, ca.MX(), ca.MX()]
+    initialised = named["initialised"]
+    if qp_cold is None:
+        out = qp(*qp_args)
+    else:  # one branch evaluated: the budgeted QP when warm, the full one when cold
+        switch = ca.Function.if_else("nmpc_qp_switch", qp, qp_cold)
+        out = switch(initialised > 0.5, *qp_args)
+    names = qp.name_out()
+    d, lam_a, lam_x = (out[names.index(k)] for k in ("x", "lam_a", "lam_x"))
+    residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    ok = residual <= tolerance
+    x = x0_rti + d
+    upper = ca.vertcat(ca.DM.ones(4) * max_friction_torque, limit)
+    planned = x[nz : nz + nu] * KN
+    shifted = ca.if_else(initialised > 0.5, x0[nz : nz + nu] * KN, named["u_prev"])
+    torques = ca.fmin(ca.fmax(ca.if_else(ok, planned, shifted), 0.0), upper)
+    finite = ca.sum1(g != g) == 0
+    # a fallback keeps the shifted plan (a plan that left the model's domain: a cold start)
+    kept = ca.if_else(ca.logic_and(initialised > 0.5, finite), 1.0, 0.0)
+    return ca.Function(
+        "nmpc_rti_step",
+        [*args, lam_x0, lam_g0],
+        [
+            torques,
+            ca.if_else(ok, x, x0),
+            ca.if_else(ok, lam_x, lam_x0),
+            ca.if_else(ok, lam_a, lam_g0),
+            ca.if_else(ok, 1.0, kept),
+            ca.if_else(ok, x[nz + nu + nk : nz + nu + nk + ns], ca.DM.zeros(ns)),
+            ca.if_else(ok, 0.0, 1.0),
+            residual,
+        ],
+        [*prepare.name_in(), "lam_x_prev", "lam_g_prev"],
+        ["torques", "x", "lam_x", "lam_g", "initialised_next", "slack", "fallback", "kkt_residual"],
+    )
