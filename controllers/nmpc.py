@@ -22,7 +22,9 @@ shifted previous solution, with the Gauss-Newton Hessian of the least-squares te
 reward and the L1 prices enter through their gradient only) and each QP solved by CasADi's
 active-set ``qrqp``. Iterated (``rti_iterations``), the SQP converges to ipopt's KKT point: a
 fixed point of the step is one whatever the Hessian. Both warm start from the shifted primal
-and dual solution; a failed solve applies the shifted previous plan and is counted.
+and dual solution; a failed solve applies the shifted previous plan and is counted. With an
+iteration budget (``qp_max_iter``) the RTI runs as the one Function of
+:mod:`controllers.nmpc_step`, whose KKT test of the QP's result decides the fallback.
 """
 
 from __future__ import annotations
@@ -71,9 +73,10 @@ class NMPCTuning(Tuning):
     qp_max_iter: int | None = Field(
         default=None,
         ge=1,
-        description="the RTI's iteration budget: qrqp's active-set iterations per QP; a QP it "
-        "stops short is a fallback, judged by the same KKT test in Python and the generated C "
-        "(controllers.nmpc_step); none: qrqp's own limit (1000) and its success flag [-]",
+        description="the RTI's iteration budget: qrqp's active-set iterations per warm QP; the "
+        "controller then runs the one-Function step (controllers.nmpc_step) whose KKT test "
+        "decides the fallback, as the generated C does (a budget is not generated to C yet); "
+        "none: qrqp's own limit (1000) and its success flag [-]",
     )
     # measured: qrqp reports success on a few QPs whose result misses the KKT conditions by up
     # to ~0.09 (a bound violated by 6e-4; paper scenario 2 near the end of braking, 0.057 in

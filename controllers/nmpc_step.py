@@ -1,6 +1,6 @@
 """The NMPC's real-time iteration as one CasADi Function: the step the generated C runs and,
 with an iteration budget, the step the Python controller runs too (the same code, so the same
-fallbacks in both).
+fallbacks; a budget is not generated to C yet, see ``NMPC.deployment``).
 
 One sample: prepare (bounds, parameters, the shifted plan), the Gauss-Newton QP at the shifted
 plan, one ``qrqp`` solve warm started from the previous multipliers, then the acceptance test:
