@@ -28,8 +28,9 @@ from models.build import CarModel
 from workbench.deploy import codegen
 from workbench.deploy.targets import DRIVEN, PLANT_DRIVER, VSE_TARGET, generate, paper_scenario_2
 from workbench.files import atomic_path
+from workbench.sim.metrics import run_metrics, with_deviation
 from workbench.sim.scenarios import resolve_driver
-from workbench.sim.simulator import SimulationSettings, Simulator
+from workbench.sim.simulator import RunResult, SimulationSettings, Simulator
 from workbench.studies.load import load_study
 from workbench.studies.runner import run_all
 
@@ -80,13 +81,37 @@ def _python_run(car: CarModel, entry: Entry) -> np.ndarray:
         _, step_us = target.record(target.build(car, settings), controller, simulator, driver)
         assert step_us is not None  # the driven targets time their own steps
         return step_us
+    return _controller_run(car, entry).trace["solve_time_us"].dropna().to_numpy()
+
+
+def _controller_run(car: CarModel, entry: Entry) -> RunResult:
+    """The entry's controller (Python) on the paper's scenario 2 at the entry's rate."""
+    simulator = Simulator(car, SimulationSettings(controller_rate_hz=entry.rate_hz))
+    driver = resolve_driver(car, paper_scenario_2())
     spec = CONTROLLERS[entry.controller]
-    result = simulator.run(driver, spec.build(car, spec.tuning.model_validate(entry.tuning)))
-    return result.trace["solve_time_us"].dropna().to_numpy()
+    return simulator.run(driver, spec.build(car, spec.tuning.model_validate(entry.tuning)))
+
+
+def closed_loop_figures(entry: Entry, result: RunResult) -> dict:
+    """What the entry's choice gives in the closed loop (its ``result`` on scenario 2, Python):
+    recuperated energy [kJ], largest deviation [m] and the fallbacks its controller took."""
+    dt = 1.0 / entry.rate_hz
+    metrics = run_metrics(with_deviation(result.trace, dt), paper_scenario_2().braking.t_start, dt)
+    return {
+        "energy_kJ": metrics["recuperated_energy_J"] / 1e3,
+        "max_deviation_m": metrics["max_deviation_m"],
+        "fallbacks": sum(status == "fallback" for status in result.controller_status),
+        "status": result.status,
+    }
 
 
 def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
     """Python and (if generated) C µs per step for one entry."""
+    if not entry.generated and entry.controller not in DRIVEN:
+        run = _controller_run(car, entry)
+        python_us = run.trace["solve_time_us"].dropna().to_numpy()
+        return {"python_us": percentiles(python_us), "c_us": None,
+                "closed_loop": closed_loop_figures(entry, run)}  # fmt: skip
     if not entry.generated:
         return {"python_us": percentiles(_python_run(car, entry)), "c_us": None}
     tuning = (
@@ -114,6 +139,8 @@ def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
     if iterations is not None and iterations.any():
         figures["iterations"] = {"median": float(np.median(iterations)),
                                  "max": float(iterations.max())}  # fmt: skip
+    if entry.controller not in DRIVEN:  # the package's own run is not kept: run it again
+        figures["closed_loop"] = closed_loop_figures(entry, _controller_run(car, entry))
     return figures
 
 
@@ -230,6 +257,17 @@ def markdown(figures: dict) -> str:
         lines.append(f"| {name} | {cell(f['python_us'])} | {cell(c)} | "
                      f"{cell(f.get('c_us_raw'))} | {ratio} | {error} | "
                      f"{figures['notes'][name]} |")  # fmt: skip
+    lines += ["", "The candidates in the closed loop (the same scenario, Python): what each choice "
+              "recovers and how far the car leaves its path, beside its cost.", "",
+              "| candidate | Python µs | C µs (per-sample min) | fallbacks | energy [kJ] | "
+              "max deviation [m] |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for name, f in figures["controllers"].items():
+        loop = f.get("closed_loop")
+        if loop is None:
+            continue
+        lines.append(f"| {name} | {cell(f['python_us'])} | {cell(f['c_us'])} | "
+                     f"{loop['fallbacks']} | {loop['energy_kJ']:.1f} | "
+                     f"{loop['max_deviation_m']:.2f} |")  # fmt: skip
     lines += [
         "",
         "The slowest C samples (recorded sample: µs of its fastest replay, the "
