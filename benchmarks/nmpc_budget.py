@@ -1,9 +1,10 @@
 """The NMPC real-time iteration with an iteration budget: fallbacks, closed loop and step cost.
 
-Run: ``.venv/bin/python benchmarks/nmpc_budget.py [--tolerance T] [BUDGET ...]`` (default
-budgets 1000 20 10 5 2). Each runs the paper's scenario 2 (1.18 m/s^2 while cornering on mu
-0.3, 20 s, 100 Hz) with the ``energy_rti`` tuning and ``qp_max_iter`` = BUDGET (the first
-line: no budget, qrqp's own limit and success flag), and prints the recuperated energy, the
+Run: ``.venv/bin/python benchmarks/nmpc_budget.py [--qp-solver hpipm] [--tolerance T]
+[BUDGET ...]`` (default budgets 1000 20 10 5 2). Each runs the paper's scenario 2 (1.18 m/s^2
+while cornering on mu 0.3, 20 s, 100 Hz) with the ``energy_rti`` tuning, the QP solver named
+(qrqp unless told) and ``qp_max_iter`` = BUDGET (the first line: no budget, the solver's own
+limit and success flag), and prints the recuperated energy, the
 largest deviation, the fallbacks, the Python step's median / p99 / max µs and the 99th
 percentile of the accepted QPs' KKT residual. The C step of a budget is
 ``workbench codegen nmpc`` of the same tuning. Figures are measured, not asserted.
@@ -28,11 +29,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("budgets", nargs="*", type=int, default=[1000, 20, 10, 5, 2])
     parser.add_argument("--tolerance", type=float, default=None, help="kkt_tolerance")
+    parser.add_argument("--qp-solver", default="qrqp", help="qp_solver of the tuning")
     options = parser.parse_args()
     car = build_model()
     simulator = Simulator(car, SimulationSettings())
     driver = resolve_driver(car, paper_scenario_2())
-    base = CONTROLLERS["nmpc"].preset("energy_rti")
+    base = (
+        CONTROLLERS["nmpc"].preset("energy_rti").model_copy(update={"qp_solver": options.qp_solver})
+    )
     if options.tolerance is not None:
         base = base.model_copy(update={"kkt_tolerance": options.tolerance})
     print(f"{'budget':>6s} {'energy kJ':>9s} {'max dev m':>9s} {'fallbacks':>9s} "

@@ -32,7 +32,11 @@ class Deployment:
 
     ``memory`` maps a result to the argument it becomes at the next sample (e.g. P -> P_prev);
     ``tolerance`` is the relative agreement required of the C results (floored at
-    ``tolerance`` times each result's largest magnitude over the trace).
+    ``tolerance`` times each result's largest magnitude over the trace); ``libraries``: the
+    libraries of the installed casadi the C links (none: C99 and libm only); ``judged``: the
+    QP solvers inside the step whose failure the step judges itself (its results say so), so
+    their flag must not end the step (CasADi's generated caller returns on it, while its
+    Python evaluation goes on).
     """
 
     name: str  # C identifier prefix: regen_<name>_step
@@ -42,6 +46,8 @@ class Deployment:
     summary: str
     tolerance: float
     memory: dict[str, str] = field(default_factory=dict)
+    libraries: tuple[str, ...] = ()
+    judged: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         f = self.function

@@ -47,6 +47,11 @@ from models.ocp import stage_functions
 
 Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for conditioning
 KAPPA_SCALE = 0.05
+# HPIPM's "balance" preset; measured on the paper's scenario 2 (energy_rti): "speed" and
+# "speed_abs" end 916 of 2000 QPs without converging (at a minimum step or the iteration limit,
+# also with 50 iterations), "balance" and "robust" none, balance in fewer iterations (median 8,
+# max 20) and without robust's slower LQ factorisations
+HPIPM_OPTIONS: dict[str, Any] = {"mode": "balance"}
 
 
 class NMPCTuning(Tuning):
@@ -58,6 +63,12 @@ class NMPCTuning(Tuning):
         default="ipopt",
         description="ipopt to convergence, or the real-time iteration (Gauss-Newton SQP "
         "steps on one QP each) [-]",
+    )
+    qp_solver: Literal["qrqp", "hpipm"] = Field(
+        default="qrqp",
+        description="the RTI's QP solver: qrqp (CasADi's active set on the whole QP) or hpipm "
+        "(a Riccati interior point on the stage structure; the previous torques become states) "
+        "[-]",
     )
     max_iter: int = Field(default=100, ge=0, description="ipopt iterations per sample [-]")
     tolerance: float = Field(default=1e-8, gt=0.0, description="ipopt's tol (its default) [-]")
@@ -73,10 +84,10 @@ class NMPCTuning(Tuning):
     qp_max_iter: int | None = Field(
         default=None,
         ge=1,
-        description="the RTI's iteration budget: qrqp's active-set iterations per warm QP; the "
-        "controller then runs the one-Function step (controllers.nmpc_step) whose KKT test "
-        "decides the fallback, as the generated C does (a budget is not generated to C yet); "
-        "none: qrqp's own limit (1000) and its success flag [-]",
+        description="the RTI's iteration budget per warm QP (qrqp's active-set or HPIPM's "
+        "interior-point iterations); the controller then runs the one-Function step "
+        "(controllers.nmpc_step) whose KKT test decides the fallback, the step the generated C "
+        "runs; none: the solver's own limit and its success flag [-]",
     )
     # measured: qrqp reports success on a few QPs whose result misses the KKT conditions by up
     # to ~0.09 (a bound violated by 6e-4; paper scenario 2 near the end of braking, 0.057 in
@@ -132,33 +143,36 @@ class NMPC(Deployable):
         step, point = stage_functions(self.car, tu.dt)
         N = tu.horizon
         nz, nu, nk, ns = 5, 5, 4, 2
-        per = nu + nk + ns + nz  # one interval's block: u_k, kappa_k, slacks, z_{k+1}
-        w = ca.MX.sym("w", nz + N * per)
+        # hpipm needs a Hessian block-diagonal per stage: the input-rate term's u_{k-1} is then
+        # a state (lifted), and each stage's dynamics rows come before its other rows
+        lifted = tu.qp_solver == "hpipm"
+        nx = nz + nu if lifted else nz  # one stage's state block: z_k (and u_{k-1})
+        per = nu + nk + ns + nx  # one interval's block: u_k, kappa_k, slacks, x_{k+1}
+        w = ca.MX.sym("w", nx + N * per)
         par = ca.MX.sym("p", 5 + nu)  # delta, decel, r_des, v_des, mu, u_prev
         delta, decel, r_des, v_des, mu = (par[i] for i in range(5))
-        u_prev = par[5:]
         scale = ca.DM(Z_SCALE)
         # the objective is sum(residuals^2) + rest: the residuals give RTI its Gauss-Newton
         # Hessian, the rest (energy reward, friction and slack prices) only its gradient
         residuals: list[Any] = []
         rest: Any = 0.0
-        # z_0 is pinned by its bounds (lbx = ubx); a second, equal row would make the QP's
+        # x_0 is pinned by its bounds (lbx = ubx); a second, equal row would make the QP's
         # active constraints dependent
         g, lbg, ubg = [], [], []
         z_k = w[:nz] * scale
-        u_last = u_prev
+        u_last = w[nz:nx] if lifted else par[5:]
         for k in range(N):
-            base = nz + k * per
+            base = nx + k * per
             u_k = w[base : base + nu]
             kappa_k = w[base + nu : base + nu + nk] * KAPPA_SCALE
             s_k = w[base + nu + nk : base + nu + nk + ns]
-            z_next = w[base + nu + nk + ns : base + per] * scale
+            z_next = w[base + nu + nk + ns : base + nu + nk + ns + nz] * scale
             qs, du, power = point(z_k, u_k, kappa_k, delta, mu)
             yaw_err = z_k[Reduced.r] - r_des
             v_err = z_k[Reduced.v] - v_des
-            g += [qs, yaw_err - s_k[0], -yaw_err - s_k[0], v_err - s_k[1], -v_err - s_k[1]]
-            lbg += [0.0] * 4 + [-ca.inf] * 4
-            ubg += [0.0] * 4 + [tu.yaw_error_bound] * 2 + [tu.sideslip_bound] * 2
+            rows = [qs, yaw_err - s_k[0], -yaw_err - s_k[0], v_err - s_k[1], -v_err - s_k[1]]
+            lb_rows = [0.0] * 4 + [-ca.inf] * 4
+            ub_rows = [0.0] * 4 + [tu.yaw_error_bound] * 2 + [tu.sideslip_bound] * 2
             residuals += [
                 np.sqrt(tu.dt * tu.w_decel) * (du + decel),
                 np.sqrt(tu.dt * tu.w_yaw) * yaw_err,
@@ -170,10 +184,22 @@ class NMPC(Deployable):
                 + tu.w_friction * ca.sum1(u_k[:4])
                 + tu.w_slack * ca.sum1(s_k)
             )
-            u_last = u_k
-            g.append(z_next - step(z_k, kappa_k, delta, mu))
-            lbg += [0.0] * nz
-            ubg += [0.0] * nz
+            dynamics = [z_next - step(z_k, kappa_k, delta, mu)]
+            if lifted:
+                u_next = w[base + per - nu : base + per]
+                dynamics.append(u_next - u_k)
+                u_last = u_next
+            else:
+                u_last = u_k
+            zeros = [0.0] * nx
+            if lifted:
+                g += dynamics + rows
+                lbg += zeros + lb_rows
+                ubg += zeros + ub_rows
+            else:
+                g += rows + dynamics
+                lbg += lb_rows + zeros
+                ubg += ub_rows + zeros
             z_k = z_next
         res, G = ca.vertcat(*residuals), ca.vertcat(*g)
         J = ca.sumsqr(res) + rest
@@ -194,24 +220,49 @@ class NMPC(Deployable):
             self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
         else:
             jac_res = ca.jacobian(res, w)
-            hessian = 2 * ca.mtimes(jac_res.T, jac_res) + tu.rti_regularization * ca.MX.eye(
-                w.numel()
+            # the lifted torques are not regularised: eliminated through u_next = u_k, the
+            # lifted QP is then the unlifted one exactly
+            regularised = np.ones(w.numel())
+            if lifted:
+                regularised[nz:nx] = 0.0
+                for k in range(N):
+                    regularised[nx + k * per + per - nu : nx + (k + 1) * per] = 0.0
+            hessian = 2 * ca.mtimes(jac_res.T, jac_res) + ca.diag(
+                tu.rti_regularization * regularised
             )
             self.qp_data = ca.Function(
                 "nmpc_qp_data", [w, par], [hessian, ca.gradient(J, w), G, ca.jacobian(G, w)]
             )
-            sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(3)}
-            qp_opts: dict[str, Any] = {"print_iter": False, "print_header": False,
-                                       "print_info": False, "error_on_fail": False}  # fmt: skip
-            self.qp_cold = None
-            if tu.qp_max_iter is not None:  # the cold start keeps qrqp's own limit
-                self.qp_cold = ca.conic("nmpc_qp_cold", "qrqp", sparsity, qp_opts)
-                qp_opts["max_iter"] = tu.qp_max_iter
-            self.qp = ca.conic("nmpc_qp", "qrqp", sparsity, qp_opts)
+            self.qp, self.qp_cold = self._qp_solvers(nx, per - nx, len(lb_rows))
             self.kkt = kkt_function(self.qp_data, len(lbg))
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
-        self.sizes = (nz, nu, nk, ns, per, N)
+        self.sizes = (nx, nu, nk, ns, per, N)
         self.prepare = self._prepare_function()
+
+    def _qp_solvers(self, nx: int, n_stage: int, n_rows: int) -> tuple[ca.Function, Any]:
+        """The RTI's QP solver and, with a budget, the cold start's (the budget applies to the
+        warm QPs only; a cold start keeps the solver's own limit). ``n_stage``: one stage's
+        decisions besides its state, ``n_rows``: its rows besides the dynamics."""
+        tu, N = self.tuning, self.tuning.horizon
+        sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(3)}
+        opts: dict[str, Any] = {"error_on_fail": False}
+        if tu.qp_solver == "qrqp":
+            opts |= {"print_iter": False, "print_header": False, "print_info": False}
+            budget = "max_iter"
+        else:
+            # the stage structure, given rather than detected: [x_0, u_0, x_1, ..., x_N]
+            opts |= {"N": N, "nx": [nx] * (N + 1), "nu": [n_stage] * N + [0],
+                     "ng": [n_rows] * N + [0],
+                     "hpipm": dict(HPIPM_OPTIONS)}  # fmt: skip
+            budget = "hpipm.iter_max"
+        cold = None
+        if tu.qp_max_iter is not None:
+            cold = ca.conic("nmpc_qp_cold", tu.qp_solver, sparsity, opts)
+            if budget == "max_iter":
+                opts["max_iter"] = tu.qp_max_iter
+            else:
+                opts["hpipm"] = dict(HPIPM_OPTIONS, iter_max=tu.qp_max_iter)
+        return ca.conic("nmpc_qp", tu.qp_solver, sparsity, opts), cold
 
     def _prepare_function(self) -> ca.Function:
         """``nmpc_prepare``: bounds, parameters and the initial guess for one sample.
@@ -221,29 +272,31 @@ class NMPC(Deployable):
         it within the bounds with the measured z_0 (ipopt's start), x0_rti keeps the predicted
         z_0 (RTI linearises there; the measurement enters through the bounds)."""
         car = self.car
-        nz, nu, nk, ns, per, N = self.sizes
+        nx, nu, nk, ns, per, N = self.sizes
+        nz = Reduced.size()
         z, u_prev = ca.SX.sym("z", nz), ca.SX.sym("u_prev", nu)
         delta, decel, r_des = ca.SX.sym("delta"), ca.SX.sym("decel"), ca.SX.sym("r_des")
         beta_des, charge, mu = ca.SX.sym("beta_des"), ca.SX.sym("charge_limit"), ca.SX.sym("mu")
-        x_prev, initialised = ca.SX.sym("x_prev", nz + N * per), ca.SX.sym("initialised")
+        x_prev, initialised = ca.SX.sym("x_prev", nx + N * per), ca.SX.sym("initialised")
         u_f = z[Reduced.u_f]
         omega = u_f / car.params.vehicle.R
         limit = motor_torque_limit(omega, car.powertrain.regen_limit(omega), charge)
         peak = car.vehicle.tyre.peak_slips(mu)[0] / KAPPA_SCALE
         inf = ca.DM.inf
         lo = ca.vertcat(ca.DM.zeros(nu), -peak * ca.DM.ones(nk), ca.DM.zeros(ns),
-                        0.1 / Z_SCALE[0], -inf(nz - 1))  # fmt: skip  # the car keeps moving
+                        0.1 / Z_SCALE[0], -inf(nx - 1))  # fmt: skip  # the car keeps moving
         hi = ca.vertcat(ca.DM.ones(4) * car.params.vehicle.max_friction_torque / KN, limit / KN,
-                        peak * ca.DM.ones(nk), inf(ns), inf(nz))  # fmt: skip
-        z_scaled = z / ca.DM(Z_SCALE)
-        lbx = ca.vertcat(z_scaled, ca.repmat(lo, N, 1))
-        ubx = ca.vertcat(z_scaled, ca.repmat(hi, N, 1))
-        blocks = x_prev[nz:]
-        shifted = ca.vertcat(blocks[per - nz : per], blocks[per:], blocks[(N - 1) * per :])
-        cold = ca.vertcat(z_scaled, ca.repmat(ca.vertcat(ca.DM.zeros(per - nz), z_scaled), N, 1))
+                        peak * ca.DM.ones(nk), inf(ns), inf(nx))  # fmt: skip
+        # the measured state (and, lifted, the previous command)
+        state = ca.vertcat(z / ca.DM(Z_SCALE), u_prev[: nx - nz] / KN)
+        lbx = ca.vertcat(state, ca.repmat(lo, N, 1))
+        ubx = ca.vertcat(state, ca.repmat(hi, N, 1))
+        blocks = x_prev[nx:]
+        shifted = ca.vertcat(blocks[per - nx : per], blocks[per:], blocks[(N - 1) * per :])
+        cold = ca.vertcat(state, ca.repmat(ca.vertcat(ca.DM.zeros(per - nx), state), N, 1))
         guess = ca.if_else(initialised > 0.5, shifted, cold)
         x0 = ca.fmin(ca.fmax(guess, lbx), ubx)
-        x0_rti = ca.vertcat(guess[:nz], x0[nz:])
+        x0_rti = ca.vertcat(guess[:nx], x0[nx:])
         par = ca.vertcat(delta, decel, r_des, u_f * ca.tan(beta_des), mu, u_prev / KN)
         names = ["z", "delta", "decel", "r_des", "beta_des", "charge_limit", "mu", "u_prev",
                  "x_prev", "initialised"]  # fmt: skip
@@ -276,9 +329,12 @@ class NMPC(Deployable):
 
     def _budgeted(self, start: int, args: list) -> Command:
         """One real-time iteration through :attr:`rti_step` (the generated C's code), its QP
-        within the ``qp_max_iter`` budget; a fallback is the step's own. (The Function does not
-        report the QP's iterations: the step's ``iterations`` are 0.)"""
+        within the ``qp_max_iter`` budget; a fallback is the step's own. Its ``iterations``:
+        those of the QP solver the step ran (the budgeted one when warm, else the cold
+        start's), read from that solver's statistics."""
         out = self.rti_step(*args)
+        ran = self.qp if args[9] > 0.5 else self.qp_cold
+        iterations = int(ran.stats().get("iter_count", 0))
         torques, x, lam_x, lam_g, kept, slack, fallback, residual = (
             np.asarray(v).ravel() for v in out
         )
@@ -293,7 +349,7 @@ class NMPC(Deployable):
         info = {"failures": float(self.failures), "slack_yaw": float(slack[0]),
                 "slack_sideslip": float(slack[1]), "fallback": float(fallback[0]),
                 "kkt_residual": float(residual[0])}  # fmt: skip
-        return Command(torques, time.perf_counter_ns() - start, 0, status, info)
+        return Command(torques, time.perf_counter_ns() - start, iterations, status, info)
 
     def _ipopt(self, x0, par, lbx, ubx):
         args = {"x0": x0, "p": par, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
@@ -355,17 +411,12 @@ class NMPC(Deployable):
         if self.tuning.solver != "rti" or self.tuning.rti_iterations != 1:
             raise ValueError("code generation is for the real-time iteration: solver rti, "
                              "rti_iterations 1")  # fmt: skip
-        if self.tuning.qp_max_iter is not None:
-            # measured: CasADi's generated qrqp returns -1 when it stops at max_iter, and the
-            # generated caller returns on any nonzero flag, so the C step would end there
-            raise ValueError("a QP iteration budget (qp_max_iter) cannot be generated yet: "
-                             "CasADi's C returns from the whole step when qrqp stops at its "
-                             "budget; the budget runs in Python only")  # fmt: skip
-        nz, _, _, _, per, N = self.sizes
+        nx, _, _, _, per, N = self.sizes
         step = self.rti_step
         torque = TORQUES
-        n_w = nz + N * per
-        plan = f"{n_w} (z_0, then per interval u, kappa, slacks, z_next; scaled)"
+        n_w = nx + N * per
+        state = "z" if nx == Reduced.size() else "z and the previous torques"
+        plan = f"{n_w} (x_0, then per interval u, kappa, slacks, x_next; x: {state}; scaled)"
         inputs = ports(
             "z",
             "delta",
@@ -397,19 +448,24 @@ class NMPC(Deployable):
         )
         memory = {"torques": "u_prev", "x": "x_prev", "lam_x": "lam_x_prev",
                   "lam_g": "lam_g_prev", "initialised_next": "initialised"}  # fmt: skip
+        tu = self.tuning
+        solver = {"qrqp": "CasADi's qrqp (active set)", "hpipm": "HPIPM (Riccati interior point)"}
+        budget = f", at most {tu.qp_max_iter} iterations when warm" if tu.qp_max_iter else ""
         summary = (
-            f"NMPC real-time iteration, horizon {N} x {self.tuning.dt:g} s: one Gauss-Newton SQP "
-            "step on the shifted plan, its QP by CasADi's qrqp"
+            f"NMPC real-time iteration, horizon {N} x {tu.dt:g} s: one Gauss-Newton SQP "
+            f"step on the shifted plan, its QP by {solver[tu.qp_solver]}{budget}"
         )
-        return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory)
+        libraries = ("hpipm", "blasfeo") if tu.qp_solver == "hpipm" else ()
+        judged = tuple(f.name() for f in (self.qp, self.qp_cold) if f is not None)
+        return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory, libraries, judged)
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         """Solve the horizon's OCP (ipopt, or one RTI step) warm started from the shifted plan; its
         first torques."""
         start = time.perf_counter_ns()
-        nz, nu, nk, ns, per, N = self.sizes
+        nx, nu, nk, ns, per, N = self.sizes
         initialised = self.x_prev is not None
-        sizes = (nz + N * per, nz + N * per, self.lbg.size)
+        sizes = (nx + N * per, nx + N * per, self.lbg.size)
         memory = (
             [self.x_prev, self.lam_x, self.lam_g] if initialised else list(map(np.zeros, sizes))
         )
@@ -431,15 +487,15 @@ class NMPC(Deployable):
         if ok:
             self.x_prev = x
             self.lam_x, self.lam_g = lam_x, lam_g
-            u = x[nz : nz + nu] * KN
+            u = x[nx : nx + nu] * KN
         else:
             self.failures += 1
             status = "fallback"
-            u = x0[nz : nz + nu] * KN if initialised else self.u_prev  # the shifted plan
+            u = x0[nx : nx + nu] * KN if initialised else self.u_prev  # the shifted plan
             # a plan whose model went non-finite is dropped: the next step starts cold
             self.x_prev = x0 if initialised and not self.diverged else None
         u = np.clip(u, 0.0, np.r_[np.full(4, self.car.params.vehicle.max_friction_torque), limit])
-        slack = x[nz + nu + nk : nz + nu + nk + ns] if ok else np.zeros(ns)
+        slack = x[nx + nu + nk : nx + nu + nk + ns] if ok else np.zeros(ns)
         if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:
             self.last_call = (args + memory[1:],
                               [u, x, lam_x, lam_g, np.ones(1), slack, np.zeros(1),

@@ -1,9 +1,10 @@
 """The NMPC's real-time iteration as one CasADi Function: the step the generated C runs and,
 with an iteration budget, the step the Python controller runs too (the same code, so the same
-fallbacks; a budget is not generated to C yet, see ``NMPC.deployment``).
+fallbacks).
 
 One sample: prepare (bounds, parameters, the shifted plan), the Gauss-Newton QP at the shifted
-plan, one ``qrqp`` solve warm started from the previous multipliers, then the acceptance test:
+plan, one QP solve (``qrqp`` warm started from the previous multipliers, or HPIPM's
+interior point from its own start), then the acceptance test:
 the QP's result is used only if it satisfies the QP's KKT conditions to a tolerance (primal
 feasibility, stationarity, multiplier signs and complementarity; any NaN fails). A QP that the
 iteration budget stopped short, or one that failed, is a **fallback**: the torques of the
@@ -88,10 +89,10 @@ def rti_step_function(
     result was not accepted, see the module docstring) and the KKT residual. ``qp_cold``: the
     QP solver of the first sample (a cold start needs many more iterations than a warm one:
     137 against a median of 1 on the paper's scenario 2), else ``qp`` for every sample."""
-    nz, nu, nk, ns, per, N = sizes
+    nx, nu, nk, ns, per, N = sizes
     args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
     named = dict(zip(prepare.name_in(), args, strict=True))
-    lam_x0 = ca.MX.sym("lam_x_prev", nz + N * per)
+    lam_x0 = ca.MX.sym("lam_x_prev", nx + N * per)
     lam_g0 = ca.MX.sym("lam_g_prev", len(lbg))
     x0, x0_rti, lbx, ubx, par, limit = prepare(*args)
     H, grad, g, A = qp_data(x0_rti, par)
@@ -109,8 +110,8 @@ def rti_step_function(
     ok = residual <= tolerance
     x = x0_rti + d
     upper = ca.vertcat(ca.DM.ones(4) * max_friction_torque, limit)
-    planned = x[nz : nz + nu] * KN
-    shifted = ca.if_else(initialised > 0.5, x0[nz : nz + nu] * KN, named["u_prev"])
+    planned = x[nx : nx + nu] * KN
+    shifted = ca.if_else(initialised > 0.5, x0[nx : nx + nu] * KN, named["u_prev"])
     torques = ca.fmin(ca.fmax(ca.if_else(ok, planned, shifted), 0.0), upper)
     finite = ca.sum1(g != g) == 0
     # a fallback keeps the shifted plan (a plan that left the model's domain: a cold start)
@@ -124,7 +125,7 @@ def rti_step_function(
             ca.if_else(ok, lam_x, lam_x0),
             ca.if_else(ok, lam_a, lam_g0),
             ca.if_else(ok, 1.0, kept),
-            ca.if_else(ok, x[nz + nu + nk : nz + nu + nk + ns], ca.DM.zeros(ns)),
+            ca.if_else(ok, x[nx + nu + nk : nx + nu + nk + ns], ca.DM.zeros(ns)),
             ca.if_else(ok, 0.0, 1.0),
             residual,
         ],

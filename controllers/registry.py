@@ -171,7 +171,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             },
             step_us=_nmpc_step_us,
             bench=(
-                BenchEntry("nmpc_rti", ENERGY_RTI, note="energy_rti, horizon 20 x 50 ms"),
+                BenchEntry("nmpc_rti", ENERGY_RTI, note="energy_rti, horizon 20 x 50 ms, qrqp"),
+                BenchEntry(
+                    "nmpc_rti_hpipm",
+                    ENERGY_RTI | {"qp_solver": "hpipm", "qp_max_iter": 14},
+                    note="as nmpc_rti, the QP by HPIPM (Riccati interior point; the casadi "
+                    "wheel's generic BLASFEO), at most 14 iterations when warm",
+                ),
                 BenchEntry(
                     "nmpc_ipopt",
                     ENERGY_RTI | {"solver": "ipopt"},

@@ -129,11 +129,41 @@ def test_harness_times_each_samples_fastest_replay_and_names_the_slowest(package
     assert times == sorted(times, reverse=True) and times[0] == pytest.approx(fastest["max"])
 
 
-def test_a_qp_budget_is_refused_with_its_reason(car, tmp_path):
+def _nmpc_package(car, out, **update):
     from controllers.registry import CONTROLLERS
-    from workbench.deploy.targets import DeployError
 
-    tuning = CONTROLLERS["nmpc"].preset("energy_rti").model_copy(update={"qp_max_iter": 5})
-    with pytest.raises(DeployError, match="qp_max_iter"):
-        generate(car, "nmpc", tuning, tmp_path / "nmpc_budget", SimulationSettings())
-    assert not (tmp_path / "nmpc_budget").exists()
+    tuning = CONTROLLERS["nmpc"].preset("energy_rti").model_copy(update=update)
+    generate(car, "nmpc", tuning, out, SimulationSettings())
+    codegen.build(out)
+    return codegen.check(out)
+
+
+def test_a_budgeted_qp_falls_back_alike_in_python_and_c(car, tmp_path):
+    """With a budget of one active-set iteration many samples fall back; the C step goes on
+    past the QP's failure flag (CasADi's generated caller would return on it) and reproduces
+    every result of the Python step, the fallback flag and the shifted plan included."""
+    report = _nmpc_package(car, tmp_path / "budget", qp_max_iter=1)
+    assert report["ok"], report
+    assert report["max_rel_error"] <= 1e-6
+    fallback = np.fromfile(tmp_path / "budget" / "trace.bin", dtype="<f8")
+    steps, n_in, n_out = (int(v) for v in fallback[:3])
+    flags = fallback[3:].reshape(steps, n_in + n_out)[:, n_in + n_out - 2]  # fallback, kkt
+    assert 0 < int((flags > 0.5).sum()) < steps
+    assert "flag is judged by the step" in (tmp_path / "budget" / "nmpc_rti_step.c").read_text()
+
+
+def test_the_hpipm_route_replays_and_links_the_casadi_wheels_hpipm(car, tmp_path):
+    """The Riccati interior-point route: its package links libhpipm and libblasfeo from the
+    installed casadi and replays the Python trace to 1e-6; beyond libm its step calls only
+    HPIPM, BLASFEO and (CasADi's HPIPM glue, per solve) malloc and free."""
+    out = tmp_path / "hpipm"
+    report = _nmpc_package(car, out, qp_solver="hpipm")
+    assert report["ok"], report
+    assert report["max_rel_error"] <= 1e-6 and report["steps"] > 400
+    assert "-lhpipm -lblasfeo" in (out / "Makefile").read_text()
+    symbols = subprocess.run(["nm", str(out / "libregen_nmpc.a")], capture_output=True,
+                             text=True, check=True)  # fmt: skip
+    rows = [line.split() for line in symbols.stdout.splitlines() if len(line.split()) >= 2]
+    external = {r[-1] for r in rows if r[-2] == "U"} - {r[-1] for r in rows if r[-2] != "U"}
+    solver = {name for name in external if name.startswith(("d_ocp_qp", "blasfeo_"))}
+    assert solver and external - solver <= ALLOWED | {"malloc", "free"}

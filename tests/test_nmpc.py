@@ -118,3 +118,53 @@ def test_a_generous_qp_budget_is_the_unbudgeted_loop_and_a_tight_one_falls_back(
     tight, t = _braking_run(car, sim20, qp_max_iter=1)
     assert tight.status == "ok" and t.failures > 0
     assert t.failures == int((tight.trace["stat_fallback"] > 0.5).sum())
+
+
+class _RecordedQP:
+    """Stands in for the NMPC's QP solver and keeps every problem it is given."""
+
+    def __init__(self, solver):
+        self.solver, self.problems = solver, []
+
+    def __call__(self, **problem):
+        self.problems.append(problem)
+        return self.solver(**problem)
+
+    def stats(self):
+        return self.solver.stats()
+
+
+def test_hpipm_solves_the_closed_loops_qps_to_an_independent_solvers_optimum(car, sim20):
+    """Every QP of a closed loop (the stage-ordered, lifted layout) solved by HPIPM meets its
+    KKT conditions to 1e-5, and wherever CasADi's qrqp, cold started, solves the same QP to
+    1e-6 (measured: 48 of 80; on the others it stops up to 0.13 off) the two optima cost the
+    same to 1e-6 (relative, or absolute for costs below 1); the closed loop is qrqp's unlifted
+    one within 1 % energy and 0.1 m."""
+    import casadi as ca
+
+    hpipm, nmpc = _braking_run(car, sim20, qp_solver="hpipm")
+    assert nmpc.failures == 0
+    recorded = nmpc.qp = _RecordedQP(nmpc.qp)
+    sim20.run(resolve_driver(car, short(1.72)), nmpc)
+    sparsity = {"h": nmpc.qp_data.sparsity_out(0), "a": nmpc.qp_data.sparsity_out(3)}
+    quiet = {"print_iter": False, "print_header": False, "print_info": False}
+    reference = ca.conic("reference", "qrqp", sparsity, quiet)
+    agreed = 0
+    for problem in recorded.problems:
+        cold = {k: v for k, v in problem.items() if k not in ("lam_x0", "lam_a0")}
+        mine, theirs = recorded.solver(**cold), reference(**cold)
+
+        def residual(sol, p=cold):
+            return float(nmpc.kkt(p["h"], p["a"], p["g"], sol["x"], sol["lam_x"], sol["lam_a"],
+                                  p["lba"], p["uba"], p["lbx"], p["ubx"]))  # fmt: skip
+
+        assert residual(mine) <= 1e-5
+        if residual(theirs) <= 1e-6:
+            agreed += 1
+            cost = float(theirs["cost"])
+            assert float(mine["cost"]) == pytest.approx(cost, rel=1e-6, abs=1e-6)
+    assert agreed >= len(recorded.problems) // 2
+    free, _ = _braking_run(car, sim20)
+    m_h, m_q = (run_metrics(with_deviation(r.trace, 0.05), 1.5, 0.05) for r in (hpipm, free))
+    assert m_h["recuperated_energy_J"] == pytest.approx(m_q["recuperated_energy_J"], rel=0.01)
+    assert abs(m_h["max_deviation_m"] - m_q["max_deviation_m"]) <= 0.1

@@ -217,11 +217,18 @@ def _worst_p99_ratio(figures: dict) -> float:
 # issue 15's targets on the C steps' per-sample minima over the replays: (label, the measured
 # value, the limit, whether the value must be at most (True) or at least (False) the limit)
 TARGETS: tuple[tuple[str, Callable[[dict], float], float, bool], ...] = (
-    ("NMPC RTI in C (horizon 20), median [µs]", lambda f: _c(f, "nmpc_rti", "median"), 200.0,
+    ("NMPC RTI in C (horizon 20, qrqp), median [µs]", lambda f: _c(f, "nmpc_rti", "median"),
+     200.0, True),
+    ("NMPC RTI in C (horizon 20, qrqp), max [µs]", lambda f: _c(f, "nmpc_rti", "max"), 1000.0,
      True),
-    ("NMPC RTI in C (horizon 20), max [µs]", lambda f: _c(f, "nmpc_rti", "max"), 1000.0, True),
-    ("NMPC RTI in C vs Python ipopt to convergence, speed-up [x]",
+    ("NMPC RTI in C (horizon 20, HPIPM), median [µs]",
+     lambda f: _c(f, "nmpc_rti_hpipm", "median"), 200.0, True),
+    ("NMPC RTI in C (horizon 20, HPIPM), max [µs]", lambda f: _c(f, "nmpc_rti_hpipm", "max"),
+     1000.0, True),
+    ("NMPC RTI in C (qrqp) vs Python ipopt to convergence, speed-up [x]",
      lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us"), 100.0, False),
+    ("NMPC RTI in C (HPIPM) vs Python ipopt to convergence, speed-up [x]",
+     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti_hpipm", "c_us"), 100.0, False),
     ("two-stage in C, median [µs]", lambda f: _c(f, "two_stage", "median"), 10.0, True),
     ("two-stage in C, max [µs]", lambda f: _c(f, "two_stage", "max"), 100.0, True),
     ("SDRE in C, median [µs]", lambda f: _c(f, "sdre", "median"), 5.0, True),
@@ -271,7 +278,8 @@ def markdown(figures: dict) -> str:
     lines += [
         "",
         "The slowest C samples (recorded sample: µs of its fastest replay, the "
-        "solver's iterations there; for the NMPC RTI the QP's active-set iterations):",
+        "solver's iterations there; for the NMPC RTI its QP's iterations, active-set (qrqp) or "
+        "interior-point (HPIPM)):",
         "",
     ]
     for name, f in figures["controllers"].items():
@@ -297,6 +305,9 @@ def markdown(figures: dict) -> str:
         relation = "<=" if at_most else ">="
         lines.append(f"- {'met' if met else '**missed**'}: {label} {measured:.1f} "
                      f"(target {relation} {limit:g})")  # fmt: skip
+    beside = _ratio(figures, "nmpc_ipopt", "python_us", "nmpc_rti", "python_us")
+    lines.append(f"- beside them: the NMPC RTI (qrqp) in Python vs Python ipopt, speed-up "
+                 f"{beside:.1f}x")  # fmt: skip
     lines += ["", "## Machine", ""]
     lines += [f"- {k}: `{v}`" for k, v in figures["machine"].items()]
     return "\n".join(lines) + "\n"
