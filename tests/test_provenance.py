@@ -52,9 +52,9 @@ def test_the_record_holds_the_resolved_car_not_just_its_file(tmp_path):
     params = record["params"]
     assert params["content"]["vehicle"]["m"] == 2431.8
     assert params["content"]["tyre"]["combined"]["rBx1"] == 20.0
-    resolved = digest(load_params(spec.params_path).model_dump())
+    resolved = digest(load_params(tmp_path / "heavy.yaml").model_dump())
     assert params["sha256"] == spec.params_sha256 == resolved
-    assert params["label"].endswith("heavy.yaml")
+    assert params["label"] == "heavy.yaml"  # a label: no path of this machine
     assert row.params == "heavy.yaml" and spec.params_sha256.startswith(row.params_sha256)
     assert record["tuning"] == spec.tuning and record["seed"] == spec.seed
     assert record["information"]["name"] == "truth" and record["information"]["state"] == "truth"

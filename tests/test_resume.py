@@ -95,18 +95,37 @@ def test_one_tuning_value_changes_exactly_its_runs_ids(tmp_path):
     assert sorted(r.run_id for r in renamed.runs) == sorted(ids_before.values())
 
 
-def test_a_dask_local_cluster_gives_the_local_summary(tmp_path):
+def test_a_dask_worker_needs_no_file_of_the_clients_and_gives_the_local_results(tmp_path):
+    """A study with its own car file and an ECU model file: the task a Dask worker receives
+    (the pickled RunSpec) holds neither file's path nor the output folder, only content; the
+    worker hands back the run and this process writes it; through a LocalCluster the summary
+    and every time series equal the local executor's."""
+    import pickle
+
     from workbench.studies.runner import run_all
 
-    loaded = load_study(_study(tmp_path, STUDY.replace("duration: 8.0", "duration: 3.0")))
+    folder = tmp_path / "client_only"
+    folder.mkdir()
+    (folder / "car.yaml").write_text("vehicle: {m: 1850.0}\n")
+    (folder / "ecu.yaml").write_text("vehicle: {m: 1900.0}\n")
+    text = STUDY.replace("duration: 8.0", "duration: 3.0").replace("name: resume\n", (
+        "name: resume\nparams: car.yaml\ninformation:\n  truth: {}\n"
+        "  heavier: {controller_params: ecu.yaml}\n"))  # fmt: skip
+    loaded = load_study(_study(folder, text))
+    assert {spec.params.vehicle.m for spec in loaded.runs} == {1850.0}
+    out = tmp_path / "dask"
+    for spec in loaded.runs:
+        task = pickle.dumps(spec)
+        assert str(folder).encode() not in task and str(out).encode() not in task
+        assert b"/" + str(tmp_path.name).encode() not in task
     local = run_all(loaded.runs, tmp_path / "local", jobs=1)
-    dask = run_all(loaded.runs, tmp_path / "dask", jobs=2, executor="dask")
-    assert set(local.status) == {"ok"}
+    dask = run_all(loaded.runs, out, jobs=2, executor="dask")
+    assert set(local.status) == {"ok"} and set(local.controller_params) == {"", "ecu.yaml"}
     pd.testing.assert_frame_equal(local.drop(columns=TIMING_COLUMNS),
                                   dask.drop(columns=TIMING_COLUMNS))  # fmt: skip
     for run_id in local.run_id:  # the time series too, bit for bit
         a, b = (
-            pd.read_parquet(tmp_path / d / "runs" / f"{run_id}.parquet") for d in ("local", "dask")
+            pd.read_parquet(d / "runs" / f"{run_id}.parquet") for d in (tmp_path / "local", out)
         )
         pd.testing.assert_frame_equal(
             a.drop(columns="solve_time_us"), b.drop(columns="solve_time_us")

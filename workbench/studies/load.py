@@ -37,6 +37,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from controllers.registry import CONTROLLERS
 from controllers.vse import VSETuning
 from models.parameters import (
+    ModelParams,
     ParameterError,
     SensorSet,
     load_params,
@@ -49,6 +50,7 @@ from workbench.sim.scenarios import Scenario, Strict
 from workbench.sim.simulator import SimulationSettings
 
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
+DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
 
 
 class StudyError(ValueError):
@@ -192,13 +194,16 @@ class RunSpec:
     tuning_name: str
     tuning: dict[str, Any]
     simulation: SimulationSettings
-    params_path: str | None
+    # the car as content, not a file: a worker needs no file system of the client's
+    params: ModelParams
     params_sha256: str  # of the resolved model parameters, whatever file they came from
     package_version: str
+    params_label: str = DEFAULT_PARAMS_LABEL  # the file's name, or the default set's label
     bound: bool = False  # also compute the clairvoyant energy bound of this run
     information_name: str = "truth"
-    # controller_params resolved to an absolute path
+    # controller_params holds the ECU model's file name (a label); its content is below
     information: Information = field(default_factory=Information)
+    controller_params: ModelParams | None = None  # the ECU model's resolved parameters
     controller_params_sha256: str | None = None  # of the ECU model's resolved parameters
     seed: int = 0
     sensors: SensorSet | None = None  # None: models/params/sensors.yaml
@@ -352,21 +357,40 @@ def _tuning_label(name: str, applied: dict[str, Any]) -> str:
     return f"{name}[{values}]"
 
 
+@dataclass(frozen=True)
+class Car:
+    """A car a study names: its resolved parameters, their digest and its label."""
+
+    params: ModelParams
+    sha256: str
+    label: str
+
+
+def _car(label: str, key: str, path: str | None) -> Car:
+    """The parameters of the file a study names (None: the default set). StudyError names
+    the key and what is wrong."""
+    try:
+        params = load_params(path)
+    except ParameterError as exc:
+        raise StudyError(f"{label}: '{key}': {exc}") from None
+    name = Path(path).name if path else DEFAULT_PARAMS_LABEL
+    return Car(params, digest(params.model_dump()), name)
+
+
 def _expand(
     study: Study,
     label: str,
-    params_path: str | None,
-    params_sha256: str,
-    conditions: dict[str, tuple[Information, str | None]],
+    car: Car,
+    conditions: dict[str, tuple[Information, Car | None]],
     sensors: SensorSet | None,
 ) -> list[RunSpec]:
     """Every run: scenarios x controllers x tunings x conditions x sweep points, duplicates
-    dropped. ``conditions``: name -> (resolved condition, its ECU parameters' sha256)."""
+    dropped. ``conditions``: name -> (condition, the ECU's own car where it names one)."""
     points = study.sweep.points() if study.sweep else [{}]
     runs: list[RunSpec] = []
     seen: set[tuple[str, str]] = set()
     combos = itertools.product(study.scenarios, study.controllers, conditions.items())
-    for scenario, entry, (info_name, (info, ecu_sha256)) in combos:
+    for scenario, entry, (info_name, (info, ecu)) in combos:
         spec = CONTROLLERS[entry.name]
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
             values = _with_preset(label, entry.name, tuning_name, values)
@@ -402,13 +426,15 @@ def _expand(
                 tuning_name=_tuning_label(tuning_name, applied),
                 tuning=tuning.model_dump(mode="json"),
                 simulation=study.simulation,
-                params_path=params_path,
-                params_sha256=params_sha256,
+                params=car.params,
+                params_sha256=car.sha256,
                 package_version=PACKAGE_VERSION,
+                params_label=car.label,
                 bound=study.bound,
                 information_name=info_name,
                 information=info,
-                controller_params_sha256=ecu_sha256,
+                controller_params=ecu.params if ecu else None,
+                controller_params_sha256=ecu.sha256 if ecu else None,
                 seed=int(point.get("seed", study.seed)),
                 sensors=sensors,
                 estimator=study.estimator,
@@ -437,22 +463,14 @@ def load_study(path: Path | str) -> LoadedStudy:
         study = Study.model_validate(data)
     except ValidationError as exc:
         raise StudyError(_describe_error(label, exc, data)) from None
-    params_path = _file(path, label, "params", study.params)
-    try:
-        params_sha256 = digest(load_params(params_path).model_dump())
-    except ParameterError as exc:
-        raise StudyError(f"{label}: 'params': {exc}") from None
+    car = _car(label, "params", _file(path, label, "params", study.params))
     conditions = {}
     for name, info in study.information.items():
         key = f"information.{name}.controller_params"
         ecu_path = _file(path, label, key, info.controller_params)
-        ecu_sha256 = None
-        if ecu_path is not None:
-            try:
-                ecu_sha256 = digest(load_params(ecu_path).model_dump())
-            except ParameterError as exc:
-                raise StudyError(f"{label}: '{key}': {exc}") from None
-        conditions[name] = (info.model_copy(update={"controller_params": ecu_path}), ecu_sha256)
+        ecu = _car(label, key, ecu_path) if ecu_path is not None else None
+        named = info.model_copy(update={"controller_params": ecu.label if ecu else None})
+        conditions[name] = (named, ecu)
     sensors = None
     sensors_path = _file(path, label, "sensors", study.sensors)
     if sensors_path is not None:
@@ -461,7 +479,7 @@ def load_study(path: Path | str) -> LoadedStudy:
         except ParameterError as exc:
             raise StudyError(f"{label}: 'sensors': {exc}") from None
     _check_axes(study, label)
-    runs = _expand(study, label, params_path, params_sha256, conditions, sensors)
+    runs = _expand(study, label, car, conditions, sensors)
     return LoadedStudy(study=study, path=path, runs=runs)
 
 

@@ -14,14 +14,8 @@ from models.parameters import ModelParams, load_sensors
 from workbench.files import canonical_json, digest
 from workbench.studies.load import RunSpec
 
-DEFAULT_PARAMS_LABEL = "models/params (default)"
 VERSIONED = ("regen-workbench", "casadi", "numpy", "scipy", "pandas", "pydantic", "osqp",
              "clarabel", "qpsolvers")  # fmt: skip
-
-
-def params_label(spec: RunSpec) -> str:
-    """The car's label in the summary: the parameter file's name, or the default set."""
-    return Path(spec.params_path).name if spec.params_path else DEFAULT_PARAMS_LABEL
 
 
 def _versions() -> dict[str, str]:
@@ -53,7 +47,7 @@ def run_record(
         "tuning_name": spec.tuning_name,
         "tuning": spec.tuning,
         "simulation": spec.simulation.model_dump(mode="json"),
-        "params": _car(spec.params_path or DEFAULT_PARAMS_LABEL, params),
+        "params": _car(spec.params_label, params),
         "information": {"name": spec.information_name} | spec.information.model_dump(mode="json"),
         "seed": spec.seed,
         "bound": spec.bound,

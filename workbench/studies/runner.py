@@ -1,9 +1,11 @@
 """Running a study's runs, in parallel worker processes, and writing their results atomically.
 
 Each worker rebuilds the model, the closed loop and the controller from the run's configuration
-(nothing CasADi crosses a process boundary) and keeps the model and closed loop for its next
-runs. Every file is written under a temporary name and renamed, so an interrupted study never
-leaves a half-written file. A run that fails, for whatever reason, is a ``failed`` row with its
+(nothing CasADi crosses a process boundary; the car travels as content, never as a file path)
+and keeps the model and closed loop for its next runs. A local worker writes its run's files; a
+Dask worker hands the run back (:class:`Outcome`) and the client writes it. Every file is
+written under a temporary name and renamed, so an interrupted study never leaves a
+half-written file. A run that fails, for whatever reason, is a ``failed`` row with its
 reason; the others carry on.
 
 Runs are content addressed (:attr:`workbench.studies.load.RunSpec.run_id`): a run's time series
@@ -24,6 +26,7 @@ import tempfile
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -32,7 +35,7 @@ import pandas as pd
 
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
-from models.parameters import load_params, load_sensors
+from models.parameters import ModelParams, load_sensors
 from workbench.files import atomic_path
 from workbench.sim.information import InformationChain
 from workbench.sim.manoeuvres import STANDARD_COLUMNS
@@ -43,10 +46,10 @@ from workbench.sim.metrics import (
     with_deviation,
 )
 from workbench.sim.scenarios import resolve_driver
-from workbench.sim.simulator import SimulationSettings, Simulator
+from workbench.sim.simulator import Simulator
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import RunSpec
-from workbench.studies.record import params_label, run_record
+from workbench.studies.record import run_record
 
 INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
                        "seed"]  # fmt: skip
@@ -58,35 +61,39 @@ SUMMARY_COLUMNS = [
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
-_WORKER_CACHE: dict[tuple[str | None, str], tuple[CarModel, Simulator]] = {}
-_CARS: dict[str | None, CarModel] = {}
+# a worker's caches, keyed by content (the parameters' digest), never by a file
+_WORKER_CACHE: dict[tuple[str, str], tuple[CarModel, Simulator]] = {}
+_CARS: dict[str, CarModel] = {}
 _CHAINS: dict[str, InformationChain] = {}
 
 
-def _car(params_path: str | None) -> CarModel:
-    if params_path not in _CARS:
-        _CARS[params_path] = build_model(load_params(params_path))
-    return _CARS[params_path]
+def _car(params: ModelParams, sha256: str) -> CarModel:
+    if sha256 not in _CARS:
+        _CARS[sha256] = build_model(params)
+    return _CARS[sha256]
 
 
-def _simulator(params_path: str | None, settings: SimulationSettings) -> tuple[CarModel, Simulator]:
-    key = (params_path, settings.model_dump_json())
+def _simulator(spec: RunSpec) -> tuple[CarModel, Simulator]:
+    key = (spec.params_sha256, spec.simulation.model_dump_json())
     if key not in _WORKER_CACHE:
-        car = _car(params_path)
-        _WORKER_CACHE[key] = (car, Simulator(car, settings))
+        car = _car(spec.params, spec.params_sha256)
+        _WORKER_CACHE[key] = (car, Simulator(car, spec.simulation))
     return _WORKER_CACHE[key]
 
 
 def _ecu(spec: RunSpec) -> CarModel:
     """The ECU's own model: the plant's unless the condition names controller_params."""
-    return _car(spec.information.controller_params or spec.params_path)
+    if spec.controller_params is not None and spec.controller_params_sha256 is not None:
+        return _car(spec.controller_params, spec.controller_params_sha256)
+    return _car(spec.params, spec.params_sha256)
 
 
 def _chain(spec: RunSpec) -> InformationChain:
     """The run's sensors, VSE and supervisor (built once per worker and condition)."""
     sensors = spec.sensors or load_sensors()
     parts = (spec.information, sensors, spec.estimator, spec.simulation)
-    key = "|".join([str(spec.params_path), *(part.model_dump_json() for part in parts)])
+    ecu = spec.controller_params_sha256 or spec.params_sha256
+    key = "|".join([ecu, *(part.model_dump_json() for part in parts)])
     if key not in _CHAINS:
         _CHAINS[key] = InformationChain(
             spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
@@ -111,11 +118,9 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
         "mu_believed": spec.information.mu_known(spec.scenario.mu)
         if spec.information.mu == "believed"
         else math.nan,
-        "controller_params": Path(spec.information.controller_params).name
-        if spec.information.controller_params
-        else "",
+        "controller_params": spec.information.controller_params or "",
         "seed": spec.seed,
-        "params": params_label(spec),
+        "params": spec.params_label,
         "params_sha256": spec.params_sha256[:16],
     }
 
@@ -211,17 +216,32 @@ def _bound_columns(car, trace, braking_start, spec, metrics) -> dict[str, float]
     return {"energy_bound_J": bound.energy_J, "energy_pct_of_bound": share}
 
 
-def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
-    """Run one spec; write ``runs_dir/<run_id>.parquet`` and ``.json``; return its row. Any
-    error, in the simulation or in what follows it (metrics, the time series' file, the
-    bound), makes the run a failed row with the error and where it arose; its time series, if
-    written, stays."""
+@dataclass(frozen=True)
+class Outcome:
+    """What a run produced, nothing written yet: its summary row, its record and its time
+    series (None where the simulation did not end). A Dask worker hands it back to the
+    client, which writes it (:func:`store`)."""
+
+    row: dict[str, object]
+    record: dict[str, object]
+    trace: pd.DataFrame | None = None
+
+
+def _reason(exc: Exception) -> str:
+    last = traceback.extract_tb(exc.__traceback__)[-1]
+    return f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"
+
+
+def outcome(spec: RunSpec) -> Outcome:
+    """Run one spec, from its content alone (no file is read or written). Any error, in the
+    simulation or in what follows it (metrics, the bound), makes the run a failed row with the
+    error and where it arose; a time series made before it stays."""
     simulated = False
     record: dict[str, object] = {"run_id": spec.run_id}
+    trace = None
     try:
-        car, simulator = _simulator(spec.params_path, spec.simulation)
-        ecu = _ecu(spec).params if spec.information.controller_params else None
-        record = run_record(spec, car.params, ecu)
+        car, simulator = _simulator(spec)
+        record = run_record(spec, car.params, spec.controller_params)
         driver = resolve_driver(car, spec.scenario)
         controller_spec = CONTROLLERS[spec.controller]
         tuning = controller_spec.tuning.model_validate(spec.tuning)
@@ -229,18 +249,35 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
         with native_stdout_silenced():
             result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
         simulated = True
-        return _finish(spec, runs_dir, _evaluated(spec, car, driver, result, runs_dir), record)
+        trace = _time_series(spec, result)
+        return Outcome(_evaluated(spec, car, driver, result, trace), record, trace)
     except Exception as exc:  # a broken run is a failed row, not a broken study
-        last = traceback.extract_tb(exc.__traceback__)[-1]
-        where = f"{Path(last.filename).name}:{last.lineno}"
-        reason = f"{type(exc).__name__}: {exc} ({where})"
-        if simulated:
-            reason = f"after the simulation: {reason}"
-        return _finish(spec, runs_dir, _failed_row(spec, reason), record)
+        reason = f"after the simulation: {_reason(exc)}" if simulated else _reason(exc)
+        return Outcome(_failed_row(spec, reason), record, trace)
 
 
-def _evaluated(spec: RunSpec, car: CarModel, driver, result, runs_dir: Path) -> dict[str, object]:
-    """The simulated run's time series written, and its summary row."""
+def store(spec: RunSpec, done: Outcome, runs_dir: Path) -> dict[str, object]:
+    """Write a run's time series ``runs_dir/<run_id>.parquet`` (if it has one) and then its
+    row ``.json`` (its 'done' mark); return the row (failed if the time series could not be
+    written)."""
+    row = done.row
+    if done.trace is not None:
+        try:
+            with atomic_path(runs_dir / f"{spec.run_id}.parquet") as tmp:
+                done.trace.to_parquet(tmp, index=False)
+        except Exception as exc:  # a full disk fails this run, not the study
+            row = _failed_row(spec, f"after the simulation: its time series: {_reason(exc)}")
+    return _finish(spec, runs_dir, row, done.record)
+
+
+def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
+    """Run one spec and write its results into ``runs_dir``; return its row."""
+    return store(spec, outcome(spec), runs_dir)
+
+
+def _time_series(spec: RunSpec, result) -> pd.DataFrame:
+    """The run's time series: the simulator's trace with the path deviation and the
+    controller's status per sample."""
     scenario = spec.scenario
     path = scenario.driver.path if scenario.driver is not None else None
     trace = with_deviation(result.trace, spec.simulation.sample_time, scenario.deviation_from, path)
@@ -248,8 +285,13 @@ def _evaluated(spec: RunSpec, car: CarModel, driver, result, runs_dir: Path) -> 
         *result.controller_status,
         *[""] * (len(trace) - len(result.controller_status)),
     ]
-    with atomic_path(runs_dir / f"{spec.run_id}.parquet") as tmp:
-        trace.to_parquet(tmp, index=False)
+    return trace
+
+
+def _evaluated(
+    spec: RunSpec, car: CarModel, driver, result, trace: pd.DataFrame
+) -> dict[str, object]:
+    """The simulated run's summary row."""
     metrics = run_metrics(trace, driver.braking_start, spec.simulation.sample_time)
     metrics |= braking_split_metrics(trace, metrics["braking_energy_J"], car.params)
     row = _row(spec, result.status, result.reason) | metrics
@@ -270,8 +312,9 @@ def _dask_results(
     specs: list[RunSpec], runs_dir: Path, jobs: int, scheduler: str | None
 ) -> Iterator[tuple[int, dict]]:
     """(index, row) from a Dask cluster: the one at ``scheduler``, else a LocalCluster of
-    ``jobs`` single-threaded worker processes. Workers rebuild everything from the RunSpec
-    and write into ``runs_dir``, which must be their file system too."""
+    ``jobs`` single-threaded worker processes. A worker gets the RunSpec alone (the car as
+    content: no file path, no output folder) and hands back the run's :class:`Outcome`; this
+    process writes it into ``runs_dir``, so the workers need no file system of ours."""
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -291,15 +334,17 @@ def _dask_results(
         raise SchedulerError(f"no Dask scheduler answered at {scheduler}: {exc}") from None
     try:
         futures = {
-            client.submit(execute, spec, runs_dir, key=f"run-{spec.run_id}", pure=False): i
+            client.submit(outcome, spec, key=f"run-{spec.run_id}", pure=False): i
             for i, spec in enumerate(specs)
         }
         for future in as_completed(futures):
             i = futures[future]
             try:
-                yield i, future.result()
+                done = future.result()
             except Exception as exc:  # the worker itself died
                 yield i, _failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
+                continue
+            yield i, store(specs[i], done, runs_dir)
     finally:
         client.close()
         if cluster is not None:
