@@ -252,9 +252,12 @@ def bench(
         "results/bench"
     ),
     as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    repeats: Annotated[
+        int, typer.Option(min=1, help="Replays of each C trace (per sample the fastest counts).")
+    ] = 20,
 ) -> None:
     """Per-step cost of every controller, Python vs generated C, the simulation's real-time
-    factor and the paper study's wall time (a few minutes); writes OUT/bench.md."""
+    factor and the studies' wall times (about ten minutes); writes OUT/bench.md."""
     from models.build import build_model
     from workbench.deploy.bench import run_bench, write
     from workbench.studies.runner import native_stdout_silenced
@@ -262,10 +265,13 @@ def bench(
     console = Console(stderr=True)
     root = Path(__file__).resolve().parents[1]
     with native_stdout_silenced():
-        figures = run_bench(build_model(), root, out, lambda n: console.print(f"bench: {n}"))
+        figures = run_bench(
+            build_model(), root, out, lambda n: console.print(f"bench: {n}"), repeats
+        )
     path = write(figures, out)
     if as_json:
-        keep = ("controllers", "sim_realtime_factor", "paper_study_wall_s")
+        keep = ("controllers", "sim_realtime_factor", "paper_study_wall_s",
+                "compare_study_wall_s", "sweep_1_worker_s", "sweep_2_workers_s")  # fmt: skip
         typer.echo(json.dumps({k: figures[k] for k in keep}, indent=2))
     else:
         console.print(f"wrote {path}")

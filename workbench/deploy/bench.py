@@ -105,8 +105,9 @@ def closed_loop_figures(entry: Entry, result: RunResult) -> dict:
     }
 
 
-def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
-    """Python and (if generated) C µs per step for one entry."""
+def controller_figures(car: CarModel, entry: Entry, folder: Path, repeats: int = REPEATS) -> dict:
+    """Python and (if generated) C µs per step for one entry, the C replayed ``repeats``
+    times."""
     if not entry.generated and entry.controller not in DRIVEN:
         run = _controller_run(car, entry)
         python_us = run.trace["solve_time_us"].dropna().to_numpy()
@@ -122,7 +123,7 @@ def controller_figures(car: CarModel, entry: Entry, folder: Path) -> dict:
     out = folder / entry.name
     result = generate(car, entry.controller, tuning, out, SimulationSettings(), paper_scenario_2())
     codegen.build(out)
-    report = codegen.check(out, REPEATS)
+    report = codegen.check(out, repeats)
     python = result.python_us if result.python_us is not None else _python_run(car, entry)
     iterations = result.iterations
     worst = [
@@ -170,33 +171,71 @@ def machine() -> dict[str, str]:
     }
 
 
+# issue 15's sweep for the scaling of study workers: 36 runs of 20 s (the paper's turn, 12
+# decelerations, three families whose runs cost about the same)
+SWEEP = """\
+name: bench_sweep
+scenarios:
+  - name: turn
+    steering: {t_start: 3.0, ramp_s: 1.0, lateral_accel_fraction: 0.6}
+    braking: {t_start: 14.0, ramp_s: 0.5, decel: 1.0}
+controllers:
+  - name: phased_regen
+  - name: sdre
+    tunings: {Q2: {preset: Q2}}
+  - name: two_stage
+    tunings: {stability: {preset: stability}}
+sweep:
+  axes: {scenario.braking.decel: {linspace: [0.3, 1.8, 12]}}
+"""
+
+
+def _study_wall_s(runs: list, jobs: int) -> float:
+    """Wall time [s] of ``runs`` on ``jobs`` local workers, into a fresh folder (worker
+    start-up included)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        run_all(runs, Path(tmp), jobs=jobs)
+        return time.perf_counter() - start
+
+
 def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
-    """The simulator's real-time factor (scenario 2, phased_regen, median of 3 runs) and the paper
-    study's wall time on 2 workers [s]."""
+    """The simulator's real-time factor (scenario 2, phased_regen, median of 3 runs), the wall
+    times [s] of the paper and compare studies on 2 workers, and of :data:`SWEEP` on 1 and on
+    2 workers."""
     spec = CONTROLLERS["phased_regen"]
     simulator = Simulator(car, SimulationSettings())
     driver = resolve_driver(car, paper_scenario_2())
     walls = [simulator.run(driver, spec.build(car, spec.tuning())).wall_time_s for _ in range(3)]
     factor = paper_scenario_2().duration / float(np.median(walls))
-    study = load_study(root / "studies" / "paper.yaml")
     with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        run_all(study.runs, Path(tmp), jobs=2)
-        wall = time.perf_counter() - start
-    return {"sim_realtime_factor": factor, "paper_study_wall_s": wall}
+        sweep = Path(tmp) / "sweep.yaml"
+        sweep.write_text(SWEEP)
+        runs = load_study(sweep).runs
+    return {
+        "sim_realtime_factor": factor,
+        "paper_study_wall_s": _study_wall_s(load_study(root / "studies" / "paper.yaml").runs, 2),
+        "compare_study_wall_s": _study_wall_s(
+            load_study(root / "studies" / "compare.yaml").runs, 2
+        ),
+        "sweep_runs": len(runs),
+        "sweep_1_worker_s": _study_wall_s(runs, 1),
+        "sweep_2_workers_s": _study_wall_s(runs, 2),
+    }
 
 
-def run_bench(car: CarModel, root: Path, out: Path, progress=None) -> dict:
-    """Every figure; the C packages are built under ``out / "packages"``."""
+def run_bench(car: CarModel, root: Path, out: Path, progress=None, repeats: int = REPEATS) -> dict:
+    """Every figure; the C packages are built under ``out / "packages"``, each replayed
+    ``repeats`` times."""
     controllers = {}
     for entry in entries():
         if progress:
             progress(entry.name)
-        figures = controller_figures(car, entry, out / "packages")
+        figures = controller_figures(car, entry, out / "packages", repeats)
         controllers[entry.name] = figures | {"family": entry.controller, "tuning": entry.tuning}
     if progress:
-        progress("simulation and paper study")
-    figures = {"controllers": controllers, **simulation_figures(car, root)}
+        progress("simulation and studies")
+    figures = {"controllers": controllers, "repeats": repeats, **simulation_figures(car, root)}
     return figures | {"machine": machine(), "notes": {e.name: e.note for e in entries()}}
 
 
@@ -235,6 +274,10 @@ TARGETS: tuple[tuple[str, Callable[[dict], float], float, bool], ...] = (
     ("SDRE in C, max [µs]", lambda f: _c(f, "sdre", "max"), 50.0, True),
     ("VSE (EKF step) in C, median [µs]", lambda f: _c(f, "vse", "median"), 20.0, True),
     ("every C step, p99 / median (the largest) [x]", _worst_p99_ratio, 2.0, True),
+    ("the compare study on 2 workers, wall [s]", lambda f: f["compare_study_wall_s"], 30.0,
+     True),
+    ("a 36-run sweep of 20-s runs, 2 workers vs 1, speed-up [x]",
+     lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"], 1.8, False),
 )  # fmt: skip
 
 
@@ -248,7 +291,8 @@ def markdown(figures: dict) -> str:
         "# Benchmark: per-step cost, Python vs generated C",
         "",
         "Paper scenario 2 (1.18 m/s^2 while cornering on mu 0.3, 20 s, 100 Hz unless noted); "
-        f"Python: the run's own step times; C: the same steps replayed {REPEATS}x through the "
+        f"Python: the run's own step times; C: the same steps replayed {figures['repeats']}x "
+        "through the "
         "generated package, per sample the fastest of the replays (a single replay's maximum "
         "on a shared, non-real-time machine measures the operating system as much as the "
         "code), every replayed step beside it. µs per step, median / p99 / max.",
@@ -293,8 +337,12 @@ def markdown(figures: dict) -> str:
     lines += [
         "",
         f"Simulation real-time factor (scenario 2, phased_regen, median of 3): "
-        f"{figures['sim_realtime_factor']:.0f}x. Paper study (15 runs, 2 workers): "
-        f"{figures['paper_study_wall_s']:.1f} s.",
+        f"{figures['sim_realtime_factor']:.0f}x. Studies (wall time, fresh folders, worker "
+        f"start-up included): paper (15 runs, 2 workers) {figures['paper_study_wall_s']:.1f} s; "
+        f"compare (33 runs, 2 workers) {figures['compare_study_wall_s']:.1f} s; a sweep of "
+        f"{figures['sweep_runs']} runs of 20 s (phased_regen, SDRE Q2, two-stage stability x 12 "
+        f"decelerations) {figures['sweep_1_worker_s']:.1f} s on 1 worker, "
+        f"{figures['sweep_2_workers_s']:.1f} s on 2.",
         "",
         "## Targets (issue 15; C on the per-sample minima)",
         "",
