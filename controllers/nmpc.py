@@ -41,6 +41,7 @@ from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.deployment import TORQUES, Deployable, Deployment, Port, ports
 from controllers.nmpc_step import kkt_function, rti_step_function
 from models.build import CarModel
+from models.compiled import compiled
 from models.layout import Input, Reduced
 from models.limits import KN, motor_torque_limit
 from models.ocp import stage_functions
@@ -233,6 +234,11 @@ class NMPC(Deployable):
             self.qp_data = ca.Function(
                 "nmpc_qp_data", [w, par], [hessian, ca.gradient(J, w), G, ca.jacobian(G, w)]
             )
+            # the linearisation (RK4 and its derivatives) is most of a Python RTI step in
+            # CasADi's virtual machine; compiled once, cached by its source (measured at N = 20:
+            # 2.8 ms -> 0.33 ms per call; 1.5 MB of C, gcc -O1 in ~10 s, -O2 in ~18 s and no
+            # faster)
+            self._qp_data = compiled(self.qp_data, "-O1")
             self.qp, self.qp_cold = self._qp_solvers(nx, per - nx, len(lb_rows))
             self.kkt = kkt_function(self.qp_data, len(lbg))
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
@@ -380,7 +386,7 @@ class NMPC(Deployable):
         self.diverged = False
         for iteration in range(1, self.tuning.rti_iterations + 1):
             start = time.perf_counter_ns()
-            H, grad, g, A = self.qp_data(x, par)
+            H, grad, g, A = self._qp_data(x, par)
             g = np.asarray(g).ravel()
             prepared = time.perf_counter_ns()
             if not np.all(np.isfinite(g)):  # the plan left the model's domain: no QP to solve

@@ -21,8 +21,9 @@ def cache_dir() -> Path:
     return Path(base) / "regen-workbench"
 
 
-def compiled(f: ca.Function) -> ca.Function:
-    """``f`` as generated C compiled with ``gcc -O2``, or ``f`` itself when there is no gcc.
+def compiled(f: ca.Function, optimisation: str = "-O2") -> ca.Function:
+    """``f`` as generated C compiled with ``gcc`` at ``optimisation``, or ``f`` itself when
+    there is no gcc.
 
     The same source always maps to the same library, so a study compiles each Function once;
     the library is written under a temporary name and renamed, so concurrent workers are safe.
@@ -38,11 +39,11 @@ def compiled(f: ca.Function) -> ca.Function:
         digest = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
         folder = cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
-        library = folder / f"{name}-{digest}.so"
+        library = folder / f"{name}-{digest}{optimisation}.so"
         if not library.exists():
             partial = Path(tmp) / "lib.so"
             subprocess.run(
-                ["gcc", "-O2", "-shared", "-fPIC", "-o", str(partial), str(source), "-lm"],
+                ["gcc", optimisation, "-shared", "-fPIC", "-o", str(partial), str(source), "-lm"],
                 check=True,
                 capture_output=True,
             )
