@@ -76,8 +76,10 @@ class ControllerSpec:
 
 
 def _nmpc_step_us(tuning: NMPCTuning) -> float:
-    # horizon 20: the RTI ~4 ms, ipopt to convergence ~0.12 s; roughly linear in the horizon
-    per_step = {"rti": 4000.0, "ipopt": 120000.0}[tuning.solver]
+    # horizon 20: the RTI ~2 ms (its linearisation compiled; ~4 ms through the one-Function
+    # step of a QP budget), ipopt to convergence ~0.12 s; roughly linear in the horizon
+    rti = 4000.0 if tuning.qp_max_iter is not None else 2000.0
+    per_step = {"rti": rti, "ipopt": 120000.0}[tuning.solver]
     return per_step * tuning.horizon / 20
 
 

@@ -33,7 +33,7 @@ controllers:
       energy_qrqp: {preset: energy, solver: qrqp}
   - name: nmpc
     tunings:
-      # SQP real-time iteration (Gauss-Newton, qrqp) at the study's 100 Hz, ~5 ms a step in
+      # SQP real-time iteration (Gauss-Newton, qrqp) at the study's 100 Hz, ~2 ms a step in
       # Python; ipopt to convergence takes ~0.12 s a step and runs at 20 Hz in studies/nmpc.yaml.
       energy_rti: {preset: energy_rti}
       stability_rti: {preset: stability_rti}
