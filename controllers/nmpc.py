@@ -186,21 +186,15 @@ class NMPC(Deployable):
                 + tu.w_slack * ca.sum1(s_k)
             )
             dynamics = [z_next - step(z_k, kappa_k, delta, mu)]
+            u_last = u_k
             if lifted:
-                u_next = w[base + per - nu : base + per]
-                dynamics.append(u_next - u_k)
-                u_last = u_next
-            else:
-                u_last = u_k
-            zeros = [0.0] * nx
-            if lifted:
-                g += dynamics + rows
-                lbg += zeros + lb_rows
-                ubg += zeros + ub_rows
-            else:
-                g += rows + dynamics
-                lbg += lb_rows + zeros
-                ubg += ub_rows + zeros
+                u_last = w[base + per - nu : base + per]
+                dynamics.append(u_last - u_k)
+            stage = [(rows, lb_rows, ub_rows), (dynamics, [0.0] * nx, [0.0] * nx)]
+            for rows_k, lb_k, ub_k in reversed(stage) if lifted else stage:
+                g += rows_k
+                lbg += lb_k
+                ubg += ub_k
             z_k = z_next
         res, G = ca.vertcat(*residuals), ca.vertcat(*g)
         J = ca.sumsqr(res) + rest
@@ -251,24 +245,21 @@ class NMPC(Deployable):
         decisions besides its state, ``n_rows``: its rows besides the dynamics."""
         tu, N = self.tuning, self.tuning.horizon
         sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(3)}
-        opts: dict[str, Any] = {"error_on_fail": False}
-        if tu.qp_solver == "qrqp":
-            opts |= {"print_iter": False, "print_header": False, "print_info": False}
-            budget = "max_iter"
-        else:
-            # the stage structure, given rather than detected: [x_0, u_0, x_1, ..., x_N]
-            opts |= {"N": N, "nx": [nx] * (N + 1), "nu": [n_stage] * N + [0],
-                     "ng": [n_rows] * N + [0],
-                     "hpipm": dict(HPIPM_OPTIONS)}  # fmt: skip
-            budget = "hpipm.iter_max"
-        cold = None
-        if tu.qp_max_iter is not None:
-            cold = ca.conic("nmpc_qp_cold", tu.qp_solver, sparsity, opts)
-            if budget == "max_iter":
-                opts["max_iter"] = tu.qp_max_iter
+
+        def solver(name: str, limit: int | None) -> ca.Function:
+            opts: dict[str, Any] = {"error_on_fail": False}
+            if tu.qp_solver == "qrqp":
+                opts |= {"print_iter": False, "print_header": False, "print_info": False}
+                opts |= {"max_iter": limit} if limit else {}
             else:
-                opts["hpipm"] = dict(HPIPM_OPTIONS, iter_max=tu.qp_max_iter)
-        return ca.conic("nmpc_qp", tu.qp_solver, sparsity, opts), cold
+                # the stage structure, given rather than detected: [x_0, u_0, x_1, ..., x_N]
+                budget = {"iter_max": limit} if limit else {}
+                opts |= {"N": N, "nx": [nx] * (N + 1), "nu": [n_stage] * N + [0],
+                         "ng": [n_rows] * N + [0], "hpipm": HPIPM_OPTIONS | budget}  # fmt: skip
+            return ca.conic(name, tu.qp_solver, sparsity, opts)
+
+        cold = solver("nmpc_qp_cold", None) if tu.qp_max_iter is not None else None
+        return solver("nmpc_qp", tu.qp_max_iter), cold
 
     def _prepare_function(self) -> ca.Function:
         """``nmpc_prepare``: bounds, parameters and the initial guess for one sample.
@@ -333,13 +324,13 @@ class NMPC(Deployable):
         self.failures = 0
         self.diverged = False  # the last RTI found the plan outside the model's domain
 
-    def _budgeted(self, start: int, args: list) -> Command:
+    def _budgeted(self, start: int, args: list, initialised: bool) -> Command:
         """One real-time iteration through :attr:`rti_step` (the generated C's code), its QP
         within the ``qp_max_iter`` budget; a fallback is the step's own. Its ``iterations``:
         those of the QP solver the step ran (the budgeted one when warm, else the cold
         start's), read from that solver's statistics."""
         out = self.rti_step(*args)
-        ran = self.qp if args[9] > 0.5 else self.qp_cold
+        ran = self.qp if initialised else self.qp_cold
         iterations = int(ran.stats().get("iter_count", 0))
         torques, x, lam_x, lam_g, kept, slack, fallback, residual = (
             np.asarray(v).ravel() for v in out
@@ -413,7 +404,8 @@ class NMPC(Deployable):
 
     def deployment(self) -> Deployment:
         """The real-time iteration for code generation: ``nmpc_rti_step`` = prepare, the
-        Gauss-Newton QP data, one ``qrqp`` solve, the torques (needs ``solver: rti``)."""
+        Gauss-Newton QP data, one QP solve (``qp_solver``), its KKT test, the torques (needs
+        ``solver: rti``)."""
         if self.tuning.solver != "rti" or self.tuning.rti_iterations != 1:
             raise ValueError("code generation is for the real-time iteration: solver rti, "
                              "rti_iterations 1")  # fmt: skip
@@ -482,7 +474,7 @@ class NMPC(Deployable):
         limit = float(limits[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
         if self.tuning.solver == "rti" and self.tuning.qp_max_iter is not None:
-            return self._budgeted(start, args + memory[1:])
+            return self._budgeted(start, args + memory[1:], initialised)
         sqp_steps = 0
         if self.tuning.solver == "ipopt":
             x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)
