@@ -107,6 +107,11 @@ class Allocator:
         self.api = api
         self._persistent: dict[str, PersistentOSQP | PersistentClarabel] = {}
 
+    def reset(self) -> None:
+        """Drop the persistent solvers (and their warm starts): the next allocation starts as
+        a new allocator's would."""
+        self._persistent.clear()
+
     def tracking_qp(self, demand: Demand) -> QP:
         """Step 1: the torques that track the demanded braking force and yaw moment best (weighted
         least squares)."""

@@ -18,6 +18,7 @@ A QP failure falls back to the phased allocation for that step, and is counted.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Literal
 
 import casadi as ca
@@ -86,19 +87,27 @@ class TwoStageTuning(Tuning):
         return self
 
 
-def lateral_model(car: CarModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of e = [beta, r] with input M_z [kN m], from the reduced model's Jacobian."""
+def lateral_models(car: CarModel, speeds: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(A, B) of e = [beta, r] with input M_z [kN m] at each forward speed [m/s], from the
+    reduced model's Jacobian (one CasADi Function for all the speeds)."""
     z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
     f = car.reduced.dynamics(z, u, 0.0, 0.5)
     jac = ca.Function("lateral_jacobian", [z, u], [ca.jacobian(f, z), ca.jacobian(f, u)])
-    J_z, J_u = (np.asarray(m) for m in jac(Reduced.vector(u_f=speed), np.zeros(Input.size())))
     v, r = Reduced.v, Reduced.r
-    A = np.array([[J_z[v, v], J_z[v, r] / speed], [J_z[r, v] * speed, J_z[r, r]]])
     p = car.params.vehicle
-    per_torque = 0.5 * (J_u[:, Input.M_fr2l] - J_u[:, Input.M_fr2r])  # +t left, -t right
-    per_moment = per_torque * p.R / p.l * KN  # that pair makes M_z = 2 l t / R
-    B = np.array([[per_moment[v] / speed], [per_moment[r]]])
-    return A, B
+    models = []
+    for speed in speeds:
+        J_z, J_u = (np.asarray(m) for m in jac(Reduced.vector(u_f=speed), np.zeros(Input.size())))
+        A = np.array([[J_z[v, v], J_z[v, r] / speed], [J_z[r, v] * speed, J_z[r, r]]])
+        per_torque = 0.5 * (J_u[:, Input.M_fr2l] - J_u[:, Input.M_fr2r])  # +t left, -t right
+        per_moment = per_torque * p.R / p.l * KN  # that pair makes M_z = 2 l t / R
+        models.append((A, np.array([[per_moment[v] / speed], [per_moment[r]]])))
+    return models
+
+
+def lateral_model(car: CarModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of e = [beta, r] with input M_z [kN m] at one forward speed [m/s]."""
+    return lateral_models(car, [speed])[0]
 
 
 class TwoStage(Deployable):
@@ -110,7 +119,7 @@ class TwoStage(Deployable):
         grid = np.asarray(tuning.speed_grid, dtype=float)
         Q = np.diag([tuning.Q_beta, tuning.Q_r])
         gains = np.vstack(
-            [control.lqr(*lateral_model(car, s), Q, [[tuning.R_Mz]])[0] for s in grid]
+            [control.lqr(A, B, Q, [[tuning.R_Mz]])[0] for A, B in lateral_models(car, grid)]
         )
         p = car.params.vehicle
         self.allocator = Allocator(p.R, p.l, tuning.w_F, tuning.w_M, tuning.solver, tuning.api)
@@ -126,7 +135,8 @@ class TwoStage(Deployable):
         return np.asarray(self._gain(speed)).ravel()
 
     def reset(self, context: ControlContext) -> None:
-        """Forget the previous command and the fallback count."""
+        """Forget the previous command, the fallback count and the QP backends' warm starts."""
+        self.allocator.reset()
         self.u_prev = np.zeros(Input.size())
         self.fallbacks = 0
         self.last_call: tuple[list, list] | None = None

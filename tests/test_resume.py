@@ -130,3 +130,49 @@ def test_a_dask_worker_needs_no_file_of_the_clients_and_gives_the_local_results(
         pd.testing.assert_frame_equal(
             a.drop(columns="solve_time_us"), b.drop(columns="solve_time_us")
         )
+
+
+REUSED = """\
+name: reused
+scenarios:
+  - name: left
+    steering: {t_start: 0.2, ramp_s: 0.3, lateral_accel_fraction: 0.6}
+    braking: {t_start: 0.8, ramp_s: 0.3, decel: 1.72}
+    duration: 2.5
+  - name: right
+    steering: {t_start: 0.2, ramp_s: 0.3, lateral_accel_fraction: -0.5}
+    braking: {t_start: 0.8, ramp_s: 0.3, decel: 1.18}
+    duration: 2.5
+controllers:
+  - name: sdre
+    tunings: {Q2: {preset: Q2}}
+  - name: two_stage
+    tunings: {osqp_direct: {preset: energy, api: direct}}
+  - name: nmpc
+    tunings: {rti: {preset: energy_rti, horizon: 10}}
+"""
+
+
+def test_a_workers_reused_controller_gives_a_new_ones_results(tmp_path):
+    """A worker builds each controller once and reuses it for the next runs (reset at each
+    run's start): every run, after others with the same controller (warm starts, OSQP's
+    persistent solver, the NMPC's plan), equals a run on a controller built for it alone."""
+    from workbench.studies import runner
+
+    specs = load_study(_study(tmp_path, REUSED)).runs
+    assert len({spec.controller for spec in specs}) == 3 and len(specs) == 6
+    runner._CONTROLLERS.clear()
+    reused = [runner.outcome(spec) for spec in specs]
+    assert len(runner._CONTROLLERS) == 3  # one per controller, built once
+    for spec, after_others in zip(specs, reused, strict=True):
+        runner._CONTROLLERS.clear()
+        alone = runner.outcome(spec)
+        assert after_others.row["status"] == "ok", after_others.row["reason"]
+        for key in set(alone.row) - set(TIMING_COLUMNS):
+            assert alone.row[key] == after_others.row[key] or (
+                alone.row[key] != alone.row[key] and after_others.row[key] != after_others.row[key]
+            ), (spec.controller, key)
+        timings = [c for c in alone.trace.columns if c.endswith("_us")]  # wall times
+        pd.testing.assert_frame_equal(
+            alone.trace.drop(columns=timings), after_others.trace.drop(columns=timings)
+        )

@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from controllers.base import Controller
 from controllers.registry import CONTROLLERS
 from models.build import CarModel, build_model
 from models.parameters import ModelParams, load_sensors
@@ -65,6 +66,7 @@ BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``boun
 _WORKER_CACHE: dict[tuple[str, str], tuple[CarModel, Simulator]] = {}
 _CARS: dict[str, CarModel] = {}
 _CHAINS: dict[str, InformationChain] = {}
+_CONTROLLERS: dict[str, Controller] = {}
 
 
 def _car(params: ModelParams, sha256: str) -> CarModel:
@@ -99,6 +101,19 @@ def _chain(spec: RunSpec) -> InformationChain:
             spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
         )
     return _CHAINS[key]
+
+
+def _controller(spec: RunSpec) -> Controller:
+    """The run's controller, built once per worker, family, tuning and ECU model (an NMPC's
+    solver takes ~1.5 s to build, a two-stage's gain schedule ~0.1 s); the simulator resets
+    it at the start of every run, which makes it a new one's equal (tested)."""
+    family = CONTROLLERS[spec.controller]
+    tuning = family.tuning.model_validate(spec.tuning)
+    ecu = spec.controller_params_sha256 or spec.params_sha256
+    key = "|".join([spec.controller, ecu, tuning.model_dump_json()])
+    if key not in _CONTROLLERS:
+        _CONTROLLERS[key] = family.build(_ecu(spec), tuning)
+    return _CONTROLLERS[key]
 
 
 def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
@@ -243,9 +258,7 @@ def outcome(spec: RunSpec) -> Outcome:
         car, simulator = _simulator(spec)
         record = run_record(spec, car.params, spec.controller_params)
         driver = resolve_driver(car, spec.scenario)
-        controller_spec = CONTROLLERS[spec.controller]
-        tuning = controller_spec.tuning.model_validate(spec.tuning)
-        controller = controller_spec.build(_ecu(spec), tuning)
+        controller = _controller(spec)
         with native_stdout_silenced():
             result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
         simulated = True
