@@ -18,7 +18,7 @@ A QP failure falls back to the phased allocation for that step, and is counted.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable
 from typing import Literal
 
 import casadi as ca
@@ -87,7 +87,7 @@ class TwoStageTuning(Tuning):
         return self
 
 
-def lateral_models(car: CarModel, speeds: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray]]:
+def lateral_models(car: CarModel, speeds: Iterable[float]) -> list[tuple[np.ndarray, np.ndarray]]:
     """(A, B) of e = [beta, r] with input M_z [kN m] at each forward speed [m/s], from the
     reduced model's Jacobian (one CasADi Function for all the speeds)."""
     z, u = ca.SX.sym("z", Reduced.size()), ca.SX.sym("u", Input.size())
