@@ -8,6 +8,8 @@ An override file (``load_params(path)``) holds any subset of the sections ``vehi
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -373,29 +375,56 @@ def _battery_data(raw: dict[str, Any], cfg: dict[str, Any], label: str) -> dict[
     }
 
 
-def load_params(override: Path | str | None = None) -> ModelParams:
-    """Load the default parameter set, optionally overridden key by key from one YAML file.
+DEFAULT_LABELS = {
+    "vehicle": "models/params/vehicle.yaml",
+    "tyre": "models/params/tyre.yaml",
+    "motor": "models/params/powertrain.yaml",
+    "battery": "models/params/powertrain.yaml",
+}
 
-    The override file may hold the sections ``vehicle``, ``tyre``, ``motor`` and ``battery``
+
+@functools.cache
+def _package_yaml(name: str, label: str) -> dict[str, Any]:
+    """A file of the package's parameter folder, read once (callers get a copy)."""
+    return _read_yaml(resources.files(PARAMS_PACKAGE) / "params" / name, label)
+
+
+def _packaged(name: str, label: str) -> dict[str, Any]:
+    return copy.deepcopy(_package_yaml(name, label))
+
+
+def _default_data() -> dict[str, Any]:
+    defaults = {
+        "vehicle": _packaged("vehicle.yaml", DEFAULT_LABELS["vehicle"]),
+        "tyre": _packaged("tyre.yaml", DEFAULT_LABELS["tyre"]),
+    }
+    defaults.update(_packaged("powertrain.yaml", DEFAULT_LABELS["motor"]))
+    return defaults
+
+
+def params_data(override: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The parameter files' keys as written (sections ``vehicle``, ``tyre``, ``motor``,
+    ``battery``), the default set with ``override`` merged in, before validation."""
+    return _merge(_default_data(), override or {})
+
+
+def load_params(override: Path | str | Mapping[str, Any] | None = None) -> ModelParams:
+    """Load the default parameter set, optionally overridden key by key from one YAML file (or
+    from such a file's content, a mapping).
+
+    The override may hold the sections ``vehicle``, ``tyre``, ``motor`` and ``battery``
     (the last two as in ``params/powertrain.yaml``). Raises :class:`ParameterError`.
     """
-    root = resources.files(PARAMS_PACKAGE) / "params"
-    defaults = {
-        "vehicle": _read_yaml(root / "vehicle.yaml", "models/params/vehicle.yaml"),
-        "tyre": _read_yaml(root / "tyre.yaml", "models/params/tyre.yaml"),
-    }
-    defaults.update(_read_yaml(root / "powertrain.yaml", "models/params/powertrain.yaml"))
-    default_labels = {
-        "vehicle": "models/params/vehicle.yaml",
-        "tyre": "models/params/tyre.yaml",
-        "motor": "models/params/powertrain.yaml",
-        "battery": "models/params/powertrain.yaml",
-    }
+    defaults = _default_data()
+    default_labels = DEFAULT_LABELS
     over: dict[str, Any] = {}
     over_label = ""
-    if override is not None:
+    if isinstance(override, Mapping):
+        over_label, over = "the given parameters", dict(override)
+    elif override is not None:
         over_label = str(override)
         over = _read_yaml(Path(override), over_label)
+    if over:
         unknown = sorted(set(over) - set(default_labels))
         if unknown:
             raise ParameterError(
@@ -419,17 +448,15 @@ def load_params(override: Path | str | None = None) -> ModelParams:
 
     motor_cfg = section("motor")
     motor_label = sources("motor")[-1][0]
-    motor_raw = _read_yaml(
-        root / str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})"
-    )
+    motor_raw = _packaged(str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})")
     motor = _validate(
         MotorParams, "motor", {**motor_cfg, **_motor_data(motor_raw)}, sources("motor")
     )
 
     battery_cfg = section("battery")
     battery_label = sources("battery")[-1][0]
-    battery_raw = _read_yaml(
-        root / str(battery_cfg.pop("data_file", "")), f"battery data ({battery_label})"
+    battery_raw = _packaged(
+        str(battery_cfg.pop("data_file", "")), f"battery data ({battery_label})"
     )
     battery = _validate(
         BatteryParams,

@@ -16,6 +16,7 @@ from rich.table import Table
 from models.parameters import ParameterError, load_params
 from models.steady_state import SteadyStateError
 from workbench.studies.load import StudyError, load_study
+from workbench.studies.runner import Executor
 
 app = typer.Typer(
     add_completion=False,
@@ -85,6 +86,22 @@ def describe(
         console.print(table)
 
 
+def _executor(executor: str, scheduler: str | None) -> Executor:
+    """The --executor option, checked (and --scheduler only with dask)."""
+    if executor not in get_args(Executor):
+        _fail(
+            f"--executor {executor!r}: allowed are {' and '.join(map(repr, get_args(Executor)))}."
+        )
+    if scheduler is not None and executor != "dask":
+        _fail("--scheduler needs --executor dask.")
+    return "dask" if executor == "dask" else "local"
+
+
+JOBS_OPTION = typer.Option(min=1, max=64, help="Parallel worker processes.")
+EXECUTOR_OPTION = typer.Option(help="local (process pool) or dask (a Dask cluster).")
+SCHEDULER_OPTION = typer.Option(
+    help="Dask scheduler address; default: a LocalCluster of --jobs workers."
+)
 BENCH_OPTION = typer.Option(
     help="A `workbench bench` bench.json: the report's at-a-glance table shows each family's "
     "C step time from it (kept with the results)."
@@ -97,17 +114,12 @@ def run(
     out: Annotated[
         Path | None, typer.Option(help="Output folder (default: the study's, results/<name>).")
     ] = None,
-    jobs: Annotated[int, typer.Option(min=1, max=64, help="Parallel worker processes.")] = 2,
+    jobs: Annotated[int, JOBS_OPTION] = 2,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
     ] = False,
-    executor: Annotated[
-        str, typer.Option(help="local (process pool) or dask (a Dask cluster).")
-    ] = "local",
-    scheduler: Annotated[
-        str | None,
-        typer.Option(help="Dask scheduler address; default: a LocalCluster of --jobs workers."),
-    ] = None,
+    executor: Annotated[str, EXECUTOR_OPTION] = "local",
+    scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
     bench: Annotated[Path | None, BENCH_OPTION] = None,
 ) -> None:
     """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots. Runs that
@@ -116,22 +128,10 @@ def run(
 
     from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_estimator, write_paper_values, write_report
-    from workbench.studies.runner import (
-        Executor,
-        SchedulerError,
-        estimated_wall_s,
-        pending,
-        run_all,
-    )
+    from workbench.studies.runner import SchedulerError, estimated_wall_s, pending, run_all
 
     c_times = _c_times(bench)
-    if executor not in get_args(Executor):
-        _fail(
-            f"--executor {executor!r}: allowed are {' and '.join(map(repr, get_args(Executor)))}."
-        )
-    mode: Executor = "dask" if executor == "dask" else "local"
-    if scheduler is not None and mode != "dask":
-        _fail("--scheduler needs --executor dask.")
+    mode = _executor(executor, scheduler)
     try:
         loaded = load_study(study)
     except (StudyError, ParameterError) as exc:
@@ -178,6 +178,74 @@ def run(
                 highlight=False,
             )
         raise typer.Exit(code=1)
+
+
+@app.command()
+def fit(
+    fit_file: Annotated[Path, typer.Argument(help="Fit YAML file.")],
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder (default: the fit's, results/fits/<name>).")
+    ] = None,
+    jobs: Annotated[int, JOBS_OPTION] = 2,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
+    ] = False,
+    executor: Annotated[str, EXECUTOR_OPTION] = "local",
+    scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
+) -> None:
+    """Fit a study's unknown parameters to targets (CMA-ES): fit.md, fitted.yaml,
+    fitted_params.yaml, evaluations.csv and convergence.png. Every candidate's runs are kept
+    (content-addressed): a killed fit, run again, resumes."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from workbench.studies.fit_file import FitError, load_fit
+    from workbench.studies.fit_report import write_fit
+    from workbench.studies.fitting import Evaluator, planned_runs, run_fit
+    from workbench.studies.runner import SchedulerError, estimated_wall_s
+
+    mode = _executor(executor, scheduler)
+    try:
+        loaded = load_fit(fit_file)
+    except FitError as exc:
+        _fail(str(exc))
+    out_dir = out or loaded.output
+    runs = planned_runs(loaded)
+    specs = loaded.specs(loaded.start())
+    estimate = estimated_wall_s(specs, 1) * runs / len(specs) / jobs
+    console = Console(stderr=True)
+    console.print(
+        f"fit [bold]{loaded.fit.name}[/]: {len(loaded.names)} parameters, {len(loaded.rows)} "
+        f"target rows, at most {runs} runs -> {out_dir} (estimate {estimate:.0f} s with {jobs} "
+        f"job{'s' if jobs > 1 else ''}; runs done already are not run again)"
+    )
+    if dry_run:
+        plan = {"parameters": loaded.names, "rows": len(loaded.rows), "max_runs": runs}
+        typer.echo(json.dumps(plan | {"estimated_wall_s": round(estimate, 1)}))
+        return
+    columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=False) as progress:
+        task = progress.add_task("fitting", total=runs)
+        evaluate = Evaluator(
+            loaded, out_dir, jobs, mode, scheduler, lambda _: progress.advance(task)
+        )
+        try:
+            result = run_fit(loaded, evaluate)
+        except SchedulerError as exc:
+            _fail(f"--scheduler {scheduler}: {exc}")
+        except OSError as exc:
+            _fail(f"cannot write the fit to {out_dir}: {exc}")
+        progress.update(task, completed=runs)
+    report = write_fit(loaded, result, out_dir)
+    assert result.best is not None and result.sensitivity_best is not None
+    table = Table(title=f"fit {loaded.fit.name}", title_justify="left")
+    for name in ("parameter", "study", "fitted", "1-sigma"):
+        table.add_column(name)
+    defaults = loaded.default_values()
+    for name in loaded.names:
+        table.add_row(name, f"{defaults[name]:.4g}", f"{result.best.values[name]:.4g}",
+                      f"{result.sensitivity_best.sigma[name]:.3g}")  # fmt: skip
+    Console().print(table)
+    console.print(f"objective {result.best.objective:.4g}; wrote {report}")
 
 
 def _print_summary(summary) -> None:

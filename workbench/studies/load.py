@@ -256,7 +256,7 @@ def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "
     return f"{label}: {validation_detail(exc, data, prefix)}"
 
 
-def _set_path(data: Any, path: list[str], value: Any) -> Any:
+def set_path(data: Any, path: list[str], value: Any) -> Any:
     """``data`` with the field at ``path`` set; a numeric key indexes a list (``Q.2``).
     Raises ValueError for an index that is not a whole number or is past the list's end."""
     head, *rest = path
@@ -269,11 +269,24 @@ def _set_path(data: Any, path: list[str], value: Any) -> Any:
             )
         index = int(head)
         out_list = list(data)
-        out_list[index] = _set_path(out_list[index], rest, value) if rest else value
+        out_list[index] = set_path(out_list[index], rest, value) if rest else value
         return out_list
     out = dict(data or {})
-    out[head] = _set_path(out.get(head), rest, value) if rest else value
+    out[head] = set_path(out.get(head), rest, value) if rest else value
     return out
+
+
+def get_path(data: Any, path: list[str]) -> tuple[bool, Any]:
+    """(found, value) of the field at ``path`` (a numeric key indexes a list)."""
+    node = data
+    for key in path:
+        if isinstance(node, list | tuple) and key.isdigit() and int(key) < len(node):
+            node = node[int(key)]
+        elif isinstance(node, dict) and key in node:
+            node = node[key]
+        else:
+            return False, None
+    return True, node
 
 
 def _apply(
@@ -287,11 +300,11 @@ def _apply(
         if head == "seed":
             continue
         if head == "scenario":
-            scenario = _set_path(scenario, rest, value)
+            scenario = set_path(scenario, rest, value)
         elif rest[0] in fields:  # a tuning axis applies only where the field exists
             if rest[0] not in tuning and len(rest) > 1:  # indexing a default: start from it
                 tuning = dict(tuning, **{rest[0]: defaults[rest[0]]})
-            tuning = _set_path(tuning, rest, value)
+            tuning = set_path(tuning, rest, value)
             applied[".".join(rest)] = value
     return scenario, tuning, applied
 
@@ -463,16 +476,16 @@ def load_study(path: Path | str) -> LoadedStudy:
         study = Study.model_validate(data)
     except ValidationError as exc:
         raise StudyError(_describe_error(label, exc, data)) from None
-    car = _car(label, "params", _file(path, label, "params", study.params))
+    car = _car(label, "params", study_file(path, label, "params", study.params))
     conditions = {}
     for name, info in study.information.items():
         key = f"information.{name}.controller_params"
-        ecu_path = _file(path, label, key, info.controller_params)
+        ecu_path = study_file(path, label, key, info.controller_params)
         ecu = _car(label, key, ecu_path) if ecu_path is not None else None
         named = info.model_copy(update={"controller_params": ecu.label if ecu else None})
         conditions[name] = (named, ecu)
     sensors = None
-    sensors_path = _file(path, label, "sensors", study.sensors)
+    sensors_path = study_file(path, label, "sensors", study.sensors)
     if sensors_path is not None:
         try:
             sensors = load_sensors(sensors_path)
@@ -483,7 +496,7 @@ def load_study(path: Path | str) -> LoadedStudy:
     return LoadedStudy(study=study, path=path, runs=runs)
 
 
-def _file(study_path: Path, label: str, key: str, value: str | None) -> str | None:
+def study_file(study_path: Path, label: str, key: str, value: str | None) -> str | None:
     """The absolute path of a file a study names (relative to the study file), or None."""
     if value is None:
         return None

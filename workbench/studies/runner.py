@@ -24,11 +24,12 @@ import os
 import sys
 import tempfile
 import traceback
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -62,25 +63,38 @@ SUMMARY_COLUMNS = [
 TIMING_COLUMNS = ["solve_time_median_us", "solve_time_p99_us", "solve_time_max_us", "wall_time_s"]
 BOUND_COLUMNS = ["energy_bound_J", "energy_pct_of_bound"]  # studies with ``bound: true``
 
-# a worker's caches, keyed by content (the parameters' digest), never by a file
-_WORKER_CACHE: dict[tuple[str, str], tuple[CarModel, Simulator]] = {}
-_CARS: dict[str, CarModel] = {}
-_CHAINS: dict[str, InformationChain] = {}
-_CONTROLLERS: dict[str, Controller] = {}
+# a worker's caches, keyed by content (the parameters' digest), never by a file; the least
+# recently used entries go past CACHE_SIZE (a fit's every candidate may be a new car)
+CACHE_SIZE = 16
+T = TypeVar("T")
+_WORKER_CACHE: OrderedDict[tuple[str, str], tuple[CarModel, Simulator]] = OrderedDict()
+_CARS: OrderedDict[str, CarModel] = OrderedDict()
+_CHAINS: OrderedDict[str, InformationChain] = OrderedDict()
+_CONTROLLERS: OrderedDict[str, Controller] = OrderedDict()
+
+
+def _cached(cache: OrderedDict[Any, T], key: Any, build: Callable[[], T]) -> T:
+    """``cache[key]``, built by ``build`` if absent (the oldest entry beyond CACHE_SIZE goes)."""
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    value = cache[key] = build()
+    if len(cache) > CACHE_SIZE:
+        cache.popitem(last=False)
+    return value
 
 
 def _car(params: ModelParams, sha256: str) -> CarModel:
-    if sha256 not in _CARS:
-        _CARS[sha256] = build_model(params)
-    return _CARS[sha256]
+    return _cached(_CARS, sha256, lambda: build_model(params))
 
 
 def _simulator(spec: RunSpec) -> tuple[CarModel, Simulator]:
-    key = (spec.params_sha256, spec.simulation.model_dump_json())
-    if key not in _WORKER_CACHE:
+    def build() -> tuple[CarModel, Simulator]:
         car = _car(spec.params, spec.params_sha256)
-        _WORKER_CACHE[key] = (car, Simulator(car, spec.simulation))
-    return _WORKER_CACHE[key]
+        return car, Simulator(car, spec.simulation)
+
+    key = (spec.params_sha256, spec.simulation.model_dump_json())
+    return _cached(_WORKER_CACHE, key, build)
 
 
 def _ecu(spec: RunSpec) -> CarModel:
@@ -96,11 +110,9 @@ def _chain(spec: RunSpec) -> InformationChain:
     parts = (spec.information, sensors, spec.estimator, spec.simulation)
     ecu = spec.controller_params_sha256 or spec.params_sha256
     key = "|".join([ecu, *(part.model_dump_json() for part in parts)])
-    if key not in _CHAINS:
-        _CHAINS[key] = InformationChain(
-            spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
-        )
-    return _CHAINS[key]
+    return _cached(_CHAINS, key, lambda: InformationChain(
+        spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
+    ))  # fmt: skip
 
 
 def _controller(spec: RunSpec) -> Controller:
@@ -111,9 +123,7 @@ def _controller(spec: RunSpec) -> Controller:
     tuning = family.tuning.model_validate(spec.tuning)
     ecu = spec.controller_params_sha256 or spec.params_sha256
     key = "|".join([spec.controller, ecu, tuning.model_dump_json()])
-    if key not in _CONTROLLERS:
-        _CONTROLLERS[key] = family.build(_ecu(spec), tuning)
-    return _CONTROLLERS[key]
+    return _cached(_CONTROLLERS, key, lambda: family.build(_ecu(spec), tuning))
 
 
 def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:

@@ -1,0 +1,424 @@
+"""Fit files: which of a study's unknowns to identify, against which targets, with what budget.
+
+A fit YAML holds ``name``, optional ``description`` and ``output`` (default
+``results/fits/<name>``), ``study`` (a study file, relative to the fit file), ``parameters``
+(name -> :class:`FreeParameter`: a ``scenario.``, ``tuning.``, ``simulation.`` or ``params.``
+path, the bounds, the scale and why that range is plausible), ``targets``
+(:class:`Targets`: the study's ``paper_values`` or a CSV of measured metrics, the metrics with a
+weight and a normalisation, the rows held out of the fit), ``optimiser`` (:class:`Optimiser`)
+and optionally ``extends`` (another fit file whose keys this one overrides, mapping by mapping).
+
+A scenario path sets the field in every scenario of the study, a tuning path in every tuning
+that has the field (as a study's sweep axes do), a simulation path the simulation settings, a
+params path one key of the parameter files (``params.motor.gear_ratio``) on top of the study's
+own car. A bad file raises :class:`FitError`: one paragraph naming the file, the key, the value
+and what is allowed; nothing is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import pandas as pd
+import yaml
+from pydantic import Field, ValidationError, field_validator, model_validator
+
+from models.parameters import ParameterError, load_params, params_data, validation_detail
+from workbench.config import Strict
+from workbench.files import digest
+from workbench.sim.scenarios import Scenario
+from workbench.sim.simulator import SimulationSettings
+from workbench.studies.load import (
+    LoadedStudy,
+    RunSpec,
+    StudyError,
+    get_path,
+    load_study,
+    set_path,
+    study_file,
+)
+
+ROW_KEYS = ("scenario", "controller", "tuning")
+FITTED_LABEL = "fitted"  # the params label of a candidate's car
+
+
+class FitError(ValueError):
+    """A fit file cannot be read or does not describe a valid fit."""
+
+
+class FreeParameter(Strict):
+    """One unknown: where it lives, its plausible range and how the optimiser sees it."""
+
+    path: str = Field(
+        description="scenario.<field>, tuning.<field>, simulation.<field> or "
+        "params.<section>.<key> (a vector element: tuning.Q.2)"
+    )
+    bounds: tuple[float, float]
+    scale: Literal["linear", "log"] = Field(
+        default="linear", description="the optimiser searches the value (linear) or its log"
+    )
+    start: float | None = Field(
+        default=None, description="the first guess (default: the study's own value)"
+    )
+    why: str = Field(default="", description="where the range comes from (printed in the report)")
+
+    @field_validator("path")
+    @classmethod
+    def _head(cls, path: str) -> str:
+        head = path.split(".", 1)[0]
+        if head not in ("scenario", "tuning", "simulation", "params") or "." not in path:
+            raise ValueError(
+                "must start with 'scenario.', 'tuning.', 'simulation.' or 'params.' and name a "
+                "field"
+            )
+        return path
+
+    @model_validator(mode="after")
+    def _ordered(self) -> FreeParameter:
+        lo, hi = self.bounds
+        if not lo < hi:
+            raise ValueError(f"bounds [{lo}, {hi}]: the lower bound must be below the upper")
+        if self.scale == "log" and lo <= 0.0:
+            raise ValueError(f"bounds [{lo}, {hi}]: a log scale needs a lower bound > 0")
+        if self.start is not None and not lo <= self.start <= hi:
+            raise ValueError(f"start {self.start} is outside the bounds [{lo}, {hi}]")
+        return self
+
+    def to_unit(self, value: float) -> float:
+        """``value`` as the optimiser sees it: 0 at the lower bound, 1 at the upper."""
+        lo, hi = self.bounds
+        if self.scale == "log":
+            return math.log(value / lo) / math.log(hi / lo)
+        return (value - lo) / (hi - lo)
+
+    def from_unit(self, unit: float) -> float:
+        """The value at ``unit`` (clipped into the bounds)."""
+        lo, hi = self.bounds
+        unit = min(max(unit, 0.0), 1.0)
+        if self.scale == "log":
+            return lo * (hi / lo) ** unit
+        return lo + unit * (hi - lo)
+
+
+class Metric(Strict):
+    """A target metric's weight and normalisation: residual = sqrt(weight) (ours - target) / n
+    with n = |target| (``relative``) or the number given (in the metric's unit)."""
+
+    weight: float = Field(default=1.0, gt=0.0)
+    normalise: Literal["relative"] | float = "relative"
+
+    @field_validator("normalise")
+    @classmethod
+    def _positive(cls, value: Literal["relative"] | float) -> Literal["relative"] | float:
+        if not isinstance(value, str) and value <= 0.0:
+            raise ValueError("a normalising scale must be > 0 (or 'relative')")
+        return value
+
+
+class Targets(Strict):
+    """What to match: the study's ``paper_values`` or a CSV (columns scenario, controller,
+    tuning and the metrics), the metrics, the rows left out of the fit (``holdout``: a row is
+    held out when it matches every key given) and, per target tuning, the study's tuning that
+    plays it (``tuning_for``, e.g. the paper's Q2 played by the study's Q2_SI)."""
+
+    source: str = Field(
+        default="paper_values",
+        description="'paper_values' or a CSV file (relative to the fit file)",
+    )
+    metrics: dict[str, Metric] = Field(min_length=1)
+    holdout: dict[Literal["scenario", "controller", "tuning"], list[str]] = Field(
+        default_factory=dict
+    )
+    tuning_for: dict[str, str] = Field(default_factory=dict)
+
+
+class Optimiser(Strict):
+    """CMA-ES (the ``cma`` package): derivative free, it ranks candidates rather than using
+    their values' differences (robust to a simulation's non-smooth metrics), and each
+    generation is a batch of independent runs for the study executor."""
+
+    evaluations: int = Field(default=60, ge=2, le=100000)
+    population: int | None = Field(default=None, ge=2, le=1000)
+    sigma0: float = Field(
+        default=0.25,
+        gt=0.0,
+        le=1.0,
+        description="initial step, as a fraction of each parameter's range",
+    )
+    seed: int = Field(default=1, ge=1)
+
+
+class Fit(Strict):
+    """A fit file, validated."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
+    description: str = ""
+    output: str | None = None
+    study: str
+    parameters: dict[str, FreeParameter] = Field(min_length=1)
+    targets: Targets
+    optimiser: Optimiser = Field(default_factory=Optimiser)
+
+
+@dataclass(frozen=True)
+class TargetRow:
+    """One row to match: its key, the study's tuning that plays it, the target metrics and
+    whether it is held out of the fit."""
+
+    scenario: str
+    controller: str
+    tuning: str
+    played_by: str
+    values: dict[str, float]
+    held_out: bool
+
+    @property
+    def key(self) -> str:
+        """scenario / controller / tuning."""
+        return f"{self.scenario} / {self.controller} / {self.tuning}"
+
+
+@dataclass(frozen=True)
+class LoadedFit:
+    """A validated fit: its file, the study, the target rows and each row's base run."""
+
+    fit: Fit
+    path: Path
+    study: LoadedStudy
+    rows: list[TargetRow]
+    base_runs: list[RunSpec]  # one per row, the study's run at its own values
+    params_override: dict[str, Any]  # the study's own parameter file's content ({} if none)
+
+    @property
+    def output(self) -> Path:
+        """The fit's folder: its ``output`` or ``results/fits/<name>``."""
+        return Path(self.fit.output) if self.fit.output else Path("results/fits") / self.fit.name
+
+    @property
+    def names(self) -> list[str]:
+        """The free parameters' names, in the file's order."""
+        return list(self.fit.parameters)
+
+    def default_values(self) -> dict[str, float]:
+        """Each free parameter's value in the study as written."""
+        return {name: float(self.current(name)[1]) for name in self.fit.parameters}
+
+    def current(self, name: str) -> tuple[bool, Any]:
+        """(found, value) of a free parameter in the first target row's run that has it."""
+        path = self.fit.parameters[name].path
+        for run in self.base_runs:
+            found, value = _current(run, self.params_override, path)
+            if found:
+                return found, value
+        return False, None
+
+    def start(self) -> dict[str, float]:
+        """The first guess: each parameter's ``start`` or, without one, the study's value
+        (clipped into the bounds)."""
+        defaults = self.default_values()
+        out = {}
+        for name, p in self.fit.parameters.items():
+            lo, hi = p.bounds
+            out[name] = p.start if p.start is not None else min(max(defaults[name], lo), hi)
+        return out
+
+    def specs(self, values: Mapping[str, float], rows: list[int] | None = None) -> list[RunSpec]:
+        """The target rows' runs (those at the indices ``rows``, default all) with the free
+        parameters at ``values`` (name -> value)."""
+        chosen = range(len(self.rows)) if rows is None else rows
+        return [self._applied(self.base_runs[i], values) for i in chosen]
+
+    def _applied(self, run: RunSpec, values: Mapping[str, float]) -> RunSpec:
+        scenario = run.scenario.source()
+        tuning = dict(run.tuning)
+        simulation = run.simulation.model_dump(mode="json")
+        params = dict(self.params_override)
+        for name, value in values.items():
+            head, *rest = self.fit.parameters[name].path.split(".")
+            if head == "scenario":
+                scenario = set_path(scenario, rest, value)
+            elif head == "tuning" and rest[0] in tuning:
+                tuning = set_path(tuning, rest, value)
+            elif head == "simulation":
+                simulation = set_path(simulation, rest, value)
+            elif head == "params":
+                params = set_path(params, rest, value)
+        changes: dict[str, Any] = {
+            "scenario": Scenario.model_validate(scenario),
+            "tuning": tuning,
+            "simulation": SimulationSettings.model_validate(simulation),
+        }
+        if params != self.params_override:
+            car = load_params(params)
+            changes |= {
+                "params": car,
+                "params_sha256": digest(car.model_dump()),
+                "params_label": FITTED_LABEL,
+            }
+        return dataclasses.replace(run, **changes)
+
+
+def _current(run: RunSpec, params: dict[str, Any], path: str) -> tuple[bool, Any]:
+    """(found, value) of a free parameter's path in the run (params: in the parameter data)."""
+    head, *rest = path.split(".")
+    source: Any = {
+        "scenario": run.scenario.source(),
+        "tuning": run.tuning,
+        "simulation": run.simulation.model_dump(mode="json"),
+        "params": params_data(params),
+    }[head]
+    return get_path(source, rest)
+
+
+def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The fit file's mapping, with the file it ``extends`` underneath (mapping by mapping)."""
+    label = str(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise FitError(f"{label}: file not found.") from None
+    except yaml.YAMLError as exc:
+        raise FitError(f"{label}: not valid YAML ({' '.join(str(exc).split())}).") from None
+    if not isinstance(data, dict):
+        raise FitError(f"{label}: expected a mapping of fit keys, got {type(data).__name__}.")
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    base_path = (path.parent / str(base)).resolve()
+    if base_path in seen:
+        raise FitError(f"{label}: 'extends' = {base!r} extends itself (through {seen[-1]}).")
+    under = _read(base_path, (*seen, path.resolve()))
+    # the study is named relative to the file that names it
+    if "study" in under and "study" not in data:
+        under["study"] = str((base_path.parent / under["study"]).resolve())
+    return _merged(under, data)
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merged(out[key], value) if both else value
+    return out
+
+
+def _target_frame(fit: Fit, loaded: LoadedStudy, path: Path, label: str) -> pd.DataFrame:
+    if fit.targets.source == "paper_values":
+        if not loaded.study.paper_values:
+            raise FitError(
+                f"{label}: 'targets.source' = 'paper_values', but the study "
+                f"{loaded.path} has no paper_values; name a CSV file instead."
+            )
+        return pd.DataFrame([v.model_dump() for v in loaded.study.paper_values])
+    csv = (path.parent / fit.targets.source).resolve()
+    if not csv.is_file():
+        raise FitError(
+            f"{label}: 'targets.source' = {fit.targets.source!r}: no such file "
+            f"({csv}); give 'paper_values' or a CSV of measured metrics."
+        )
+    frame = pd.read_csv(csv)
+    missing = [k for k in ROW_KEYS if k not in frame.columns]
+    if missing:
+        raise FitError(
+            f"{label}: 'targets.source' = {fit.targets.source!r} has no column "
+            f"{missing[0]!r}; it needs columns {list(ROW_KEYS)} and the metrics."
+        )
+    return frame
+
+
+def _rows(fit: Fit, loaded: LoadedStudy, frame: pd.DataFrame, label: str) -> list[TargetRow]:
+    for metric in fit.targets.metrics:
+        if metric not in frame.columns:
+            have = [c for c in frame.columns if c not in ROW_KEYS]
+            raise FitError(
+                f"{label}: 'targets.metrics.{metric}': the targets have no such "
+                f"column; they have {have}."
+            )
+    rows = []
+    for record in frame.to_dict("records"):
+        key = {k: str(record[k]) for k in ROW_KEYS}
+        held = bool(fit.targets.holdout) and all(
+            key[k] in names for k, names in fit.targets.holdout.items()
+        )
+        values = {m: float(record[m]) for m in fit.targets.metrics}
+        tuning = key["tuning"]
+        rows.append(
+            TargetRow(
+                key["scenario"],
+                key["controller"],
+                tuning,
+                fit.targets.tuning_for.get(tuning, tuning),
+                values,
+                held,
+            )
+        )
+    if all(row.held_out for row in rows):
+        raise FitError(
+            f"{label}: 'targets.holdout' = {dict(fit.targets.holdout)} holds out "
+            f"every one of the {len(rows)} target rows; leave some to fit on."
+        )
+    return rows
+
+
+def _base_runs(rows: list[TargetRow], loaded: LoadedStudy, label: str) -> list[RunSpec]:
+    truth = [r for r in loaded.runs if r.information_name == next(iter(loaded.study.information))]
+    by_key = {(r.scenario.name, r.controller, r.tuning_name): r for r in truth}
+    runs = []
+    for row in rows:
+        run = by_key.get((row.scenario, row.controller, row.played_by))
+        if run is None:
+            have = sorted({" / ".join(k) for k in by_key})
+            played = f" (played by {row.played_by})" if row.played_by != row.tuning else ""
+            raise FitError(
+                f"{label}: target row {row.key}{played}: the study {loaded.path} "
+                f"has no such run; its runs are {have}."
+            )
+        runs.append(run)
+    return runs
+
+
+def load_fit(path: Path | str) -> LoadedFit:
+    """Read and validate a fit file and its study. Raises :class:`FitError`."""
+    path = Path(path)
+    label = str(path)
+    data = _read(path)
+    try:
+        fit = Fit.model_validate(data)
+    except ValidationError as exc:
+        raise FitError(f"{label}: {validation_detail(exc, data)}") from None
+    study_path = (path.parent / fit.study).resolve()
+    try:
+        loaded = load_study(study_path)
+    except (StudyError, ParameterError) as exc:
+        raise FitError(f"{label}: 'study' = {fit.study!r}: {exc}") from None
+    override: dict[str, Any] = {}
+    params_file = study_file(study_path, str(study_path), "params", loaded.study.params)
+    if params_file is not None:
+        override = yaml.safe_load(Path(params_file).read_text()) or {}
+    rows = _rows(fit, loaded, _target_frame(fit, loaded, path, label), label)
+    base = _base_runs(rows, loaded, label)
+    result = LoadedFit(fit, path, loaded, rows, base, override)
+    for name, p in fit.parameters.items():
+        found, value = result.current(name)
+        if not found or not isinstance(value, int | float) or isinstance(value, bool):
+            what = "have no such field" if not found else f"hold {value!r}, not a number"
+            raise FitError(
+                f"{label}: 'parameters.{name}.path' = {p.path!r}: the target rows' "
+                f"runs {what}; a path names a numeric field of the scenario, the "
+                "tuning, the simulation or the parameter files."
+            )
+    try:  # the candidates at the bounds must be valid runs (a bound outside a field's range)
+        for corner in (0.0, 1.0):
+            result.specs({n: p.from_unit(corner) for n, p in fit.parameters.items()})
+    except (ValidationError, ParameterError, ValueError) as exc:
+        detail = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
+        raise FitError(
+            f"{label}: 'parameters': a candidate at the bounds is not a valid run "
+            f"({detail}); narrow the bounds to the field's allowed range."
+        ) from None
+    return result
