@@ -180,6 +180,23 @@ def test_a_killed_fit_resumes_to_the_uninterrupted_result(tmp_path, measured):
         assert (out / name).read_text() == (tmp_path / "whole" / name).read_text(), name
     a, b = (pd.read_csv(d / "evaluations.csv") for d in (out, tmp_path / "whole"))
     pd.testing.assert_frame_equal(a, b)
+    report = (out / "fit.md").read_text()
+    for section in ("## Parameters", "## Identifiability", "## Beside the targets",
+                    "## The controllers on the study's and the fitted values"):  # fmt: skip
+        assert section in report
+
+
+def test_the_docs_fit_file_example_is_a_valid_fit_file():
+    import re
+    from pathlib import Path
+
+    from workbench.studies.fit_file import Fit
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "fitting.md").read_text()
+    block = re.findall(r"```yaml\n(.*?)```", text, flags=re.S)[0]
+    fit = Fit.model_validate(yaml.safe_load(block))
+    assert fit.targets.holdout == {"scenario": ["s3_decel_1.72"]}
+    assert fit.parameters["steering"].start == 0.6
 
 
 BAD = {

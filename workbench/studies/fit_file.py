@@ -233,6 +233,10 @@ class LoadedFit:
         chosen = range(len(self.rows)) if rows is None else rows
         return [self._applied(self.base_runs[i], values) for i in chosen]
 
+    def study_specs(self, values: Mapping[str, float]) -> list[RunSpec]:
+        """Every run of the study with the free parameters at ``values``."""
+        return [self._applied(run, values) for run in self.study.runs]
+
     def _applied(self, run: RunSpec, values: Mapping[str, float]) -> RunSpec:
         scenario = run.scenario.source()
         tuning = dict(run.tuning)

@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import pandas as pd
 import yaml
 
 from workbench.files import atomic_path
@@ -28,7 +29,9 @@ from workbench.studies.fitting import (
     fitted_rows,
     residuals,
 )
+from workbench.studies.glance import verdict
 from workbench.studies.load import set_path
+from workbench.studies.paper import paper_trends
 
 REPORT_FILE = "fit.md"
 
@@ -143,6 +146,54 @@ def _target_lines(loaded: LoadedFit, result: FitResult) -> list[str]:
     return [*lines, ""]
 
 
+def _trend_lines(loaded: LoadedFit, result: FitResult) -> list[str]:
+    """The paper's trends (workbench.studies.paper) at the study's values and at the fit."""
+    if loaded.fit.targets.source != "paper_values":
+        return []
+    paper = pd.DataFrame([v.model_dump() for v in loaded.study.study.paper_values])
+    lines = []
+    for label, at in (("the study's values", result.at_default), ("the fit", result.at_best)):
+        if at is None or at.summary is None:
+            continue
+        trends = paper_trends(at.summary, paper)
+        if trends:
+            lines += [f"{trends[0]} at {label}", *trends[1:], ""]
+    return lines
+
+
+def _family_lines(result: FitResult) -> list[str]:
+    """Every run of the study on the default and the fitted car, and each scenario's verdict."""
+    default, fitted = result.study_default, result.study_fitted
+    if default is None or fitted is None:
+        return []
+    lines = ["## The controllers on the study's and the fitted values", "",
+             "Every run of the study (fitted values are used by nothing else unless a study "
+             "names them). Recuperated energy [kJ] and max deviation [m]; rank by energy.", "",
+             "| scenario | controller | energy default | energy fitted | deviation default | "
+             "deviation fitted | rank default | rank fitted |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    verdicts = []
+    for scenario, before in default.groupby("scenario", sort=False):
+        after = fitted[fitted.scenario == scenario]
+        ranks = [list(frame.recuperated_energy_J.rank(ascending=False, method="min"))
+                 for frame in (before, after)]  # fmt: skip
+        pairs = zip(before.to_dict("records"), after.to_dict("records"), strict=True)
+        for i, (b, a) in enumerate(pairs):
+            lines.append(
+                f"| {scenario} | {b['controller']} {b['tuning']} | "
+                f"{b['recuperated_energy_J'] / 1e3:.1f} | {a['recuperated_energy_J'] / 1e3:.1f} | "
+                f"{b['max_deviation_m']:.2f} | {a['max_deviation_m']:.2f} | {ranks[0][i]:.0f} | "
+                f"{ranks[1][i]:.0f} |"
+            )
+        verdicts.append(f"- `{scenario}`: default: {verdict(before, _label)}; fitted: "
+                        f"{verdict(after, _label)}.")  # fmt: skip
+    return [*lines, "", "Verdict per scenario (as the study report's):", "", *verdicts, ""]
+
+
+def _label(row: pd.Series) -> str:
+    return f"{row['controller']} {row['tuning']}"
+
+
 def _sensitivity_lines(loaded: LoadedFit, s: Sensitivity, title: str) -> list[str]:
     metrics = list(loaded.fit.targets.metrics)
     header = ["row", "metric", *(f"{n} (+{s.step[n]:.3g})" for n in loaded.names)]
@@ -216,6 +267,8 @@ def write_fit(loaded: LoadedFit, result: FitResult, out_dir: Path) -> Path:
         *_parameter_lines(loaded, result),
         *_identifiability_lines(loaded, result),
         *_target_lines(loaded, result),
+        *_trend_lines(loaded, result),
+        *_family_lines(result),
     ]
     if result.sensitivity_best is not None:
         lines += _sensitivity_lines(loaded, result.sensitivity_best, "Local sensitivity at the fit")

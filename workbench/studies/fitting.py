@@ -36,6 +36,8 @@ class Evaluation:
     metrics: dict[str, dict[str, float] | None]  # row key -> metric -> value
     objective: float
     reason: str = ""
+    # the runs' summary rows, each under its target row's tuning (the one it plays)
+    summary: pd.DataFrame | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,8 @@ class FitResult:
     at_best: Evaluation | None = None  # every row (held out too) at the fitted values
     sensitivity_default: Sensitivity | None = None
     sensitivity_best: Sensitivity | None = None
+    study_default: pd.DataFrame | None = None  # every run of the study as written
+    study_fitted: pd.DataFrame | None = None  # and at the fitted values
 
 
 def residuals(
@@ -134,8 +138,15 @@ class Evaluator:
                     metrics[row.key] = got
             r = residuals(loaded, metrics, fitted_rows(loaded))
             objective = float(r @ r) if np.isfinite(r).all() else FAILED_OBJECTIVE
-            out.append(Evaluation(dict(values), metrics, objective, "; ".join(reasons)))
+            played = part.assign(tuning=[row.tuning for row in rows])
+            out.append(Evaluation(dict(values), metrics, objective, "; ".join(reasons), played))
         return out
+
+    def study(self, values: Mapping[str, float]) -> pd.DataFrame:
+        """The summary of every run of the study (all its controllers) at ``values``."""
+        specs = self.loaded.study_specs(values)
+        return run_all(specs, self.out_dir / "evaluations", self.jobs, self.on_run,
+                       self.executor, self.scheduler)  # fmt: skip
 
 
 def cma_fit(
@@ -244,7 +255,7 @@ def run_fit(
     on_generation: Callable[[list[Evaluation]], None] | None = None,
 ) -> FitResult:
     """The whole fit: every row at the study's values and their sensitivity, CMA-ES, then every
-    row at the best candidate and the sensitivity there."""
+    row at the best candidate and the sensitivity there, and the whole study at both."""
     result = FitResult()
     (result.at_default,) = evaluate([loaded.default_values()], every_row=True)
     result.sensitivity_default = sensitivity(loaded, evaluate, result.at_default)
@@ -252,16 +263,18 @@ def run_fit(
     result.best = min(result.evaluations, key=lambda e: e.objective)
     (result.at_best,) = evaluate([result.best.values], every_row=True)
     result.sensitivity_best = sensitivity(loaded, evaluate, result.at_best)
+    result.study_default = evaluate.study(loaded.default_values())
+    result.study_fitted = evaluate.study(result.best.values)
     return result
 
 
 def planned_runs(loaded: LoadedFit) -> int:
     """The most runs a fit makes: every row at the study's values and at the fit with a
-    sensitivity step per parameter each, and the fitted rows per evaluation of the budget."""
+    sensitivity step per parameter each, the whole study at both, and the fitted rows per
+    evaluation of the budget."""
     n = len(loaded.names)
-    return 2 * (1 + n) * len(loaded.rows) + loaded.fit.optimiser.evaluations * len(
-        fitted_rows(loaded)
-    )
+    rows = 2 * (1 + n) * len(loaded.rows) + 2 * len(loaded.study.runs)
+    return rows + loaded.fit.optimiser.evaluations * len(fitted_rows(loaded))
 
 
 def evaluations_frame(loaded: LoadedFit, evaluations: list[Evaluation]) -> pd.DataFrame:

@@ -71,7 +71,9 @@ def _cell(row: pd.Series) -> str:
     return text + (f" · {share:.0f} % of bound" if pd.notna(share) else "")
 
 
-def _verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
+def verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
+    """A scenario's verdict: the run with the most energy among those within the lane's
+    deviation (or, if none is, the closest), named by ``label``."""
     ok = group[(group["status"] == "ok") & (group["max_deviation_m"] <= LANE_DEVIATION_M)]
     if ok.empty:
         closest = group[group["status"] == "ok"].sort_values("max_deviation_m")
@@ -129,5 +131,5 @@ def glance_lines(
         "",
     ]
     for scenario, group in runs.groupby("scenario", sort=False):
-        lines.append(f"- `{scenario}`: {_verdict(group, label)}.")
+        lines.append(f"- `{scenario}`: {verdict(group, label)}.")
     return [*lines, ""]
