@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.studies.paper import paper_trends
+from workbench.studies.paper import paper_trends, q2_behaviour
 
 
 def frame(dev, energy, saturated):
@@ -38,3 +38,17 @@ def test_broken_trends_are_reported():
     assert text.count("**not kept**") == 5
     assert "Q2 deviates less than Q1 in every scenario: **not kept**" in text
     assert "1.11x" in text
+
+
+def test_the_paper_q2_behaviour_is_read_with_its_tolerances():
+    """Reached by the paper itself; lost by a Q2 that keeps regenerating in scenario 2 (its
+    efficiency 16 points above the paper's) or drifts in scenario 3 (2.1x the paper's 2.8 m)."""
+    assert "reached" in q2_behaviour(paper(), paper())[0]
+    assert "**not reached**" not in q2_behaviour(paper(), paper())[0]
+    regenerating = paper()
+    regenerating.loc[3, "regen_efficiency"] = 0.66
+    assert "**not reached**" in q2_behaviour(regenerating, paper())[0]
+    drifting = paper()
+    drifting.loc[5, "deviation_20s_m"] = 2.1 * 2.8
+    line = q2_behaviour(drifting, paper())[0]
+    assert "**not reached**" in line and "5.88 m" in line

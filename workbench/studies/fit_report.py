@@ -31,7 +31,7 @@ from workbench.studies.fitting import (
 )
 from workbench.studies.glance import verdict
 from workbench.studies.load import set_path
-from workbench.studies.paper import paper_trends
+from workbench.studies.paper import paper_trends, q2_behaviour
 
 REPORT_FILE = "fit.md"
 
@@ -157,7 +157,8 @@ def _trend_lines(loaded: LoadedFit, result: FitResult) -> list[str]:
             continue
         trends = paper_trends(at.summary, paper)
         if trends:
-            lines += [f"{trends[0]} at {label}", *trends[1:], ""]
+            behaviour = q2_behaviour(at.summary, paper)
+            lines += [f"{trends[0]} at {label}", *trends[1:], *behaviour, ""]
     return lines
 
 

@@ -72,3 +72,39 @@ def paper_trends(summary: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
         f"efficiencies within 15 points: {int(points.sum())} of {len(merged)}."
     )
     return lines
+
+
+EFFICIENCY_POINTS = 0.15  # reading tolerance of a published efficiency [-]
+DEVIATION_FACTOR = 2.0  # reading tolerance of a published deviation [x]
+
+
+def q2_behaviour(summary: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
+    """Markdown lines: whether Q2 behaves as the paper's does where it matters, read with the
+    tolerances above: in scenario 2 it gives up regeneration to keep the line (its efficiency
+    within 15 points of the paper's 23 %), in scenario 3 it keeps the line (its deviation
+    within a factor 2 of the paper's 2.8 m)."""
+    scenarios = list(dict.fromkeys(paper.scenario))
+    if len(scenarios) < 3:
+        return []
+    keys = ["scenario", "controller", "tuning"]
+    merged = paper.merge(summary, on=keys, suffixes=("_paper", "")).set_index(keys)
+    s2, s3 = ((s, "sdre", "Q2") for s in scenarios[1:3])
+    try:
+        eff, eff_paper = (
+            float(merged.loc[s2, k]) for k in ("regen_efficiency", "regen_efficiency_paper")
+        )
+        dev, dev_paper = (
+            float(merged.loc[s3, k]) for k in ("deviation_20s_m", "deviation_20s_m_paper")
+        )
+    except KeyError:
+        return []
+    gives_up = abs(eff - eff_paper) <= EFFICIENCY_POINTS
+    keeps = 1 / DEVIATION_FACTOR <= dev / dev_paper <= DEVIATION_FACTOR
+    reached = "reached" if gives_up and keeps else "**not reached**"
+    return [
+        f"- The paper's Q2 behaviour: {reached}. Scenario 2, Q2 gives up regeneration "
+        f"(efficiency within {EFFICIENCY_POINTS * 100:.0f} points of the paper's "
+        f"{eff_paper * 100:.1f} %): {_mark(gives_up)} ({eff * 100:.1f} %); scenario 3, Q2 keeps "
+        f"its line (deviation within a factor {DEVIATION_FACTOR:g} of the paper's "
+        f"{dev_paper:.1f} m): {_mark(keeps)} ({dev:.2f} m)."
+    ]
