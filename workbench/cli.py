@@ -97,6 +97,7 @@ def _executor(executor: str, scheduler: str | None) -> Executor:
     return "dask" if executor == "dask" else "local"
 
 
+DRY_RUN_OPTION = typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
 JOBS_OPTION = typer.Option(min=1, max=64, help="Parallel worker processes.")
 EXECUTOR_OPTION = typer.Option(help="local (process pool) or dask (a Dask cluster).")
 SCHEDULER_OPTION = typer.Option(
@@ -115,9 +116,7 @@ def run(
         Path | None, typer.Option(help="Output folder (default: the study's, results/<name>).")
     ] = None,
     jobs: Annotated[int, JOBS_OPTION] = 2,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
-    ] = False,
+    dry_run: Annotated[bool, DRY_RUN_OPTION] = False,
     executor: Annotated[str, EXECUTOR_OPTION] = "local",
     scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
     bench: Annotated[Path | None, BENCH_OPTION] = None,
@@ -187,9 +186,7 @@ def fit(
         Path | None, typer.Option(help="Output folder (default: the fit's, results/fits/<name>).")
     ] = None,
     jobs: Annotated[int, JOBS_OPTION] = 2,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Print the run count and a wall-time estimate.")
-    ] = False,
+    dry_run: Annotated[bool, DRY_RUN_OPTION] = False,
     executor: Annotated[str, EXECUTOR_OPTION] = "local",
     scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
 ) -> None:
