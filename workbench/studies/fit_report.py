@@ -214,13 +214,14 @@ def _sensitivity_lines(loaded: LoadedFit, s: Sensitivity, title: str) -> list[st
     return [*lines, ""]
 
 
-def _convergence_plot(evaluations: list[Evaluation], path: Path) -> None:
+def _convergence_plot(evaluations: list[Evaluation], default: float, path: Path) -> None:
     objectives = [e.objective for e in evaluations]
     best = [min(objectives[: i + 1]) for i in range(len(objectives))]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     shown = [o if o < FAILED_OBJECTIVE else math.nan for o in objectives]
     ax.semilogy(range(len(shown)), shown, ".", color="0.6", label="candidate")
     ax.semilogy(range(len(best)), best, "-", color="C0", label="best so far")
+    ax.axhline(default, color="C3", ls="--", lw=1, label="at the study's values")
     ax.set_xlabel("evaluation")
     ax.set_ylabel("objective (sum of squared residuals)")
     ax.legend()
@@ -248,7 +249,7 @@ def write_fit(loaded: LoadedFit, result: FitResult, out_dir: Path) -> Path:
         tmp.write_text(
             header + yaml.safe_dump(fitted_params(loaded, result.best.values), sort_keys=False)
         )
-    _convergence_plot(result.evaluations, out_dir / "convergence.png")
+    _convergence_plot(result.evaluations, result.at_default.objective, out_dir / "convergence.png")
     spec = loaded.fit.optimiser
     intro = [
         f"# Fit: {loaded.fit.name}",
