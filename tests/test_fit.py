@@ -238,3 +238,25 @@ def test_a_bad_fit_file_gets_one_paragraph_naming_the_key_and_nothing_is_written
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert named in " ".join(done.stderr.split())
     assert not out.exists()
+
+
+def test_a_candidate_whose_run_fails_scores_the_failed_objective_with_its_reason(
+    tmp_path, measured
+):
+    """A candidate outside the car's envelope (here: a spin-out limit of 0.2 deg of side slip
+    ends its runs as failed) is recorded with the failed runs' reasons and the penalty; the
+    other candidates of its batch are evaluated as usual."""
+    from workbench.studies.fitting import FAILED_OBJECTIVE
+
+    fit = FIT.replace(
+        "tau: {path: simulation.actuator_tau_s, bounds: [0.05, 0.3], scale: log}",
+        "limit: {path: simulation.max_sideslip_deg, bounds: [0.2, 20.0]}",
+    )
+    loaded = load_fit(_fit_folder(tmp_path, measured, fit))
+    good, bad = Evaluator(loaded, tmp_path / "out", jobs=1)(
+        [{"steering": 0.5, "limit": 20.0}, {"steering": 0.5, "limit": 0.2}]
+    )
+    assert math.isfinite(good.objective) and good.objective < FAILED_OBJECTIVE and not good.reason
+    assert bad.objective == FAILED_OBJECTIVE
+    assert all(metrics is None for metrics in bad.metrics.values())
+    assert "gentle / phased_regen / default: " in bad.reason and "side slip" in bad.reason
