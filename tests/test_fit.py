@@ -216,6 +216,9 @@ BAD = {
     "a target row the study does not have": (
         "source: measured.csv", "source: other.csv", "gentle / sdre / Q1",
     ),
+    "a holdout naming no target row": (
+        "  metrics:", "  holdout: {scenario: [wet]}\n  metrics:", "'targets.holdout.scenario'",
+    ),
     "a metric the targets do not have": (
         "max_tyre_utilisation: {}", "max_sideslip: {}", "'targets.metrics.max_sideslip'",
     ),

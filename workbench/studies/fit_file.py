@@ -343,6 +343,19 @@ def _rows(fit: Fit, loaded: LoadedStudy, frame: pd.DataFrame, label: str) -> lis
                 f"{label}: 'targets.metrics.{metric}': the targets have no such "
                 f"column; they have {have}."
             )
+    for column, names in fit.targets.holdout.items():
+        unknown = sorted(set(names) - {str(v) for v in frame[column]})
+        if unknown:
+            raise FitError(
+                f"{label}: 'targets.holdout.{column}' names {unknown[0]!r}, which no target row "
+                f"has; the rows' {column} values are {sorted({str(v) for v in frame[column]})}."
+            )
+    unplayed = sorted(set(fit.targets.tuning_for) - {str(v) for v in frame["tuning"]})
+    if unplayed:
+        raise FitError(
+            f"{label}: 'targets.tuning_for.{unplayed[0]}': no target row has that tuning; the "
+            f"rows' tunings are {sorted({str(v) for v in frame['tuning']})}."
+        )
     rows = []
     for record in frame.to_dict("records"):
         key = {k: str(record[k]) for k in ROW_KEYS}
