@@ -263,3 +263,23 @@ def test_a_candidate_whose_run_fails_scores_the_failed_objective_with_its_reason
     assert bad.objective == FAILED_OBJECTIVE
     assert all(metrics is None for metrics in bad.metrics.values())
     assert "gentle / phased_regen / default: " in bad.reason and "side slip" in bad.reason
+
+
+def test_the_shipped_fit_files_load_and_state_why_each_range():
+    """Every fit file under studies/fits loads against its study, every free parameter says
+    where its range comes from, and the holdout variants hold out what their names say."""
+    from pathlib import Path
+
+    files = sorted((Path(__file__).resolve().parents[1] / "studies" / "fits").glob("*.yaml"))
+    loaded = {path.stem: load_fit(path) for path in files}
+    assert {"paper", "paper_rad", "paper_holdout_s3", "paper_holdout_q2"} <= set(loaded)
+    for fit in loaded.values():
+        assert all(p.why for p in fit.fit.parameters.values())
+    held = {name: {r.key for r in fit.rows if r.held_out} for name, fit in loaded.items()}
+    assert held["paper"] == set() and len(held["paper_holdout_s3"]) == 2
+    assert all("s3_decel_1.72" in key for key in held["paper_holdout_s3"])
+    assert (
+        all("/ Q2" in key for key in held["paper_holdout_q2"])
+        and len(held["paper_holdout_q2"]) == 3
+    )
+    assert {r.played_by for r in loaded["paper_rad"].rows} == {"Q1", "Q2_SI"}
