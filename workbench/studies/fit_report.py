@@ -106,8 +106,9 @@ def _identifiability_lines(loaded: LoadedFit, result: FitResult) -> list[str]:
 def _target_lines(loaded: LoadedFit, result: FitResult) -> list[str]:
     assert result.at_default is not None and result.at_best is not None
     metrics = list(loaded.fit.targets.metrics)
+    title = "the paper" if loaded.fit.targets.source == "paper_values" else "the targets"
     lines = [
-        "## Beside the targets",
+        f"## Beside {title}",
         "",
         "Targets against the study's values (default) and the fitted ones; residual: "
         "sqrt(weight) (ours - target) / normaliser. Held-out rows are not in the objective: "
