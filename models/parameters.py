@@ -241,14 +241,15 @@ def _read_yaml(path: Path | resources.abc.Traversable, label: str) -> dict[str, 
     return data
 
 
-def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    merged = dict(base)
+def merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` merged in, mapping by mapping (other values replaced)."""
+    out = dict(base)
     for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merge(merged[key], value)
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merged(out[key], value)
         else:
-            merged[key] = value
-    return merged
+            out[key] = value
+    return out
 
 
 def _lookup(data: Any, loc: tuple[Any, ...]) -> tuple[bool, Any]:
@@ -405,7 +406,7 @@ def _default_data() -> dict[str, Any]:
 def params_data(override: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The parameter files' keys as written (sections ``vehicle``, ``tyre``, ``motor``,
     ``battery``), the default set with ``override`` merged in, before validation."""
-    return _merge(_default_data(), override or {})
+    return merged(_default_data(), override or {})
 
 
 def load_params(override: Path | str | Mapping[str, Any] | None = None) -> ModelParams:
@@ -441,7 +442,7 @@ def load_params(override: Path | str | Mapping[str, Any] | None = None) -> Model
         return srcs
 
     def section(name: str) -> dict[str, Any]:
-        return _merge(defaults[name], over.get(name, {}))
+        return merged(defaults[name], over.get(name, {}))
 
     vehicle = _validate(VehicleParams, "vehicle", section("vehicle"), sources("vehicle"))
     tyre = _validate(TyreParams, "tyre", section("tyre"), sources("tyre"))
@@ -478,5 +479,5 @@ def load_sensors(override: Path | str | None = None) -> SensorSet:
     if override is not None:
         over = _read_yaml(Path(override), str(override))
         sources.append((str(override), over))
-        data = _merge(defaults, over)
+        data = merged(defaults, over)
     return _validate(SensorSet, "sensors", data, sources)

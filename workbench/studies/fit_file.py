@@ -28,9 +28,15 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from models.parameters import ParameterError, load_params, params_data, validation_detail
+from models.parameters import (
+    ParameterError,
+    load_params,
+    merged,
+    params_data,
+    validation_detail,
+)
 from workbench.config import Strict
-from workbench.files import digest
+from workbench.files import digest, yaml_mapping
 from workbench.sim.scenarios import Scenario
 from workbench.sim.simulator import SimulationSettings
 from workbench.studies.load import (
@@ -231,17 +237,33 @@ class LoadedFit:
         """The target rows' runs (those at the indices ``rows``, default all) with the free
         parameters at ``values`` (name -> value)."""
         chosen = range(len(self.rows)) if rows is None else rows
-        return [self._applied(self.base_runs[i], values) for i in chosen]
+        car = self._car(values)
+        return [self._applied(self.base_runs[i], values, car) for i in chosen]
 
     def study_specs(self, values: Mapping[str, float]) -> list[RunSpec]:
         """Every run of the study with the free parameters at ``values``."""
-        return [self._applied(run, values) for run in self.study.runs]
+        car = self._car(values)
+        return [self._applied(run, values, car) for run in self.study.runs]
 
-    def _applied(self, run: RunSpec, values: Mapping[str, float]) -> RunSpec:
+    def _car(self, values: Mapping[str, float]) -> dict[str, Any]:
+        """The run fields of the candidate's car: {} where no ``params.`` value changes the
+        study's own car."""
+        params = dict(self.params_override)
+        for name, value in values.items():
+            head, *rest = self.fit.parameters[name].path.split(".")
+            if head == "params":
+                params = set_path(params, rest, value)
+        if params == self.params_override:
+            return {}
+        car = load_params(params)
+        return {"params": car, "params_sha256": digest(car.model_dump()),
+                "params_label": FITTED_LABEL}  # fmt: skip
+
+    def _applied(self, run: RunSpec, values: Mapping[str, float], car: dict[str, Any]
+                 ) -> RunSpec:  # fmt: skip
         scenario = run.scenario.source()
         tuning = dict(run.tuning)
         simulation = run.simulation.model_dump(mode="json")
-        params = dict(self.params_override)
         for name, value in values.items():
             head, *rest = self.fit.parameters[name].path.split(".")
             if head == "scenario":
@@ -250,21 +272,13 @@ class LoadedFit:
                 tuning = set_path(tuning, rest, value)
             elif head == "simulation":
                 simulation = set_path(simulation, rest, value)
-            elif head == "params":
-                params = set_path(params, rest, value)
-        changes: dict[str, Any] = {
-            "scenario": Scenario.model_validate(scenario),
-            "tuning": tuning,
-            "simulation": SimulationSettings.model_validate(simulation),
-        }
-        if params != self.params_override:
-            car = load_params(params)
-            changes |= {
-                "params": car,
-                "params_sha256": digest(car.model_dump()),
-                "params_label": FITTED_LABEL,
-            }
-        return dataclasses.replace(run, **changes)
+        return dataclasses.replace(
+            run,
+            scenario=Scenario.model_validate(scenario),
+            tuning=tuning,
+            simulation=SimulationSettings.model_validate(simulation),
+            **car,
+        )
 
 
 def _current(run: RunSpec, params: dict[str, Any], path: str) -> tuple[bool, Any]:
@@ -282,14 +296,7 @@ def _current(run: RunSpec, params: dict[str, Any], path: str) -> tuple[bool, Any
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """The fit file's mapping, with the file it ``extends`` underneath (mapping by mapping)."""
     label = str(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise FitError(f"{label}: file not found.") from None
-    except yaml.YAMLError as exc:
-        raise FitError(f"{label}: not valid YAML ({' '.join(str(exc).split())}).") from None
-    if not isinstance(data, dict):
-        raise FitError(f"{label}: expected a mapping of fit keys, got {type(data).__name__}.")
+    data = yaml_mapping(path, FitError, "fit")
     base = data.pop("extends", None)
     if base is None:
         return data
@@ -300,15 +307,7 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     # the study is named relative to the file that names it
     if "study" in under and "study" not in data:
         under["study"] = str((base_path.parent / under["study"]).resolve())
-    return _merged(under, data)
-
-
-def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        both = isinstance(value, dict) and isinstance(out.get(key), dict)
-        out[key] = _merged(out[key], value) if both else value
-    return out
+    return merged(under, data)
 
 
 def _target_frame(fit: Fit, loaded: LoadedStudy, path: Path, label: str) -> pd.DataFrame:

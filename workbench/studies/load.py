@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.registry import CONTROLLERS
@@ -44,7 +43,7 @@ from models.parameters import (
     load_sensors,
     validation_detail,
 )
-from workbench.files import digest
+from workbench.files import digest, yaml_mapping
 from workbench.sim.information import Information
 from workbench.sim.scenarios import Scenario, Strict
 from workbench.sim.simulator import SimulationSettings
@@ -462,16 +461,7 @@ def load_study(path: Path | str) -> LoadedStudy:
     """Read, validate and expand a study file. Raises :class:`StudyError`."""
     path = Path(path)
     label = str(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise StudyError(f"{label}: file not found.") from None
-    except IsADirectoryError:
-        raise StudyError(f"{label}: is a folder, not a study file.") from None
-    except yaml.YAMLError as exc:
-        raise StudyError(f"{label}: not valid YAML ({' '.join(str(exc).split())}).") from None
-    if not isinstance(data, dict):
-        raise StudyError(f"{label}: expected a mapping of study keys, got {type(data).__name__}.")
+    data = yaml_mapping(path, StudyError, "study")
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
