@@ -10,6 +10,7 @@ Units SI; torques are magnitudes >= 0 in :class:`models.layout.Input` order.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -93,3 +94,54 @@ def timed(step_body):
 
     step.__doc__ = step_body.__doc__
     return step
+
+
+@dataclass(frozen=True)
+class TuningRange:
+    """One knob of a family's tuning space: a field (``Q_r``, or an element ``Q.2``), the range
+    a competent designer of that family would search, how to search it and why that range.
+
+    ``to_unit`` / ``from_unit`` map the range onto [0, 1] (the search's box): linearly, or in
+    the logarithm for a knob that matters by its order of magnitude; an ``integer`` knob (a
+    horizon) is rounded to the nearest whole number."""
+
+    path: str
+    bounds: tuple[float, float]
+    scale: str = "linear"  # "linear" or "log"
+    why: str = ""
+    integer: bool = False
+
+    def __post_init__(self) -> None:
+        lo, hi = self.bounds
+        if not lo < hi:
+            raise ValueError(f"{self.path}: bounds [{lo}, {hi}]: the lower must be below the upper")
+        if self.scale not in ("linear", "log"):
+            raise ValueError(f"{self.path}: scale {self.scale!r}: 'linear' or 'log'")
+        if self.scale == "log" and lo <= 0.0:
+            raise ValueError(f"{self.path}: bounds [{lo}, {hi}]: a log scale needs a lower > 0")
+
+    def to_unit(self, value: float) -> float:
+        """``value`` in the search's box: 0 at the lower bound, 1 at the upper."""
+        return unit_of(value, self.bounds, self.scale)
+
+    def from_unit(self, unit: float) -> float:
+        """The value at ``unit`` (clipped into the bounds; rounded for an integer knob)."""
+        value = value_at(unit, self.bounds, self.scale)
+        return float(round(value)) if self.integer else value
+
+
+def unit_of(value: float, bounds: tuple[float, float], scale: str) -> float:
+    """``value`` mapped onto [0, 1] over ``bounds``, linearly or in its logarithm."""
+    lo, hi = bounds
+    if scale == "log":
+        return math.log(value / lo) / math.log(hi / lo)
+    return (value - lo) / (hi - lo)
+
+
+def value_at(unit: float, bounds: tuple[float, float], scale: str) -> float:
+    """The value at ``unit`` of [0, 1] over ``bounds`` (clipped into them)."""
+    lo, hi = bounds
+    unit = min(max(unit, 0.0), 1.0)
+    if scale == "log":
+        return lo * (hi / lo) ** unit
+    return lo + unit * (hi - lo)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from controllers.base import Controller, Tuning
+from controllers.base import Controller, Tuning, TuningRange
 from controllers.baselines import FrictionOnly, FrictionOnlyTuning, PhasedRegen, PhasedRegenTuning
 from controllers.deployment import Deployable
 from controllers.nmpc import NMPC, NMPCTuning
@@ -59,6 +59,19 @@ class ControllerSpec:
     # µs per Python step on this 2-core machine (measured by `workbench bench`), for --dry-run
     step_us: Callable[[Any], float] = field(default=constant_cost(200.0))
     bench: tuple[BenchEntry, ...] = ()
+    # what a designer of this family tunes (``workbench tune``): each knob's range and why;
+    # empty for a family with nothing to tune (the baselines)
+    space: tuple[TuningRange, ...] = ()
+    # s to build a controller of a new tuning (compiling what it compiles), for --dry-run
+    build_s: Callable[[Any], float] = field(default=constant_cost(0.5))
+
+    def knob(self, path: str) -> TuningRange:
+        """The tuning space's knob at ``path``; KeyError names the knobs there are."""
+        for knob in self.space:
+            if knob.path == path:
+                return knob
+        known = ", ".join(k.path for k in self.space) or "none (nothing to tune)"
+        raise KeyError(f"{path!r} is not in {self.name}'s tuning space; its knobs: {known}")
 
     @property
     def deployable(self) -> bool:
@@ -82,6 +95,57 @@ def _nmpc_step_us(tuning: NMPCTuning) -> float:
     per_step = {"rti": rti, "ipopt": 120000.0}[tuning.solver]
     return per_step * tuning.horizon / 20
 
+
+def _nmpc_build_s(tuning: NMPCTuning) -> float:
+    # the RTI compiles its linearisation (gcc -O1, ~1.5 MB of C at N = 20: ~10 s, measured)
+    # for every new tuning (the weights are constants of the generated code); ipopt builds
+    return 10.0 * tuning.horizon / 20 if tuning.solver == "rti" else 1.5
+
+
+def _two_stage_build_s(tuning: TwoStageTuning) -> float:
+    # the gain schedule's demand compiles for every new tuning, with qrqp the step's QPs too
+    # (measured with the other core busy: 3 s; qrqp 9 s)
+    return 9.0 if tuning.solver == "qrqp" else 3.0
+
+
+# Tuning spaces: Q and R, and the NMPC's weights, fix their own scale (a common factor changes
+# nothing), so one entry of each stays fixed: the SDRE's Q_u and friction R, the two-stage's
+# R_Mz and w_F, the NMPC's w_decel (the driver's deceleration, tracked hard).
+SDRE_SPACE = (
+    TuningRange("Q.1", (1e-4, 10.0), "log", "lateral speed v [1/(m/s)^2]: Q2's 0.01 from a "
+                "hundredth to a thousand times (Q_u = 1 sets the scale)"),
+    TuningRange("Q.2", (1e-4, 10.0), "log", "yaw rate r [1/(deg/s)^2]: Q2's 0.01 from a "
+                "hundredth to a thousand times; studies/tuning.yaml's sweep 0.001-10 inside"),
+    TuningRange("Q.3", (1e-5, 0.1), "log", "roll phi [1/deg^2]: Q2's 0.001 from a hundredth to a "
+                "hundred times"),
+    TuningRange("R.4", (0.005, 5.0), "log", "motor torque M_rb [1/kN m^2] against the friction "
+                "torques' 1: Q2's 0.05 from a tenth to a hundred times (the price of front "
+                "regeneration)"),
+)  # fmt: skip
+TWO_STAGE_SPACE = (
+    TuningRange("Q_beta", (0.01, 1e4), "log", "LQR side slip [1/rad^2]: a designer spans "
+                "decades (R_Mz = 1 sets the scale)"),
+    TuningRange("Q_r", (0.1, 1e5), "log", "LQR yaw rate [1/(rad/s)^2]: energy's 1 to beyond "
+                "the sweep's 1000"),
+    TuningRange("max_yaw_moment", (0.25, 5.0), "linear", "yaw-moment demand limit [kN m]: one "
+                "wheel's friction torque lever on mu 0.3 (~1 kN m) to about what one side's two "
+                "wheels make on dry road"),
+    TuningRange("w_M", (0.01, 1e4), "log", "allocation yaw-moment error [1/(kN m)^2] against "
+                "the braking force's w_F = 1: from the force first to the moment first"),
+)  # fmt: skip
+NMPC_SPACE = (
+    TuningRange("w_yaw", (1.0, 1e5), "log", "yaw-rate error [1/(rad/s)^2]: the sweep's 1-1000 "
+                "and two decades more (w_decel = 1000 sets the scale)"),
+    TuningRange("w_sideslip", (0.01, 1e4), "log", "lateral-speed error [1/(m/s)^2] around the "
+                "default 1"),
+    TuningRange("w_energy", (0.01, 10.0), "log", "reward per recovered power [1/(10 kW)]: the "
+                "price of energy against the tracking terms (w_friction, its friction-side "
+                "twin, stays at 0.1)"),
+    TuningRange("yaw_error_bound", (0.005, 0.2), "log", "soft envelope on |r - r_des| [rad/s]: "
+                "0.3 to 11 deg/s"),
+    TuningRange("horizon", (10.0, 30.0), "linear", "shooting intervals [-] of 50 ms (0.5-1.5 s); "
+                "the bench runs 20 in ~1 ms of C, 30 costs ~1.5x", integer=True),
+)  # fmt: skip
 
 Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
 STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
@@ -112,6 +176,10 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             # the paper's two weightings (units: docs/modelling.md)
             {"Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}, "Q2": Q2},
             step_us=constant_cost(170.0),
+            space=SDRE_SPACE,
+            # its point, law and step compile for every new tuning (weights are constants of
+            # the generated code): 21 s measured with the other core busy
+            build_s=constant_cost(15.0),
             bench=(
                 BenchEntry("sdre", Q2, note="tuning Q2, Kleinman"),
                 BenchEntry(
@@ -138,6 +206,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                 "stability": STABILITY,
             },
             step_us=constant_cost(250.0),
+            space=TWO_STAGE_SPACE,
+            build_s=_two_stage_build_s,
             bench=(
                 BenchEntry(
                     "two_stage", STABILITY, note="stability; Python OSQP (persistent), C qrqp"
@@ -172,6 +242,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                 "stability_rti": {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0},
             },
             step_us=_nmpc_step_us,
+            space=NMPC_SPACE,
+            build_s=_nmpc_build_s,
             bench=(
                 BenchEntry("nmpc_rti", ENERGY_RTI, note="energy_rti, horizon 20 x 50 ms, qrqp"),
                 BenchEntry(

@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from workbench.studies.fit_file import FitError, load_fit
-from workbench.studies.fitting import Evaluator, run_fit
+from workbench.search.fit_file import FitError, load_fit
+from workbench.search.fitting import Evaluator, run_fit
 from workbench.studies.load import load_study
 from workbench.studies.runner import run_all
 
@@ -105,7 +105,7 @@ def test_the_fit_recovers_known_parameters_from_the_workbenchs_own_runs(tmp_path
     assert result.sensitivity_best.rank == 2
     assert all(math.isfinite(s) for s in result.sensitivity_best.sigma.values())
 
-    from workbench.studies.fit_report import write_fit
+    from workbench.search.fit_report import write_fit
 
     report = write_fit(loaded, result, tmp_path / "out")
     assert "## Identifiability" in report.read_text()
@@ -123,7 +123,7 @@ def test_a_fitted_car_is_the_car_of_a_study_that_names_the_fitted_parameter_file
     """A ``params.`` candidate is a car like any other: the runs of a study naming the
     ``fitted_params.yaml`` the fit writes (on top of the study's own car file) have the fit's
     run ids, and the candidate's car has the value (and the study's own override)."""
-    from workbench.studies.fit_report import fitted_params
+    from workbench.search.fit_report import fitted_params
 
     fit = FIT.replace("source: measured.csv", "source: rows.csv").replace(
         "tau: {path: simulation.actuator_tau_s, bounds: [0.05, 0.3], scale: log}",
@@ -190,7 +190,7 @@ def test_the_docs_fit_file_example_is_a_valid_fit_file():
     import re
     from pathlib import Path
 
-    from workbench.studies.fit_file import Fit
+    from workbench.search.fit_file import Fit
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "fitting.md").read_text()
     block = re.findall(r"```yaml\n(.*?)```", text, flags=re.S)[0]
@@ -249,7 +249,7 @@ def test_a_candidate_whose_run_fails_scores_the_failed_objective_with_its_reason
     """A candidate outside the car's envelope (here: a spin-out limit of 0.2 deg of side slip
     ends its runs as failed) is recorded with the failed runs' reasons and the penalty; the
     other candidates of its batch are evaluated as usual."""
-    from workbench.studies.fitting import FAILED_OBJECTIVE
+    from workbench.search.fitting import FAILED_OBJECTIVE
 
     fit = FIT.replace(
         "tau: {path: simulation.actuator_tau_s, bounds: [0.05, 0.3], scale: log}",

@@ -1,5 +1,5 @@
 """Imports point one way: workbench -> controllers -> models; inside the workbench, studies and
-deploy -> sim, and nothing below the command line imports it."""
+deploy -> sim, search -> studies (never back), and nothing below the command line imports it."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ FORBIDDEN = {
     "models": ("controllers", "workbench"),
     "controllers": ("workbench",),
     "workbench/sim": ("workbench.studies", "workbench.deploy", "workbench.cli"),
-    "workbench/studies": ("workbench.deploy", "workbench.cli"),
+    "workbench/studies": ("workbench.search", "workbench.deploy", "workbench.cli"),
+    "workbench/search": ("workbench.deploy", "workbench.cli"),
     "workbench/deploy": ("workbench.cli",),
 }
 

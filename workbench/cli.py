@@ -195,9 +195,9 @@ def fit(
     (content-addressed): a killed fit, run again, resumes."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from workbench.studies.fit_file import FitError, load_fit
-    from workbench.studies.fit_report import write_fit
-    from workbench.studies.fitting import Evaluator, planned_runs, run_fit
+    from workbench.search.fit_file import FitError, load_fit
+    from workbench.search.fit_report import write_fit
+    from workbench.search.fitting import Evaluator, planned_runs, run_fit
     from workbench.studies.runner import SchedulerError, estimated_wall_s
 
     mode = _executor(executor, scheduler)
@@ -243,6 +243,102 @@ def fit(
                       f"{result.sensitivity_best.sigma[name]:.3g}")  # fmt: skip
     Console().print(table)
     console.print(f"objective {result.best.objective:.4g}; wrote {report}")
+
+
+@app.command()
+def tune(
+    tune_file: Annotated[Path, typer.Argument(help="Tune YAML file.")],
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder (default: the tune's, results/tune/<name>).")
+    ] = None,
+    jobs: Annotated[int, JOBS_OPTION] = 2,
+    dry_run: Annotated[bool, DRY_RUN_OPTION] = False,
+    executor: Annotated[str, EXECUTOR_OPTION] = "local",
+    scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
+    bench: Annotated[Path | None, BENCH_OPTION] = None,
+) -> None:
+    """Tune every family at each deviation budget (CMA-ES, equal evaluations), beside the
+    clairvoyant frontier; the tuned tunings run on the held-out studies: tuned.csv,
+    frontier.csv, tuned_tunings.yaml, held_out.csv, report.md. Resumable."""
+    import time
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from workbench.search.candidates import BatchRunner
+    from workbench.search.frontier import frontier
+    from workbench.search.held_out import held_out_frame, held_out_studies
+    from workbench.search.tune import (
+        estimated_search_s,
+        evaluations_per_family,
+        planned_runs,
+        run_tune,
+        tuned_name,
+        tuned_tunings,
+    )
+    from workbench.search.tune_file import TuneError, load_tune
+    from workbench.search.tune_report import write_tune
+    from workbench.studies.runner import SchedulerError, estimated_wall_s
+
+    mode = _executor(executor, scheduler)
+    default_bench = Path("results/bench/bench.json")
+    c_times = _c_times(bench if bench is not None or not default_bench.is_file() else default_bench)
+    try:
+        loaded = load_tune(tune_file)
+    except TuneError as exc:
+        _fail(str(exc))
+    out_dir = out or loaded.output
+    runs = planned_runs(loaded)
+    solve_s = 20.0  # one frontier problem, ipopt (~15-20 s for a 6 s braking phase, measured)
+    frontier_s = solve_s * len(loaded.scenarios) * len(loaded.tune.budgets)
+    estimate = estimated_search_s(loaded, jobs, lambda specs: estimated_wall_s(specs, 1))
+    estimate += frontier_s
+    console = Console(stderr=True)
+    evaluations = evaluations_per_family(loaded)
+    console.print(
+        f"tune [bold]{loaded.tune.name}[/]: {len(loaded.tune.families)} families x "
+        f"{evaluations} evaluations x {len(loaded.scenarios)} scenarios, at most {runs} runs, "
+        f"{len(loaded.tune.held_out)} held-out studies -> {out_dir} (search and frontier: "
+        f"estimate {estimate:.0f} s with {jobs} job{'s' if jobs > 1 else ''}; held-out runs "
+        "after; runs done already are not run again)"
+    )
+    if dry_run:
+        plan = {"families": {f: list(k) for f, k in loaded.knobs.items()},
+                "evaluations_per_family": evaluations, "max_runs": runs,
+                "frontier_problems": len(loaded.scenarios) * len(loaded.tune.budgets),
+                "estimated_wall_s": round(estimate, 1)}  # fmt: skip
+        typer.echo(json.dumps(plan))
+        return
+    started = time.perf_counter()
+    columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    try:
+        with Progress(*columns, console=console, transient=False) as progress:
+            task = progress.add_task("tuning", total=runs)
+            batch = BatchRunner(out_dir / "evaluations", jobs, mode, scheduler,
+                                lambda _: progress.advance(task))  # fmt: skip
+            result = run_tune(loaded, batch)
+            progress.update(task, completed=runs)
+        console.print("frontier: the clairvoyant bound at every scenario and budget")
+        edge = frontier(loaded, out_dir / "evaluations" / "runs", out_dir / "frontier")
+        tunings = tuned_tunings(loaded, result)
+        budgets = {tuned_name(b): b for b in loaded.tune.budgets}
+        held = []
+        for study in held_out_studies(loaded, tunings, out_dir / "held_out"):
+            console.print(f"held out: {study.study.name}, {len(study.runs)} runs")
+            summary = BatchRunner(out_dir / "held_out" / study.path.stem, jobs, mode,
+                                  scheduler)([study.runs])[0]  # fmt: skip
+            held.append(held_out_frame(summary, study.path.stem, budgets))
+    except SchedulerError as exc:
+        _fail(f"--scheduler {scheduler}: {exc}")
+    except OSError as exc:
+        _fail(f"cannot write the tune to {out_dir}: {exc}")
+    import pandas as pd
+
+    from workbench.search.held_out import HELD_OUT_COLUMNS
+
+    held_frame = pd.concat(held) if held else pd.DataFrame(columns=HELD_OUT_COLUMNS)
+    wall = time.perf_counter() - started
+    report = write_tune(loaded, result, edge, held_frame, out_dir, c_times, wall)
+    console.print(f"wrote {report} ({wall:.0f} s; dry-run estimate {estimate:.0f} s)")
 
 
 def _print_summary(summary) -> None:
@@ -413,6 +509,22 @@ def _print_tunings(console: Console, family: str) -> None:
         console.print("named tunings ({preset: NAME} in a study): default (the defaults above)")
         for name, values in spec.presets.items():
             console.print(escape(f"  {name}: {values}"), highlight=False)
+        _print_space(console, spec)
+
+
+def _print_space(console: Console, spec) -> None:
+    """The family's tuning space: what ``workbench tune`` searches, each knob's range and why."""
+    if not spec.space:
+        console.print(f"tuning space (workbench tune): none; {spec.name} has nothing to tune")
+        return
+    table = Table(title=f"{spec.name} tuning space (workbench tune)", title_justify="left")
+    for name in ("knob", "bounds", "scale", "why (unit)"):
+        table.add_column(name, overflow="fold")
+    for knob in spec.space:
+        lo, hi = knob.bounds
+        scale = knob.scale + (", integer" if knob.integer else "")
+        table.add_row(escape(knob.path), f"{lo:g} - {hi:g}", scale, escape(knob.why))
+    console.print(table)
 
 
 @app.command(name="list")

@@ -460,8 +460,12 @@ def _expand(
 def load_study(path: Path | str) -> LoadedStudy:
     """Read, validate and expand a study file. Raises :class:`StudyError`."""
     path = Path(path)
-    label = str(path)
-    data = yaml_mapping(path, StudyError, "study")
+    return study_from_mapping(yaml_mapping(path, StudyError, "study"), path, str(path))
+
+
+def study_from_mapping(data: dict[str, Any], path: Path, label: str) -> LoadedStudy:
+    """Validate and expand a study given as a mapping; the files it names are relative to
+    ``path``'s folder, and errors name ``label``. Raises :class:`StudyError`."""
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:

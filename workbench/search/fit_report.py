@@ -17,8 +17,8 @@ import pandas as pd
 import yaml
 
 from workbench.files import atomic_path
-from workbench.studies.fit_file import LoadedFit
-from workbench.studies.fitting import (
+from workbench.search.fit_file import LoadedFit
+from workbench.search.fitting import (
     FAILED_OBJECTIVE,
     RANK_TOLERANCE,
     SENSITIVITY_STEP,

@@ -18,7 +18,6 @@ and what is allowed; nothing is written.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from controllers.base import unit_of, value_at
 from models.parameters import (
     ParameterError,
     load_params,
@@ -97,18 +97,11 @@ class FreeParameter(Strict):
 
     def to_unit(self, value: float) -> float:
         """``value`` as the optimiser sees it: 0 at the lower bound, 1 at the upper."""
-        lo, hi = self.bounds
-        if self.scale == "log":
-            return math.log(value / lo) / math.log(hi / lo)
-        return (value - lo) / (hi - lo)
+        return unit_of(value, self.bounds, self.scale)
 
     def from_unit(self, unit: float) -> float:
         """The value at ``unit`` (clipped into the bounds)."""
-        lo, hi = self.bounds
-        unit = min(max(unit, 0.0), 1.0)
-        if self.scale == "log":
-            return lo * (hi / lo) ** unit
-        return lo + unit * (hi - lo)
+        return value_at(unit, self.bounds, self.scale)
 
 
 class Metric(Strict):

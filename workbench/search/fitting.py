@@ -4,7 +4,7 @@ candidates again and finds their runs done), then the local sensitivity of the t
 study's values and at the fit, their rank and each fitted parameter's uncertainty.
 
 Residual of one target metric: sqrt(weight) (ours - target) / n (n: |target| or the metric's
-scale, :class:`~workbench.studies.fit_file.Metric`); the objective is the sum of the squared
+scale, :class:`~workbench.search.fit_file.Metric`); the objective is the sum of the squared
 residuals over the rows not held out. A candidate with a failed run scores
 :data:`FAILED_OBJECTIVE` and is recorded with the run's reason.
 """
@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from workbench.studies.fit_file import LoadedFit, TargetRow
-from workbench.studies.runner import Executor, run_all
+from workbench.search.candidates import BatchRunner
+from workbench.search.fit_file import LoadedFit, TargetRow
+from workbench.studies.runner import Executor
 
 FAILED_OBJECTIVE = 1e6  # above any objective of finite residuals the fits here meet
 SENSITIVITY_STEP = 0.05  # the finite-difference step, as a fraction of each parameter's range
@@ -103,8 +104,8 @@ class Evaluator:
         scheduler: str | None = None,
         on_run: Callable[[dict], None] | None = None,
     ) -> None:
-        self.loaded, self.out_dir, self.jobs = loaded, out_dir, jobs
-        self.executor, self.scheduler, self.on_run = executor, scheduler, on_run
+        self.loaded = loaded
+        self.batch = BatchRunner(out_dir / "evaluations", jobs, executor, scheduler, on_run)
 
     def __call__(
         self, candidates: list[dict[str, float]], every_row: bool = False
@@ -114,19 +115,10 @@ class Evaluator:
         loaded = self.loaded
         rows = loaded.rows if every_row else fitted_rows(loaded)
         chosen = [loaded.rows.index(row) for row in rows]
-        specs = [spec for values in candidates for spec in loaded.specs(values, chosen)]
-        summary = run_all(
-            specs,
-            self.out_dir / "evaluations",
-            self.jobs,
-            self.on_run,
-            self.executor,
-            self.scheduler,
-        )
+        parts = self.batch([loaded.specs(values, chosen) for values in candidates])
         names = list(loaded.fit.targets.metrics)
         out = []
-        for k, values in enumerate(candidates):
-            part = summary.iloc[k * len(rows) : (k + 1) * len(rows)]
+        for values, part in zip(candidates, parts, strict=True):
             metrics: dict[str, dict[str, float] | None] = {}
             reasons = []
             for row, (_, run) in zip(rows, part.iterrows(), strict=True):
@@ -144,9 +136,8 @@ class Evaluator:
 
     def study(self, values: Mapping[str, float]) -> pd.DataFrame:
         """The summary of every run of the study (all its controllers) at ``values``."""
-        specs = self.loaded.study_specs(values)
-        return run_all(specs, self.out_dir / "evaluations", self.jobs, self.on_run,
-                       self.executor, self.scheduler)  # fmt: skip
+        (summary,) = self.batch([self.loaded.study_specs(values)])
+        return summary
 
 
 def cma_fit(
