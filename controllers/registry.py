@@ -132,6 +132,10 @@ TWO_STAGE_SPACE = (
                 "wheels make on dry road"),
     TuningRange("w_M", (0.01, 1e4), "log", "allocation yaw-moment error [1/(kN m)^2] against "
                 "the braking force's w_F = 1: from the force first to the moment first"),
+    TuningRange("utilisation_limit", (0.5, 1.0), "linear", "the allocation's tyre utilisation "
+                "limit [-]: the combined force within eta mu Fz, (1 - eta) kept as lateral "
+                "headroom (a tyre-workload limit, as control allocation for vehicle stability "
+                "uses); 1: the whole friction circle"),
 )  # fmt: skip
 NMPC_SPACE = (
     TuningRange("w_yaw", (1.0, 1e5), "log", "yaw-rate error [1/(rad/s)^2]: the sweep's 1-1000 "

@@ -58,6 +58,14 @@ class TwoStageTuning(Tuning):
         ge=0.0,
         description="allocation weight on the yaw-moment error [1/(kN m)^2]",
     )
+    utilisation_limit: float = Field(
+        default=1.0,
+        gt=0.0,
+        le=1.0,
+        description="the allocation's tyre utilisation limit eta: each wheel brakes only within "
+        "eta mu Fz of combined force beside its lateral force, keeping (1 - eta) of the friction "
+        "circle as lateral headroom; 1: the whole circle (as built first) [-]",
+    )
     solver: str = Field(
         default="osqp",
         description="the QP solver: any qpsolvers backend (osqp and clarabel also through their "

@@ -56,7 +56,10 @@ def _demand(car: CarModel, tuning, grid: np.ndarray, gains: np.ndarray) -> ca.Fu
     forces = car.vehicle.tyre_forces(z, car.reduced.slips(z, u_prev, delta, mu), delta, mu)
     map_limit = car.powertrain.regen_limit(speed / p.R)
     limit = motor_torque_limit(speed / p.R, map_limit, charge) / KN
-    capacity = friction_torque_capacity(p.R, mu, forces.Fz, forces.Fy) / KN
+    # a utilisation limit eta < 1 keeps each tyre's combined force within eta mu Fz: the
+    # braking takes only what leaves (1 - eta) mu Fz of lateral headroom (1: the whole circle)
+    reach = mu * tuning.utilisation_limit if tuning.utilisation_limit < 1.0 else mu
+    capacity = friction_torque_capacity(p.R, reach, forces.Fz, forces.Fy) / KN
     force = braking_force_demand(car, decel) / KN
     return ca.Function(
         "two_stage_demand",

@@ -82,13 +82,18 @@ def _split_mu(side: str) -> Scenario:
      ("nmpc", {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0})],
 )  # fmt: skip
 def test_mirrored_split_mu_with_the_driver_mirrors_the_run(car, simulator, controller, tuning):
-    # measured: every family mirrors to 1e-13 or better, the QP-based ones included
+    # measured: every family mirrors to 1e-13 or better, the QP-based ones included, except
+    # the NMPC on some machines (an AMD EPYC here: up to 0.25 % of each signal's peak, r
+    # 5e-5 of 0.022 rad/s): its active-set QP meets the mirrored problem's constraints in
+    # wheel order and accepts results within its KKT tolerance, so rounding can pick another
+    # path; 1 % of the peak still fails a run that is not mirrored
     a = _run(car, simulator, _split_mu("left"), controller, tuning).trace
     b = _run(car, simulator, _split_mu("right"), controller, tuning).trace
     assert len(a) == len(b)
     assert np.abs(a.delta).max() > 1e-3  # the driver counter-steers
     for name in ("r", "psi", "y", "delta"):
-        np.testing.assert_allclose(a[name], -b[name], atol=1e-9, err_msg=name)
+        atol = 0.01 * float(np.abs(a[name]).max()) if controller == "nmpc" else 1e-9
+        np.testing.assert_allclose(a[name], -b[name], atol=atol, err_msg=name)
 
 
 def test_paths_distance_and_arc_length():

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -19,7 +20,13 @@ import yaml
 from controllers.registry import CONTROLLERS
 from workbench.search.candidates import BatchRunner
 from workbench.search.frontier import frontier
-from workbench.search.tune import best_at, objective, run_tune, tuned_tunings
+from workbench.search.tune import (
+    best_at,
+    evaluations_per_family,
+    objective,
+    run_tune,
+    tuned_tunings,
+)
 from workbench.search.tune_file import TuneError, load_tune
 from workbench.studies.load import load_study
 from workbench.studies.runner import run_all
@@ -42,7 +49,7 @@ families:
     start: {{preset: stability}}
     free: {{Q_r: {{bounds: [100.0, 100000.0]}}}}
 baselines: []
-search: {{population: 4, generations: 3, seed: 2}}
+search: {{population: 5, generations: 4, seed: 2}}
 """
 
 CLI = [sys.executable, "-c", "from workbench.cli import app; app()"]
@@ -61,7 +68,7 @@ def known(tmp_path_factory):
     grid of the same knob, run as ordinary runs."""
     folder = tmp_path_factory.mktemp("known")
     loaded = load_tune(_file(folder))
-    batch = BatchRunner(folder / "out" / "evaluations", jobs=1)
+    batch = BatchRunner(folder / "out" / "evaluations", jobs=2)
     result = run_tune(loaded, batch)
     grid = np.geomspace(100.0, 1e5, 19)  # steps of 47 %
     rows = batch([loaded.specs("two_stage", {"Q_r": float(q)}, f"grid_{i}") for i, q in
@@ -72,7 +79,7 @@ def known(tmp_path_factory):
     return loaded, result, grid, energy, deviation, edge, folder
 
 
-@pytest.mark.slow  # ~2.5 min: 25 evaluations, a grid of 19 (each a new tuning), 2 frontier OCPs
+@pytest.mark.slow  # ~2.5 min: 41 evaluations, a grid of 19 (each a new tuning), 2 frontier OCPs
 def test_the_tune_finds_the_grids_best_within_each_budget(known):
     """The yaw-rate weight lowers the deviation monotonically here, while the energy peaks
     inside the range (Q_r ~ 300, 1.0 m): both budgets bind, so each best lies on its budget;
@@ -86,7 +93,8 @@ def test_the_tune_finds_the_grids_best_within_each_budget(known):
         assert feasible and best is not None and best.worst_deviation_m <= budget
         assert best.energy_J >= 0.99 * grid_best, (budget, best.energy_J, grid_best)
         assert objective(best, budget) < 0.0
-    assert len(result.points["two_stage"]) == 1 + 2 * 3 * 4  # the start and every candidate
+    # the start, then per budget 4 generations of 5 and 3 bisections
+    assert len(result.points["two_stage"]) == evaluations_per_family(loaded) == 1 + 2 * (4 * 5 + 3)
 
 
 @pytest.mark.slow
@@ -128,7 +136,7 @@ def test_the_frontier_bounds_every_evaluated_point_and_grows_with_the_budget(kno
         assert max(inside) <= (1.0 + FRONTIER_TOLERANCE) * bound, (budget, max(inside), bound)
 
 
-SHORT = TUNE.replace("generations: 3", "generations: 1").replace("[0.5, 0.8]", "[0.8]")
+SHORT = TUNE.replace("generations: 4", "generations: 1").replace("[0.5, 0.8]", "[0.8]")
 
 
 def _tune_cli(path, out):
@@ -223,14 +231,14 @@ def test_the_exact_penalty_ranks_every_point_within_the_budget_above_every_point
 
 
 def test_the_shipped_tune_file_loads_and_every_family_gets_the_same_effort():
-    from workbench.search.tune import evaluations_per_family, planned_runs
+    from workbench.search.tune import planned_runs
 
     loaded = load_tune("studies/tune/paper.yaml")
     assert loaded.scenarios == ["s1_decel_0.58", "s2_decel_1.18", "s3_decel_1.72"]
     assert loaded.tune.budgets == [0.5, 1.0, 2.0]
     assert set(loaded.knobs) == {"sdre", "two_stage", "nmpc"}
-    assert evaluations_per_family(loaded) == 73
-    assert planned_runs(loaded) == len(loaded.training.runs) + 3 * 72 * 3
+    assert evaluations_per_family(loaded) == 82
+    assert planned_runs(loaded) == len(loaded.training.runs) + 3 * 81 * 3
     compare = {r.run_id for r in load_study("studies/compare.yaml").runs}
     assert {r.run_id for r in loaded.training.runs} <= compare  # the hand-picked are compare's
     frame = pd.DataFrame([{"c": r.controller, "t": r.tuning_name} for r in loaded.training.runs])
@@ -239,7 +247,6 @@ def test_the_shipped_tune_file_loads_and_every_family_gets_the_same_effort():
 
 def test_the_docs_tune_file_example_is_a_valid_tune_file():
     import re
-    from pathlib import Path
 
     from workbench.search.tune_file import Tune
 
@@ -249,3 +256,29 @@ def test_the_docs_tune_file_example_is_a_valid_tune_file():
     assert tune.budgets == [0.5, 1.0, 2.0] and tune.held_out[1].seeds == [1]
     assert tune.families["two_stage"].free is not None
     assert set(tune.families["two_stage"].free) == {"Q_r", "max_yaw_moment"}
+
+
+REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference"
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in REFERENCE.glob("tune_*")))
+def test_the_reference_tunes_tunings_make_the_runs_their_tables_name(name, tmp_path):
+    """The committed tuned_tunings.yaml, given to a study's tunings verbatim on the training
+    scenarios, makes exactly the runs (run ids) that the committed tuned.csv reports, and the
+    table keeps every budget's best within its budget where it says it does."""
+    folder = REFERENCE / name
+    tuned = pd.read_csv(folder / "tuned.csv")
+    tunings = yaml.safe_load((folder / "tuned_tunings.yaml").read_text())
+    source = yaml.safe_load((Path(__file__).resolve().parents[1] / "studies" / "compare.yaml")
+                            .read_text())  # fmt: skip
+    study = {"name": "again", "scenarios": source["scenarios"],
+             "controllers": [{"name": f, "tunings": t} for f, t in tunings.items()]}  # fmt: skip
+    (tmp_path / "again.yaml").write_text(yaml.safe_dump(study))
+    ids = {(r.controller, r.tuning_name, r.scenario.name): r.run_id
+           for r in load_study(tmp_path / "again.yaml").runs}  # fmt: skip
+    rows = tuned[tuned.family.isin(list(tunings))]
+    assert len(rows) > 0
+    for _, row in rows.iterrows():
+        assert ids[(row.family, row.tuning, row.scenario)] == row.run_id
+    kept = tuned[tuned.feasible.astype(bool)]
+    assert (kept.max_deviation_m <= kept.budget_m).all()

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from controllers.registry import CONTROLLERS
@@ -123,9 +124,10 @@ class TuneResult:
 
 
 def evaluations_per_family(loaded: LoadedTune) -> int:
-    """What every family gets: its start plus budgets x generations x population."""
+    """What every family gets: its start plus budgets x (generations x population +
+    bisections)."""
     s = loaded.tune.search
-    return 1 + len(loaded.tune.budgets) * s.generations * s.population
+    return 1 + len(loaded.tune.budgets) * (s.generations * s.population + s.bisections)
 
 
 def _training(loaded: LoadedTune, batch: BatchRunner, result: TuneResult) -> None:
@@ -146,6 +148,54 @@ def _training(loaded: LoadedTune, batch: BatchRunner, result: TuneResult) -> Non
                 result.hand_picked.setdefault(name, {})[str(tuning)] = _point(
                     name, {}, run.tuning, part
                 )
+
+
+def _values(loaded: LoadedTune, family: str, unit: list[float]) -> dict[str, float]:
+    """The knobs' values at ``unit`` of the search's box."""
+    knobs = loaded.knobs[family]
+    return {path: knob.from_unit(unit[i]) for i, (path, knob) in enumerate(knobs.items())}
+
+
+def _unit(loaded: LoadedTune, family: str, point: Point) -> np.ndarray:
+    return np.array([k.to_unit(point.values[p]) for p, k in loaded.knobs[family].items()])
+
+
+def _bisection(
+    loaded: LoadedTune, family: str, points: list[Point], budget: float, mean: list[float]
+) -> list[float]:
+    """The next point of the search along the budget's boundary: midway (in the search's box)
+    between the best point within the budget and the nearest point beyond it that recovers
+    more; without such a pair, midway between the best point (or the least-deviation one) and
+    the search's mean. The best of a constrained search lies on its constraint (a tighter
+    budget costs energy), which CMA-ES's samples straddle: halving the gap closes on it."""
+    best, feasible = best_at(points, budget)
+    if best is None:
+        return mean
+    here = _unit(loaded, family, best)
+    richer = [p for p in points if p.ok and not p.within(budget) and p.energy_J > best.energy_J]
+    if feasible and richer:
+        there = min((_unit(loaded, family, p) for p in richer),
+                    key=lambda u: float(np.sum((u - here) ** 2)))  # fmt: skip
+    else:
+        there = np.array(mean)
+    return [float(v) for v in 0.5 * (here + there)]
+
+
+def _evaluate(
+    loaded: LoadedTune,
+    batch: BatchRunner,
+    requests: list[tuple[str, dict[str, float], str]],
+    budget: float,
+    generation: int,
+) -> dict[str, list[Point]]:
+    """Run (family, values, label) candidates as one batch; each family's points in order."""
+    candidates = [(f, v, loaded.specs(f, v, label)) for f, v, label in requests]
+    parts = batch([specs for _, _, specs in candidates])
+    fresh: dict[str, list[Point]] = {f: [] for f, _, _ in requests}
+    for (family, values, specs), rows in zip(candidates, parts, strict=True):
+        fresh[family].append(_point(family, values, specs[0].tuning, rows, budget_m=budget,
+                                    generation=generation))  # fmt: skip
+    return fresh
 
 
 def run_tune(
@@ -174,20 +224,16 @@ def run_tune(
             strategies[family] = cma.CMAEvolutionStrategy(x0, search.sigma0, options)
         for generation in range(search.generations):
             asked = {family: strategies[family].ask() for family in families}
-            candidates = []
-            for family in families:
-                knobs = loaded.knobs[family]
-                for k, x in enumerate(asked[family]):
-                    values = {p: knob.from_unit(float(x[i])) for i, (p, knob) in
-                              enumerate(knobs.items())}  # fmt: skip
-                    label = f"b{budget:g}_g{generation}_{k}"
-                    candidates.append((family, values, loaded.specs(family, values, label)))
-            parts = batch([specs for _, _, specs in candidates])
-            fresh: dict[str, list[Point]] = {family: [] for family in families}
-            for (family, values, specs), rows in zip(candidates, parts, strict=True):
-                point = _point(family, values, specs[0].tuning, rows, budget_m=budget,
-                               generation=generation)  # fmt: skip
-                fresh[family].append(point)
+            requests = [
+                (
+                    family,
+                    _values(loaded, family, [float(v) for v in x]),
+                    f"b{budget:g}_g{generation}_{k}",
+                )
+                for family in families
+                for k, x in enumerate(asked[family])
+            ]
+            fresh = _evaluate(loaded, batch, requests, budget, generation)
             for family in families:
                 result.points[family] += fresh[family]
                 strategies[family].tell(
@@ -195,6 +241,15 @@ def run_tune(
                 )
             if on_generation:
                 on_generation("search", budget, generation)
+        for step in range(search.bisections):
+            requests = []
+            for family in families:
+                mean = [float(v) for v in strategies[family].mean]
+                unit = _bisection(loaded, family, result.points[family], budget, mean)
+                requests.append((family, _values(loaded, family, unit), f"b{budget:g}_s{step}"))
+            fresh = _evaluate(loaded, batch, requests, budget, search.generations + step)
+            for family in families:
+                result.points[family] += fresh[family]
     return result
 
 

@@ -79,12 +79,19 @@ class FamilyEntry(Strict):
 class Search(Strict):
     """One CMA-ES per family and budget, tightest budget first, each started from the family's
     best point so far at that budget: ``population`` candidates a generation, ``generations``
-    per budget, so every family gets budgets x generations x population evaluations."""
+    per budget, then ``bisections`` steps along the budget's edge, so every family gets
+    budgets x (generations x population + bisections) evaluations and its start."""
 
     population: int = Field(default=8, ge=2, le=1000)
     generations: int = Field(default=3, ge=1, le=1000)
     sigma0: float = Field(
         default=0.3, gt=0.0, le=1.0, description="initial step, a fraction of each range"
+    )
+    bisections: int = Field(
+        default=3,
+        ge=0,
+        le=100,
+        description="evaluations per budget after CMA-ES, halving the gap to the budget's edge",
     )
     seed: int = Field(default=1, ge=1)
 
