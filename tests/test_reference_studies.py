@@ -42,10 +42,16 @@ def _compare(name: str, tmp_path: Path) -> None:
     numbers = [c for c in reference.columns if c not in LABELS and c not in KEYS]
     known = {*DEFINITIONS, *STANDARD_COLUMNS, *BOUND_COLUMNS, "mu", "decel_cmd", "mu_believed"}
     assert set(numbers) <= known - set(TIMING_COLUMNS), set(numbers) - known
+    # the NMPC's closed loops differ across CPUs: its active-set QPs accept results within a
+    # KKT tolerance, and rounding can take another path (measured on an AMD EPYC against the
+    # machine that wrote the tables: scenario 3, energy_rti, 2.4 J of 228.6 kJ, 2.8 mm of 2.2 m,
+    # at most 0.13 % of a metric; the same at the commit before); every other family's rows
+    # hold to 1e-9
+    nmpc = (merged["controller"] == "nmpc").to_numpy()
     for column in numbers:
-        np.testing.assert_allclose(
-            merged[column], merged[f"{column}_ref"], rtol=1e-9, atol=1e-9, err_msg=column
-        )
+        for rows, rtol, atol in ((~nmpc, 1e-9, 1e-9), (nmpc, 5e-3, 1e-6)):
+            np.testing.assert_allclose(merged[column][rows], merged[f"{column}_ref"][rows],
+                                       rtol=rtol, atol=atol, err_msg=column)  # fmt: skip
 
 
 @pytest.mark.slow
