@@ -18,16 +18,12 @@ import pandas as pd
 import yaml
 
 from workbench.files import atomic_path, yaml_mapping
-from workbench.search.tune_file import HeldOut, LoadedTune, TuneError
+from workbench.search.tune_file import HeldOut, LoadedTune, TuneError, absolute_path
 from workbench.studies.load import LoadedStudy, load_study
 
 HELD_OUT_COLUMNS = ["study", "scenario", "information", "seed", "controller", "tuning",
                     "budget_m", "status", "reason", "recuperated_energy_J", "max_deviation_m",
                     "keeps_budget", "run_id"]  # fmt: skip
-
-
-def _absolute(value: str | None, folder: Path) -> str | None:
-    return None if value is None else str((folder / value).resolve())
 
 
 def held_out_mapping(
@@ -40,12 +36,12 @@ def held_out_mapping(
     folder = source_path.parent
     for key in ("params", "sensors"):
         if data.get(key) is not None:
-            data[key] = _absolute(data[key], folder)
+            data[key] = absolute_path(data[key], folder)
     information = {}
     for name, condition in (data.get("information") or {}).items():
         condition = dict(condition or {})
         if condition.get("controller_params") is not None:
-            condition["controller_params"] = _absolute(condition["controller_params"], folder)
+            condition["controller_params"] = absolute_path(condition["controller_params"], folder)
         information[name] = condition
     if information:
         data["information"] = information

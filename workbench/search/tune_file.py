@@ -33,6 +33,7 @@ from workbench.studies.load import (
     LoadedStudy,
     RunSpec,
     StudyError,
+    get_path,
     set_path,
     study_from_mapping,
 )
@@ -189,7 +190,7 @@ class LoadedTune:
         out = {}
         for path, knob in self.knobs[family].items():
             lo, hi = knob.bounds
-            out[path] = min(max(float(_value(tuning, path)), lo), hi)
+            out[path] = min(max(float(get_path(tuning, path.split("."))[1]), lo), hi)
         return out
 
     def tuning(self, family: str, values: dict[str, float]) -> dict[str, Any]:
@@ -209,13 +210,6 @@ class LoadedTune:
             dataclasses.replace(run, tuning=tuning, tuning_name=label)
             for run in self.runs(family, START)
         ]
-
-
-def _value(tuning: dict[str, Any], path: str) -> Any:
-    value: Any = tuning
-    for key in path.split("."):
-        value = value[int(key)] if isinstance(value, list) else value[key]
-    return value
 
 
 def _knobs(tune: Tune, label: str) -> dict[str, dict[str, TuningRange]]:
@@ -248,7 +242,8 @@ def _knobs(tune: Tune, label: str) -> dict[str, dict[str, TuningRange]]:
     return out
 
 
-def _resolved(value: str | None, folder: Path) -> str | None:
+def absolute_path(value: str | None, folder: Path) -> str | None:
+    """A file a study names (relative to ``folder``) as an absolute path; None stays None."""
     return None if value is None else str((folder / value).resolve())
 
 
@@ -262,10 +257,10 @@ def _training_mapping(tune: Tune, path: Path, hand: dict[str, dict[str, Any]]) -
         study_path = (path.parent / tune.study).resolve()
         source = yaml_mapping(study_path, TuneError, "study")
         base = {k: source[k] for k in ("scenarios", "simulation", "params") if k in source}
-        base["params"] = _resolved(base.get("params"), study_path.parent)
+        base["params"] = absolute_path(base.get("params"), study_path.parent)
     else:
         base = {"scenarios": tune.scenarios, "simulation": tune.simulation or {},
-                "params": _resolved(tune.params, path.parent)}  # fmt: skip
+                "params": absolute_path(tune.params, path.parent)}  # fmt: skip
     base = {k: v for k, v in base.items() if v is not None}
     return base | {"name": tune.name, "controllers": controllers}
 
