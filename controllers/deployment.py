@@ -36,7 +36,8 @@ class Deployment:
     libraries of the installed casadi the C links (none: C99 and libm only); ``judged``: the
     QP solvers inside the step whose failure the step judges itself (its results say so), so
     their flag must not end the step (CasADi's generated caller returns on it, while its
-    Python evaluation goes on).
+    Python evaluation goes on); ``limits``: a DAQP solver's iteration limit by name (the
+    generated C takes DAQP's defaults, :mod:`models.generated_c`).
     """
 
     name: str  # C identifier prefix: regen_<name>_step
@@ -48,6 +49,7 @@ class Deployment:
     memory: dict[str, str] = field(default_factory=dict)
     libraries: tuple[str, ...] = ()
     judged: tuple[str, ...] = ()
+    limits: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         f = self.function

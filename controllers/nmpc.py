@@ -37,7 +37,7 @@ from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
-from pydantic import Field
+from pydantic import Field, PositiveInt, model_validator
 
 from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.deployment import TORQUES, Deployable, Deployment, Port, ports
@@ -45,6 +45,7 @@ from controllers.nmpc_condensed import condensed_qp, stage_blocks
 from controllers.nmpc_step import RtiQP, kkt_function, multiple_shooting_qp, rti_step_function
 from models.build import CarModel
 from models.compiled import compiled
+from models.generated_c import patched
 from models.layout import Input, Reduced
 from models.limits import KN, motor_torque_limit
 from models.ocp import stage_functions
@@ -74,6 +75,17 @@ class NMPCTuning(Tuning):
         "(a Riccati interior point on the stage structure; the previous torques become states) "
         "or daqp (a dual active set on the QP condensed onto the torques and slacks, "
         "controllers.nmpc_condensed) [-]",
+    )
+    move_blocks: tuple[PositiveInt, ...] | None = Field(
+        default=None,
+        description="move blocking of the condensed QP (qp_solver daqp): the intervals of each "
+        "block over which the torques and slacks are held, summing to the horizon, e.g. "
+        "[1, 1, 2, 4, 4, 8]; none: every interval free [-]",
+    )
+    slack_blocks: tuple[PositiveInt, ...] | None = Field(
+        default=None,
+        description="the condensed QP's slacks held likewise, e.g. [20]: one yaw-rate and one "
+        "side-slip slack for the whole horizon; none: as move_blocks [-]",
     )
     max_iter: int = Field(default=100, ge=0, description="ipopt iterations per sample [-]")
     tolerance: float = Field(default=1e-8, gt=0.0, description="ipopt's tol (its default) [-]")
@@ -135,6 +147,24 @@ class NMPCTuning(Tuning):
         default=1e3, gt=0.0, description="exact penalty per unit of slack [1/slack unit]"
     )
 
+    @model_validator(mode="after")
+    def _blocks_cover_the_horizon(self) -> NMPCTuning:
+        for name in ("move_blocks", "slack_blocks"):
+            blocks = getattr(self, name)
+            if blocks is None:
+                continue
+            if self.solver != "rti" or self.qp_solver != "daqp":
+                raise ValueError(
+                    f"{name} {list(blocks)} needs the condensed QP: solver 'rti' and qp_solver "
+                    f"'daqp' (got solver '{self.solver}', qp_solver '{self.qp_solver}')"
+                )
+            if sum(blocks) != self.horizon:
+                raise ValueError(
+                    f"{name} {list(blocks)} sum to {sum(blocks)} intervals; they must sum to "
+                    f"the horizon, {self.horizon}"
+                )
+        return self
+
 
 def stage_terms(
     tu: NMPCTuning,
@@ -187,6 +217,8 @@ class NMPC(Deployable):
         # DAQP is a dense solver: its QP is the condensed one
         self.condensed = tuning.qp_solver == "daqp"
         self._build()
+        if self.condensed and tuning.solver == "rti" and tuning.rti_iterations == 1:
+            self.compiled_step  # noqa: B018  (compiled now: not in the first sample's time)
 
     def _build(self) -> None:
         tu = self.tuning
@@ -275,7 +307,9 @@ class NMPC(Deployable):
                 step, Z_SCALE, KAPPA_SCALE,
             )  # fmt: skip
             lbx, ubx = ca.MX.sym("lbx", w.numel()), ca.MX.sym("ubx", w.numel())
-            qp = condensed_qp(blocks, w, par, lbx, ubx, N, envelope_bounds(tu),
+            move_blocks = tu.move_blocks or (1,) * N
+            qp = condensed_qp(blocks, w, par, lbx, ubx, move_blocks,
+                              tu.slack_blocks or move_blocks, envelope_bounds(tu),
                               tu.rti_regularization)  # fmt: skip
             self.qp_data = ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
                                        ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
@@ -385,6 +419,24 @@ class NMPC(Deployable):
             self.car.params.vehicle.max_friction_torque, self.tuning.kkt_tolerance,
         )  # fmt: skip
 
+    @functools.cached_property
+    def compiled_step(self) -> ca.Function:
+        """:attr:`rti_step` as the C package compiles it (the fixes of :mod:`models.generated_c`:
+        DAQP warm started from the previous multipliers, its iteration limit, a judged flag), so
+        that the Python controller runs the package's code; compiled once, cached by source."""
+        judged, limits, libraries = self._c_fixes()
+        return compiled(self.rti_step, "-O1", lambda source: patched(source, judged, limits),
+                        libraries)  # fmt: skip
+
+    def _c_fixes(self) -> tuple[tuple[str, ...], dict[str, int], tuple[str, ...]]:
+        """What the step's C needs beside CasADi's generation: the QP solvers whose flag the
+        step judges, a DAQP solver's iteration limit, the casadi wheel's libraries it links."""
+        tu = self.tuning
+        judged = tuple(f.name() for f in (self.qp, self.qp_cold) if f is not None)
+        limits = {self.qp.name(): tu.qp_max_iter} if self.condensed and tu.qp_max_iter else {}
+        libraries = {"hpipm": ("hpipm", "blasfeo"), "daqp": ("daqpstat",)}.get(tu.qp_solver, ())
+        return judged, limits, libraries
+
     def _qp_of(self) -> Any:
         """The RTI's QP as MX expressions of (plan, par, lbx, ubx), for :attr:`rti_step`."""
         if self.condensed:
@@ -402,13 +454,17 @@ class NMPC(Deployable):
         self.diverged = False  # the last RTI found the plan outside the model's domain
 
     def _budgeted(self, start: int, args: list, initialised: bool) -> Command:
-        """One real-time iteration through :attr:`rti_step` (the generated C's code), its QP
-        within the ``qp_max_iter`` budget; a fallback is the step's own. Its ``iterations``:
-        those of the QP solver the step ran (the budgeted one when warm, else the cold
-        start's), read from that solver's statistics."""
-        out = self.rti_step(*args)
-        ran = self.qp if initialised else self.qp_cold
-        iterations = int(ran.stats().get("iter_count", 0))
+        """One real-time iteration through :attr:`rti_step` (the generated C's code; the
+        condensed QP's: :attr:`compiled_step`, the C itself), its QP within the ``qp_max_iter``
+        budget; a fallback is the step's own. Its ``iterations``: those of the QP solver the
+        step ran (the budgeted one when warm, else the cold start's), read from that solver's
+        statistics (none from the compiled step, nor from DAQP)."""
+        if self.condensed:
+            out, iterations = self.compiled_step(*args), 0
+        else:
+            out = self.rti_step(*args)
+            ran = self.qp if initialised else self.qp_cold
+            iterations = int(ran.stats().get("iter_count", 0))
         torques, x, lam_x, lam_g, kept, slack, fallback, residual = (
             np.asarray(v).ravel() for v in out
         )
@@ -549,9 +605,9 @@ class NMPC(Deployable):
             f"NMPC real-time iteration, horizon {N} x {tu.dt:g} s: one Gauss-Newton SQP "
             f"step on the shifted plan, its QP{form} by {solver[tu.qp_solver]}{budget}"
         )
-        libraries = {"hpipm": ("hpipm", "blasfeo"), "daqp": ("daqpstat",)}.get(tu.qp_solver, ())
-        judged = tuple(f.name() for f in (self.qp, self.qp_cold) if f is not None)
-        return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory, libraries, judged)
+        judged, limits, libraries = self._c_fixes()
+        return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory, libraries,
+                          judged, limits)  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         """Solve the horizon's OCP (ipopt, or one RTI step) warm started from the shifted plan; its
@@ -566,7 +622,11 @@ class NMPC(Deployable):
         x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
         limit = float(limits[0])
         self.last_parameters, self.last_bounds = par, (lbx, ubx)
-        if self.tuning.solver == "rti" and self.tuning.qp_max_iter is not None:
+        # the condensed route runs its C (DAQP warm started there only)
+        tu = self.tuning
+        if tu.solver == "rti" and (
+            tu.qp_max_iter is not None or (self.condensed and tu.rti_iterations == 1)
+        ):
             return self._budgeted(start, args + memory[1:], initialised)
         sqp_steps = 0
         if self.tuning.solver == "ipopt":

@@ -14,12 +14,15 @@ shooting gaps (5). Both are eliminated exactly here:
 - **the states** by condensing: dz_{k+1} = a_k + A_k dz_k + B_k du_k, so every dz_k is affine
   in the initial state's step and u_0 ... u_{k-1}.
 
-What is left is a dense QP in y = (du_k, ds_k) for k = 0 ... N-1 (7 N variables): the torque and
+What is left is a dense QP in y = (du_k, ds_k) for k = 0 ... N-1 (7 N variables; with move
+blocking one (du, ds) per block of intervals, the torques and slacks held over it): the torque and
 slack limits are simple bounds; the soft envelopes (4 per interval), the slip bounds (4) and the
 car's minimum speed (1) are general rows. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
-Jacobian composed with the elimination; the multiple-shooting QP's regularisation rho on the
-eliminated slips and states has no counterpart (they are not variables), so the two QPs agree
-exactly when that QP regularises only the torques and slacks (``tests/test_nmpc_condensed.py``).
+Jacobian composed with the elimination (the torque-rate residuals' part is constant: it is
+computed once, as numbers, and is zero inside a move block); the multiple-shooting QP's
+regularisation rho on the eliminated slips and states has no counterpart (they are not
+variables), so the two QPs agree exactly when that QP regularises only the torques and slacks
+(``tests/test_nmpc_condensed.py``).
 
 All variables are the plan's scaled ones (:data:`controllers.nmpc.Z_SCALE`,
 :data:`controllers.nmpc.KAPPA_SCALE`); the QP's step maps back to the whole plan's step,
@@ -28,7 +31,7 @@ d = S y + c, so the plan, its shift and the warm start stay the multiple-shootin
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -38,16 +41,29 @@ from controllers.nmpc_step import RtiQP
 NZ, NU, NK, NS = 5, 5, 4, 2  # state, torques, slips, slacks per interval
 
 
+class StageBlocks(NamedTuple):
+    """:func:`stage_blocks`' Function and its residuals' constant part: the residuals (by
+    index) independent of the state whose Jacobians in du and du_last are constants (the
+    torque-rate terms), which the condensing takes as numbers (exact zeros included: inside a
+    move block a held torque's rate is zero), and those Jacobians."""
+
+    function: ca.Function
+    linear: np.ndarray
+    R_u: ca.DM
+    R_last: ca.DM
+
+
 def stage_blocks(
     terms: Any, step: ca.Function, z_scale: np.ndarray, kappa_scale: float
-) -> ca.Function:
+) -> StageBlocks:
     """``nmpc_stage_blocks``: one interval's elimination and cost blocks at its linearisation
     point (SX, scaled variables). ``terms(z, u, kappa, s, u_last, par)`` -> (rows, residuals,
     rest) as :func:`controllers.nmpc.stage_terms` gives them (z [SI], kappa [-]).
 
-    Returns K_c, K_z, K_u (dkappa), a, A, B (dz_next), the residuals r and their Jacobians in
-    dz, du, du_last (the slips eliminated), the cost's gradient in dz, du, ds, the envelope rows
-    e and their Jacobians in dz and ds."""
+    Its Function returns K_c, K_z, K_u (dkappa), a, A, B (dz_next), the residuals r and the
+    Jacobians in dz, du, du_last (the slips eliminated) of those not in
+    :attr:`StageBlocks.linear`, the cost's gradient in dz, du, ds, the envelope rows e and
+    their Jacobians in dz and ds."""
     z, u, kappa = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("kappa", NK)
     s, z_next, u_last = ca.SX.sym("s", NS), ca.SX.sym("z_next", NZ), ca.SX.sym("u_last", NU)
     par = ca.SX.sym("par", 5)
@@ -85,6 +101,13 @@ def stage_blocks(
     R_z = block(RES, Z) + R_kappa @ K_z
     R_u = block(RES, U) + R_kappa @ K_u
     R_last = block(RES, LAST)
+
+    def constant(M: Any, i: int) -> bool:
+        return all(M[i, j].is_constant() for j in range(M.size2()))
+
+    linear = np.array([i for i in range(res.numel()) if R_z[i, :].nnz() == 0
+                       and constant(R_u, i) and constant(R_last, i)], dtype=int)  # fmt: skip
+    rest_rows = [i for i in range(res.numel()) if i not in linear]
     grad_kappa = block(REST, KAPPA).T
     grad_z = block(REST, Z).T + K_z.T @ grad_kappa
     grad_u = block(REST, U).T + K_u.T @ grad_kappa
@@ -93,81 +116,127 @@ def stage_blocks(
     names_in = ["z", "u", "kappa", "s", "z_next", "u_last", "par"]
     names_out = ["K_c", "K_z", "K_u", "a", "A", "B", "r", "R_z", "R_u", "R_last",
                  "grad_z", "grad_u", "grad_s", "e", "E_z", "E_s"]  # fmt: skip
-    return ca.Function(
+    function = ca.Function(
         "nmpc_stage_blocks",
         [z, u, kappa, s, z_next, u_last, par],
-        [K_c, K_z, K_u, a, A, B, r, R_z, R_u, R_last, grad_z, grad_u, grad_s, envelope, E_z, E_s],
+        [K_c, K_z, K_u, a, A, B, r, R_z[rest_rows, :], R_u[rest_rows, :], R_last[rest_rows, :],
+         grad_z, grad_u, grad_s, envelope, E_z, E_s],
         names_in,
         names_out,
-    )
+    )  # fmt: skip
+    lin = linear.tolist()
+    return StageBlocks(function, linear, ca.DM(R_u[lin, :]), ca.DM(R_last[lin, :]))
 
 
 def condensed_qp(
-    blocks: ca.Function,
+    blocks: StageBlocks,
     w: Any,
     par: Any,
     lbx: Any,
     ubx: Any,
-    horizon: int,
+    move_blocks: tuple[int, ...],
+    slack_blocks: tuple[int, ...],
     envelope_bounds: tuple[list[float], list[float]],
     regularization: float,
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
-    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as MX expressions."""
-    N, per = horizon, NU + NK + NS + NZ
-    n_y = N * (NU + NS)
+    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as MX expressions.
+
+    ``move_blocks`` and ``slack_blocks``: the intervals of each block of the horizon (each
+    summing to N) over which the torques, and the slacks, are held after the step; the variables
+    are one du per move block, then one ds per slack block. Held absolutely: every interval of a
+    block takes its first interval's plan plus the step (the shifted plan's values inside a
+    block need not be equal), so an interval's step is E y + c with c the difference to its
+    block's first interval."""
+    N, per = sum(move_blocks), NU + NK + NS + NZ
+    n_u = len(move_blocks) * NU
+    n_y = n_u + len(slack_blocks) * NS
     env_lo, env_hi = (ca.DM(b[NK:]) for b in envelope_bounds)
 
-    def pick(k: int, offset: int, size: int) -> ca.DM:
+    def firsts(blocks: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Each interval's block and its block's first interval."""
+        block_of = np.repeat(np.arange(len(blocks)), blocks)
+        return block_of, np.r_[0, np.cumsum(blocks)][block_of]
+
+    def pick(start: int, size: int) -> ca.DM:
         rows = np.zeros((size, n_y))
-        rows[np.arange(size), k * (NU + NS) + offset + np.arange(size)] = 1.0
+        rows[np.arange(size), start + np.arange(size)] = 1.0
         return ca.DM(ca.sparsify(ca.DM(rows)))
 
+    def held(k: int, first: int, offset: int, size: int) -> Any:
+        """Interval k's step's constant part in its ``size`` entries at ``offset``, held at
+        interval ``first``'s."""
+        if first == k:
+            return ca.MX(size, 1)
+        here, there = NZ + k * per + offset, NZ + first * per + offset
+        return w[there : there + size] - w[here : here + size]
+
+    u_block, u_first = firsts(move_blocks)
+    s_block, s_first = firsts(slack_blocks)
+    u_picks = [pick(b * NU, NU) for b in range(len(move_blocks))]
+    s_picks = [pick(n_u + b * NS, NS) for b in range(len(slack_blocks))]
     S_z, c_z = ca.MX(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
     S_parts: list[Any] = [S_z]
     c_parts: list[Any] = [c_z]
     J_rows: list[Any] = []
     r_rows: list[Any] = []
+    J_lin: list[ca.DM] = []
+    r_lin_rows: list[Any] = []
+    rest = [i for i in range(blocks.function.size1_out("r")) if i not in blocks.linear]
     grad = ca.MX(n_y, 1)
     A_rows: list[Any] = []
     lo_rows: list[Any] = []
     hi_rows: list[Any] = []
-    lby: list[Any] = []
-    uby: list[Any] = []
-    u_last = par[5:]
+    # a variable within every bound of the intervals it holds
+    lby: list[Any] = [-ca.inf] * n_y
+    uby: list[Any] = [ca.inf] * n_y
+    # the previous command is fixed: no variable moves it
+    u_last, E_last, c_last = par[5:], ca.DM(NU, n_y), ca.MX(NU, 1)
     for k in range(N):
         base = NZ + k * per
         u_k, kappa_k = w[base : base + NU], w[base + NU : base + NU + NK]
         s_k = w[base + NU + NK : base + NU + NK + NS]
         z_next = w[base + per - NZ : base + per]
         z_k = w[base - NZ : base] if k else w[:NZ]
-        out = blocks(z_k, u_k, kappa_k, s_k, z_next, u_last, par[:5])
-        K_c, K_z, K_u, a, A, B, r, R_z, R_u, R_last, g_z, g_u, g_s, e, E_z, E_s = out
-        E_u, E_sk = pick(k, 0, NU), pick(k, NU, NS)
-        S_kappa, c_kappa = K_z @ S_z + K_u @ E_u, K_c + K_z @ c_z
-        J_k = R_z @ S_z + R_u @ E_u + (R_last @ pick(k - 1, 0, NU) if k else 0)
+        out = blocks.function(z_k, u_k, kappa_k, s_k, z_next, u_last, par[:5])
+        K_c, K_z, K_u, a, A, B, r_all_k, R_z, R_u, R_last, g_z, g_u, g_s, e, E_z, E_s = out
+        r, r_lin = r_all_k[rest], r_all_k[blocks.linear.tolist()]
+        E_u, E_sk = u_picks[u_block[k]], s_picks[s_block[k]]
+        c_u, c_s = held(k, u_first[k], 0, NU), held(k, s_first[k], NU + NK, NS)
+        S_kappa, c_kappa = K_z @ S_z + K_u @ E_u, K_c + K_z @ c_z + K_u @ c_u
+        J_k = R_z @ S_z + R_u @ E_u + R_last @ E_last
         J_rows.append(J_k)
-        r_rows.append(r + R_z @ c_z)
+        r_rows.append(r + R_z @ c_z + R_u @ c_u + R_last @ c_last)
+        # the linear residuals' Jacobian in y as numbers
+        J_lin.append(ca.sparsify(blocks.R_u @ E_u + blocks.R_last @ E_last))
+        r_lin_rows.append(r_lin + blocks.R_u @ c_u + blocks.R_last @ c_last)
         grad += S_z.T @ g_z + E_u.T @ g_u + E_sk.T @ g_s
         # the envelopes, then the slip bounds, on this interval
-        e_lin = e + E_z @ c_z
+        e_lin = e + E_z @ c_z + E_s @ c_s
         A_rows += [E_z @ S_z + E_s @ E_sk, S_kappa]
         lo_rows += [env_lo - e_lin, lbx[base + NU : base + NU + NK] - kappa_k - c_kappa]
         hi_rows += [env_hi - e_lin, ubx[base + NU : base + NU + NK] - kappa_k - c_kappa]
-        lby += [lbx[base : base + NU] - u_k, lbx[base + NU + NK : base + NU + NK + NS] - s_k]
-        uby += [ubx[base : base + NU] - u_k, ubx[base + NU + NK : base + NU + NK + NS] - s_k]
-        S_next, c_next = A @ S_z + B @ E_u, a + A @ c_z
+        for start, at, offset, size in (
+            (u_block[k] * NU, u_k + c_u, 0, NU),
+            (n_u + s_block[k] * NS, s_k + c_s, NU + NK, NS),
+        ):
+            for i in range(size):
+                lby[start + i] = ca.fmax(lby[start + i], lbx[base + offset + i] - at[i])
+                uby[start + i] = ca.fmin(uby[start + i], ubx[base + offset + i] - at[i])
+        S_next, c_next = A @ S_z + B @ E_u, a + A @ c_z + B @ c_u
         # the car's minimum speed on the next state (its other bounds are infinite)
         A_rows.append(S_next[0, :])
         lo_rows.append(lbx[base + per - NZ] - z_next[0] - c_next[0])
         hi_rows.append(ca.DM.inf())
         S_parts += [E_u, S_kappa, E_sk, S_next]
-        c_parts += [ca.MX(NU, 1), c_kappa, ca.MX(NS, 1), c_next]
-        S_z, c_z, u_last = S_next, c_next, u_k
+        c_parts += [c_u, c_kappa, c_s, c_next]
+        S_z, c_z, u_last, E_last, c_last = S_next, c_next, u_k, E_u, c_u
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
-    H = 2 * (J.T @ J) + regularization * ca.MX.eye(n_y)
-    g = 2 * (J.T @ r_all) + grad
+    L = ca.vertcat(*J_lin)
+    H_lin = ca.sparsify(2 * (L.T @ L) + regularization * ca.DM.eye(n_y))
+    H = 2 * (J.T @ J) + H_lin
+    g = 2 * (J.T @ r_all) + 2 * (L.T @ ca.vertcat(*r_lin_rows)) + grad
     c_all = ca.vertcat(*c_parts)
     nans = ca.sum1(g != g) + ca.sum1(c_all != c_all)
     return RtiQP(

@@ -12,6 +12,7 @@ from scipy import sparse
 
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import KAPPA_SCALE, NMPC, Z_SCALE, NMPCTuning
+from models.generated_c import patched
 from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
 
@@ -57,19 +58,38 @@ def condensed(car):
     return daqp, {"daqp": daqp.qp, "qrqp": qrqp}
 
 
-def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx) -> np.ndarray:
+def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None):
     """The multiple-shooting QP's step by Clarabel (an interior point, independent of the RTI's
     solvers), its regularisation on the torques and slacks only (the condensed QP has no slip
-    or state variables to regularise)."""
+    or state variables to regularise). ``blocks`` and ``slack_blocks``: the move blocks, as
+    equality rows holding each interval's torques (slacks) after the step at its block's first
+    interval's (only whose are regularised: the condensed QP's variables are the first
+    intervals' steps)."""
     qp = nmpc._qp_at(x, par, lbx, ubx)
     nx, nu, nk, ns, per, N = nmpc.sizes
     eliminated = np.ones(x.size, dtype=bool)
+    held = []  # (index in the plan, the index it is held at)
+
+    def firsts(b):
+        return np.repeat(np.r_[0, np.cumsum(b)][:-1], b) if b else np.arange(N)
+
+    first_u, first_s = firsts(blocks), firsts(slack_blocks or blocks)
     for k in range(N):
-        eliminated[nx + k * per : nx + k * per + nu] = False
-        eliminated[nx + k * per + nu + nk : nx + k * per + nu + nk + ns] = False
+        for start, size, first in ((nx + k * per, nu, first_u[k]),
+                                   (nx + k * per + nu + nk, ns, first_s[k])):  # fmt: skip
+            eliminated[start : start + size] = first != k
+            held += [(i, i - (k - first) * per) for i in range(start, start + size)]
     H = qp.H.full() - nmpc.tuning.rti_regularization * np.diag(eliminated.astype(float))
-    rows = np.vstack([qp.A.full(), np.eye(x.size)])
-    lower, upper = np.r_[qp.lba, qp.lbd], np.r_[qp.uba, qp.ubd]
+    equal_rows = np.zeros((0, x.size))
+    equal_to = np.zeros(0)
+    for i, j in held:
+        if i != j:  # x_i + d_i = x_j + d_j
+            row = np.zeros(x.size)
+            row[i], row[j] = 1.0, -1.0
+            equal_rows = np.vstack([equal_rows, row])
+            equal_to = np.r_[equal_to, x[j] - x[i]]
+    rows = np.vstack([qp.A.full(), np.eye(x.size), equal_rows])
+    lower, upper = np.r_[qp.lba, qp.lbd, equal_to], np.r_[qp.uba, qp.ubd, equal_to]
     equal = lower == upper
     above, below = np.isfinite(lower) & ~equal, np.isfinite(upper) & ~equal
     d = qpsolvers.solve_qp(
@@ -128,6 +148,45 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
     assert qrqp_accepted >= 2
 
 
+@pytest.mark.slow  # ~1 min: a closed loop (shared), a blocked NMPC compiled, Clarabel on 5 QPs
+def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held(recorded, car):
+    """With move (and slack) blocks, DAQP's condensed step maps back to the multiple-shooting
+    step whose torques and slacks are held (equality rows) over each block, on every recorded
+    QP; the plan's values inside a block differ before the step (the shift moves the blocks),
+    so the blocking holds the step's result, not the step."""
+    ms, qps = recorded
+    blocks, slack_blocks = (1, 2, 2, 3), (3, 5)
+    nmpc = NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=blocks,
+                                slack_blocks=slack_blocks))  # fmt: skip
+    n_y = 5 * len(blocks) + 2 * len(slack_blocks)
+    assert nmpc.qp_data.sparsity_out("H").shape == (n_y, n_y)
+    nx, nu, nk, ns, per, N = ms.sizes
+    moved = 0
+    for x, par, lbx, ubx in qps:
+        want = _multiple_shooting_step(ms, x, par, lbx, ubx, blocks, slack_blocks)
+        qp = nmpc._qp_at(x, par, lbx, ubx)
+        sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+        y = np.asarray(sol["x"]).ravel()
+        got = qp.S @ y + qp.c
+        scale = np.r_[Z_SCALE, np.tile(np.r_[np.ones(nu), np.full(nk, KAPPA_SCALE),
+                                             np.ones(ns), Z_SCALE], N)]  # fmt: skip
+        np.testing.assert_allclose(got * scale, want * scale, atol=1e-6)
+        after = (x + got)[nx:].reshape(N, per)
+        np.testing.assert_allclose(after[2, :nu], after[1, :nu], atol=1e-12)  # held in block 2
+        slacks = slice(nu + nk, nu + nk + ns)
+        np.testing.assert_allclose(after[7, slacks], after[3, slacks], atol=1e-12)
+        moved += bool(np.abs(x[nx + per : nx + per + nu] - x[nx + 2 * per : nx + 2 * per + nu])
+                      .max() > 1e-3)  # fmt: skip
+    assert moved >= 1  # a plan whose values inside a block differed before the step
+
+
+def test_move_blocks_must_cover_the_horizon_and_need_the_condensed_qp():
+    with pytest.raises(ValueError, match="sum to 7 intervals; they must sum to the horizon, 8"):
+        NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=(1, 2, 4))
+    with pytest.raises(ValueError, match=r"qp_solver 'daqp'.*got solver 'rti', qp_solver 'qrqp'"):
+        NMPCTuning(**TUNING, move_blocks=(4, 4))
+
+
 def test_the_condensed_rti_iterated_to_convergence_is_the_multiple_shooting_fixed_point(car):
     """The SQP's fixed point is the KKT point of the OCP, whatever the QP's form."""
     plans = {}
@@ -139,3 +198,42 @@ def test_the_condensed_rti_iterated_to_convergence_is_the_multiple_shooting_fixe
         assert command.status == "ok" and command.stats["sqp_steps"] < 40
         plans[solver] = nmpc.x_prev
     np.testing.assert_allclose(plans["daqp"], plans["qrqp"], atol=1e-8)
+
+
+def _short_run(car, nmpc: NMPC):
+    scenario = Scenario(
+        name="s3_short",
+        steering=SteeringProfile(t_start=0.2, lateral_accel_fraction=0.6),
+        braking=BrakingProfile(t_start=0.6, decel=1.72),
+        duration=1.6,
+    )
+    simulator = Simulator(car, SimulationSettings(controller_rate_hz=20.0))
+    return simulator.run(resolve_driver(car, scenario), nmpc)
+
+
+@pytest.mark.slow  # ~40 s: two blocked NMPCs compiled, two closed loops
+def test_the_condensed_route_runs_its_c_warm_started_and_within_its_iteration_limit(car):
+    """The Python controller runs the C step (DAQP warm started from the previous multipliers):
+    its closed loop is the cold plugin's (every sample re-solved cold from the same QP data
+    gives the same plan to 1e-7); with a limit of one iteration the run completes and every
+    warm sample falls back (DAQP's first iteration cannot finish), counted."""
+    tuning = NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=(1, 1, 2, 4))
+    nmpc = NMPC(car, tuning)
+    result = _short_run(car, nmpc)
+    assert result.status == "ok" and nmpc.failures == 0
+    args, out = nmpc.last_call
+    cold = [np.asarray(v).ravel() for v in nmpc.rti_step(*args)]  # CasADi's plugin, cold
+    np.testing.assert_allclose(out[1], cold[1], atol=1e-7)  # the plan
+    limited = NMPC(car, tuning.model_copy(update={"qp_max_iter": 1}))
+    assert "p.settings.iter_limit = 1;" in patched_step_source(limited)
+    result = _short_run(car, limited)
+    assert result.status == "ok"
+    assert limited.failures >= len(result.trace) - 2  # every warm sample (one row per sample)
+
+
+def patched_step_source(nmpc: NMPC) -> str:
+    """The C the controller compiles for its step."""
+    judged, limits, _ = nmpc._c_fixes()
+    cg = ca.CodeGenerator("step.c")
+    cg.add(nmpc.rti_step)
+    return patched(cg.dump(), judged, limits)

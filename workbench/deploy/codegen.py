@@ -24,7 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 import shutil
 import string
 import subprocess
@@ -38,6 +37,8 @@ import casadi as ca
 import numpy as np
 
 from controllers.deployment import Deployment, flat
+from models.compiled import casadi_dir
+from models.generated_c import patched
 from workbench.files import atomic_path, digest
 
 FORMAT_VERSION = 3  # bump when the package layout changes: every fingerprint changes with it
@@ -197,12 +198,6 @@ void {p}_reset({p}_in* in) {{
 """
 
 
-def casadi_dir() -> Path:
-    """The installed casadi package's folder: its ``include/`` and the solver libraries a
-    package may link (e.g. ``libhpipm.so``, ``libblasfeo.so``)."""
-    return Path(ca.__file__).parent
-
-
 def _make_links(d: Deployment) -> dict[str, str]:
     if not d.libraries:
         return {"casadi": "", "cflags": CFLAGS, "ldlibs": "-lm"}
@@ -226,43 +221,6 @@ def _cmake_links(d: Deployment) -> dict[str, str]:
         "include": " ${CASADI_DIR}/include",
         "libraries": "".join(f"${{{name.upper()}_LIB}} " for name in d.libraries),
     }
-
-
-# CasADi 3.8.2's generated HPIPM call sets 28 of the 33 fields of its d_ocp_qp_ipm_arg on the
-# stack and leaves dual_gap_max, lam0_min, t0_min, t0_init and update_fact_exit undefined (its
-# Python plugin starts from HPIPM's defaults): measured, the C then stopped at a minimum step on
-# the first sample. HPIPM's own defaults for the mode, set first, fill them as in Python.
-HPIPM_OPTIONS = re.compile(
-    r"^( *)(p\.hpipm_options\.mu0 = (?:.*\n)*? *p\.hpipm_options\.mode = (\d+);)", re.MULTILINE
-)
-
-
-def patched(source: str, judged: tuple[str, ...]) -> str:
-    """CasADi's C for a step, made to compute what its Python evaluation computes: HPIPM's
-    options complete (see HPIPM_OPTIONS), and a ``judged`` QP solver's failure flag no longer
-    ending the step (the solver has written its iterate; the step's own test judges it).
-    ValueError where the code CasADi generated no longer has the expected shape."""
-    source = HPIPM_OPTIONS.sub(
-        r"\1d_ocp_qp_ipm_arg_set_default(\3, &p.hpipm_options);\n\1\2", source
-    )
-    for name in judged:
-        found = re.search(rf"/\* {re.escape(name)}:\(.*?\*/\nstatic int (casadi_f\d+)\(", source)
-        if found is None:
-            raise ValueError(f"no generated function {name!r} in the step's C")
-        f = found.group(1)
-        call = re.compile(rf"if \({f}\(([^()]*)\)\) return 1;")
-        source, count = call.subn(rf"{f}(\1); /* {name}: its flag is judged by the step */", source)
-        # a solver with memory (DAQP) is checked out, called, released, then its flag tested
-        stateful = re.compile(
-            rf"(flag = {f}\([^()]*\);\n *{f}_release\(mid\);\n *)if \(flag\) return 1;"
-        )
-        source, more = stateful.subn(
-            rf"\1(void)flag; /* {name}: its flag is judged by the step */", source
-        )
-        count += more
-        if count == 0:
-            raise ValueError(f"no call of {name!r} in the step's C")
-    return source
 
 
 def _template(name: str, **values: object) -> str:
@@ -328,7 +286,7 @@ def write_package(
     }
     source, header = _generated(f)
     files = {
-        f"{fn}.c": GENERATED_PRAGMA + patched(source, d.judged),
+        f"{fn}.c": GENERATED_PRAGMA + patched(source, d.judged, d.limits),
         f"{fn}.h": header,
         f"regen_{d.name}.h": _header(d, fn),
         f"regen_{d.name}.c": _source(d, fn, initial),

@@ -50,6 +50,8 @@ from workbench.sim.simulator import SimulationSettings
 
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
+# tuning fields added after runs were stored, hashed only when set: the stored runs keep their ids
+LATER_FIELDS = frozenset({"move_blocks", "slack_blocks"})
 
 
 class StudyError(ValueError):
@@ -214,11 +216,14 @@ class RunSpec:
         parameters and the package version (the study's name and labels are not in it); of the
         information condition only what differs from the truth (so truth runs keep their ids),
         and the seed, sensors and estimator only where a VSE runs (elsewhere they change
-        nothing, and runs that differ only by them execute once)."""
+        nothing, and runs that differ only by them execute once); :data:`LATER_FIELDS` only when
+        set."""
         config: dict[str, object] = {
             "scenario": self.scenario.model_dump(mode="json"),
             "controller": self.controller,
-            "tuning": self.tuning,
+            "tuning": {
+                k: v for k, v in self.tuning.items() if v is not None or k not in LATER_FIELDS
+            },
             "simulation": self.simulation.model_dump(mode="json"),
             "params": self.params_sha256,
             "package": self.package_version,

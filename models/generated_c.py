@@ -1,0 +1,84 @@
+"""CasADi 3.8.2's generated C for a step with a QP solver inside, made to compute what the step
+is meant to: the fixes every compiled copy of such a step gets (the C package's and the one the
+Python controller loads, :func:`models.compiled.compiled`), so that the two run one code.
+
+- **HPIPM's options complete.** The generated HPIPM call sets 28 of the 33 fields of its
+  d_ocp_qp_ipm_arg on the stack and leaves dual_gap_max, lam0_min, t0_min, t0_init and
+  update_fact_exit undefined (its Python plugin starts from HPIPM's defaults): measured, the C
+  then stopped at a minimum step on the first sample. HPIPM's own defaults for the mode, set
+  first, fill them as in Python.
+- **A judged solver's flag does not end the step.** CasADi's caller returns on a QP solver's
+  failure flag, while its Python evaluation goes on; a step that judges the QP's result itself
+  (its KKT test) must go on too: the solver has written its iterate.
+- **DAQP warm started.** The generated DAQP call clears each constraint's state before every
+  solve and ignores the initial multipliers: every solve starts from an empty working set. The
+  patch marks the constraints whose initial multiplier is nonzero active on the side its sign
+  gives (CasADi's convention: < 0 at a lower bound, > 0 at an upper one; DAQP's sense bits:
+  ACTIVE 1, LOWER 2, IMMUTABLE 4), which DAQP then factorises as its first working set (a
+  working set that is not dual feasible is left by DAQP's own iterations).
+- **DAQP's iteration limit.** The generated code takes DAQP's default settings whatever the
+  solver's options say; a limit is set where the step asks for one.
+"""
+
+from __future__ import annotations
+
+import re
+
+HPIPM_OPTIONS = re.compile(
+    r"^( *)(p\.hpipm_options\.mu0 = (?:.*\n)*? *p\.hpipm_options\.mode = (\d+);)", re.MULTILINE
+)
+DAQP_SENSE = re.compile(
+    r"(  for \(i=0;i<p_qp->na;\+\+i\) \{\n"
+    r"    d->daqp\.sense\[p_qp->nx\+i\] = d_qp->lba\[i\]==d_qp->uba\[i\] \? 5 : 0;\n  \}\n)"
+)
+DAQP_WARM_START = r"""\1  /* regen-workbench: DAQP's first working set, the initial multipliers' */
+  for (i=0;i<p_qp->nx+p_qp->na;++i) {
+    const casadi_real* lam0 = i < p_qp->nx ? d_qp->lam_x0 : d_qp->lam_a0;
+    casadi_real lam = lam0 ? lam0[i < p_qp->nx ? i : i - p_qp->nx] : 0;
+    if (d->daqp.sense[i] & 4) continue;
+    if (lam < 0) d->daqp.sense[i] |= 3;
+    else if (lam > 0) d->daqp.sense[i] |= 1;
+  }
+"""
+
+
+def _function_of(source: str, name: str) -> tuple[str, int]:
+    """The generated C function (``casadi_fN``) of the CasADi Function ``name`` and where its
+    definition starts."""
+    found = re.search(rf"/\* {re.escape(name)}:\(.*?\*/\nstatic int (casadi_f\d+)\(", source)
+    if found is None:
+        raise ValueError(f"no generated function {name!r} in the step's C")
+    return found.group(1), found.start()
+
+
+def patched(source: str, judged: tuple[str, ...], limits: dict[str, int] | None = None) -> str:
+    """``source`` with the fixes of the module docstring: ``judged`` names the step's QP
+    solvers whose flag the step judges, ``limits`` a DAQP solver's iteration limit by name.
+    ValueError where the code CasADi generated no longer has the expected shape."""
+    source = HPIPM_OPTIONS.sub(
+        r"\1d_ocp_qp_ipm_arg_set_default(\3, &p.hpipm_options);\n\1\2", source
+    )
+    if "casadi_daqp_solve" in source:
+        source, count = DAQP_SENSE.subn(DAQP_WARM_START, source)
+        if count != 1:
+            raise ValueError("the generated DAQP call no longer sets the constraints' sense")
+    for name, limit in (limits or {}).items():
+        _, start = _function_of(source, name)
+        settings = source.index("daqp_default_settings(&p.settings);\n", start)
+        end = settings + len("daqp_default_settings(&p.settings);\n")
+        source = f"{source[:end]}  p.settings.iter_limit = {limit};\n{source[end:]}"
+    for name in judged:
+        f, _ = _function_of(source, name)
+        call = re.compile(rf"if \({f}\(([^()]*)\)\) return 1;")
+        source, count = call.subn(rf"{f}(\1); /* {name}: its flag is judged by the step */", source)
+        # a solver with memory (DAQP) is checked out, called, released, then its flag tested
+        stateful = re.compile(
+            rf"(flag = {f}\([^()]*\);\n *{f}_release\(mid\);\n *)if \(flag\) return 1;"
+        )
+        source, more = stateful.subn(
+            rf"\1(void)flag; /* {name}: its flag is judged by the step */", source
+        )
+        count += more
+        if count == 0:
+            raise ValueError(f"no call of {name!r} in the step's C")
+    return source
