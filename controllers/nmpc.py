@@ -21,12 +21,15 @@ adaptive barrier), or ``rti``: the real-time iteration, one full SQP step per sa
 shifted previous solution, with the Gauss-Newton Hessian of the least-squares terms (the energy
 reward and the L1 prices enter through their gradient only) and each QP solved by CasADi's
 active-set ``qrqp`` (``qp_solver``: or HPIPM on the QP in stage order, or DAQP on the QP
-condensed onto the torques and slacks, :mod:`controllers.nmpc_condensed`). Iterated
+condensed onto the torques and slacks, :mod:`controllers.nmpc_condensed`, optionally with move
+blocking; the named tunings' route). Iterated
 (``rti_iterations``), the SQP converges to ipopt's KKT point: a fixed point of the step is one
 whatever the Hessian. Both warm start from the shifted primal and dual solution; a failed solve
 applies the shifted previous plan and is counted. With an iteration budget (``qp_max_iter``)
 the RTI runs as the one Function of :mod:`controllers.nmpc_step`, whose KKT test of the QP's
-result decides the fallback.
+result decides the fallback; the condensed route always does, compiled as its C package
+compiles it (:mod:`models.generated_c`: DAQP warm started from the previous multipliers there),
+so the Python controller runs the deployed code.
 """
 
 from __future__ import annotations
@@ -78,14 +81,15 @@ class NMPCTuning(Tuning):
     )
     move_blocks: tuple[PositiveInt, ...] | None = Field(
         default=None,
-        description="move blocking of the condensed QP (qp_solver daqp): the intervals of each "
-        "block over which the torques and slacks are held, summing to the horizon, e.g. "
-        "[1, 1, 2, 4, 4, 8]; none: every interval free [-]",
+        description="move blocking of the RTI's condensed QP (qp_solver daqp; ipopt ignores "
+        "it): the intervals of each block over which the torques are held, from the start of "
+        "the horizon, the last block lengthened or cut to end at the horizon, e.g. "
+        "[1, 1, 1, 1, 1, 1, 6, 8]; none: every interval free [-]",
     )
     slack_blocks: tuple[PositiveInt, ...] | None = Field(
         default=None,
-        description="the condensed QP's slacks held likewise, e.g. [20]: one yaw-rate and one "
-        "side-slip slack for the whole horizon; none: as move_blocks [-]",
+        description="the condensed QP's soft-envelope slacks held likewise, e.g. [20]: one "
+        "yaw-rate and one side-slip slack for the whole horizon; none: as move_blocks [-]",
     )
     max_iter: int = Field(default=100, ge=0, description="ipopt iterations per sample [-]")
     tolerance: float = Field(default=1e-8, gt=0.0, description="ipopt's tol (its default) [-]")
@@ -148,22 +152,26 @@ class NMPCTuning(Tuning):
     )
 
     @model_validator(mode="after")
-    def _blocks_cover_the_horizon(self) -> NMPCTuning:
+    def _blocks_need_the_condensed_qp(self) -> NMPCTuning:
         for name in ("move_blocks", "slack_blocks"):
             blocks = getattr(self, name)
-            if blocks is None:
-                continue
-            if self.solver != "rti" or self.qp_solver != "daqp":
+            if blocks is not None and self.solver == "rti" and self.qp_solver != "daqp":
                 raise ValueError(
-                    f"{name} {list(blocks)} needs the condensed QP: solver 'rti' and qp_solver "
-                    f"'daqp' (got solver '{self.solver}', qp_solver '{self.qp_solver}')"
-                )
-            if sum(blocks) != self.horizon:
-                raise ValueError(
-                    f"{name} {list(blocks)} sum to {sum(blocks)} intervals; they must sum to "
-                    f"the horizon, {self.horizon}"
+                    f"{name} {list(blocks)} blocks the condensed QP, which qp_solver 'daqp' "
+                    f"solves; qp_solver '{self.qp_solver}' solves the whole QP (set {name} to "
+                    f"null, or qp_solver to 'daqp')"
                 )
         return self
+
+    def blocks(self, name: Literal["move_blocks", "slack_blocks"]) -> tuple[int, ...]:
+        """The block lengths ``name`` gives, ending at the horizon (see the field; slack blocks
+        default to the move blocks, those to one block per interval)."""
+        given = getattr(self, name) or (name == "slack_blocks" and self.move_blocks) or ()
+        if not given:
+            return (1,) * self.horizon
+        starts = np.cumsum(given) - np.asarray(given)
+        kept = [int(n) for n, start in zip(given, starts, strict=True) if start < self.horizon]
+        return (*kept[:-1], self.horizon - sum(kept[:-1]))
 
 
 def stage_terms(
@@ -307,13 +315,14 @@ class NMPC(Deployable):
                 step, Z_SCALE, KAPPA_SCALE,
             )  # fmt: skip
             lbx, ubx = ca.MX.sym("lbx", w.numel()), ca.MX.sym("ubx", w.numel())
-            move_blocks = tu.move_blocks or (1,) * N
-            qp = condensed_qp(blocks, w, par, lbx, ubx, move_blocks,
-                              tu.slack_blocks or move_blocks, envelope_bounds(tu),
+            qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
+                              tu.blocks("slack_blocks"), envelope_bounds(tu),
                               tu.rti_regularization)  # fmt: skip
             self.qp_data = ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
                                        ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
-            self._qp_data = compiled(self.qp_data, "-O1")
+            # compiled where the Python SQP needs it (rti_iterations > 1, the tests): the
+            # real-time iteration runs the compiled step, which has these data inside
+            self._qp_data: ca.Function | None = None
             sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(2)}
         else:
             jac_res = ca.jacobian(res, w)
@@ -535,10 +544,13 @@ class NMPC(Deployable):
     def _qp_at(self, x: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> RtiQP:
         """The RTI's QP at the plan ``x`` (compiled data, numbers)."""
         if self.condensed:
+            if self._qp_data is None:
+                self._qp_data = compiled(self.qp_data, "-O1")
             H, g, A, *vectors, S, c, nans = self._qp_data(x, par, lbx, ubx)
             lba, uba, lbd, ubd = (np.asarray(v).ravel() for v in vectors)
             return RtiQP(H, g, A, lba, uba, lbd, ubd, S.sparse(),
                          np.asarray(c).ravel(), float(nans))  # fmt: skip
+        assert self._qp_data is not None  # compiled at build for the multiple-shooting QP
         H, grad, g, A = self._qp_data(x, par)
         g = np.asarray(g).ravel()
         nans = float(np.sum(~np.isfinite(g)))
@@ -619,15 +631,15 @@ class NMPC(Deployable):
         ref = reference
         args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
                 ref.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
-        x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
-        limit = float(limits[0])
-        self.last_parameters, self.last_bounds = par, (lbx, ubx)
         # the condensed route runs its C (DAQP warm started there only)
         tu = self.tuning
         if tu.solver == "rti" and (
             tu.qp_max_iter is not None or (self.condensed and tu.rti_iterations == 1)
         ):
             return self._budgeted(start, args + memory[1:], initialised)
+        x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
+        limit = float(limits[0])
+        self.last_parameters, self.last_bounds = par, (lbx, ubx)
         sqp_steps = 0
         if self.tuning.solver == "ipopt":
             x, lam_x, lam_g, ok, iterations = self._ipopt(x0, par, lbx, ubx)

@@ -89,17 +89,24 @@ class ControllerSpec:
 
 
 def _nmpc_step_us(tuning: NMPCTuning) -> float:
-    # horizon 20: the RTI ~2 ms (its linearisation compiled; ~4 ms through the one-Function
-    # step of a QP budget), ipopt to convergence ~0.12 s; roughly linear in the horizon
+    # horizon 20: the RTI on the whole QP ~2 ms (its linearisation compiled; ~4 ms through the
+    # one-Function step of a QP budget), on the condensed QP ~1.3 ms (its whole step compiled,
+    # move blocks 1-1-1-1-1-1-6-8; measured beside the whole QP's 2.6 ms), ipopt to
+    # convergence ~0.12 s; roughly linear in the horizon
     rti = 4000.0 if tuning.qp_max_iter is not None else 2000.0
+    if tuning.qp_solver == "daqp":
+        rti = 1300.0
     per_step = {"rti": rti, "ipopt": 120000.0}[tuning.solver]
     return per_step * tuning.horizon / 20
 
 
 def _nmpc_build_s(tuning: NMPCTuning) -> float:
-    # the RTI compiles its linearisation (gcc -O1, ~1.5 MB of C at N = 20: ~10 s, measured)
-    # for every new tuning (the weights are constants of the generated code); ipopt builds
-    return 10.0 * tuning.horizon / 20 if tuning.solver == "rti" else 1.5
+    # the RTI compiles its linearisation (gcc -O1, ~1.5 MB of C at N = 20: ~10 s, measured;
+    # the condensed route its whole step, ~7 s) for every new tuning (the weights are
+    # constants of the generated code); ipopt builds
+    if tuning.solver != "rti":
+        return 1.5
+    return (7.0 if tuning.qp_solver == "daqp" else 10.0) * tuning.horizon / 20
 
 
 def _two_stage_build_s(tuning: TwoStageTuning) -> float:
@@ -154,6 +161,13 @@ NMPC_SPACE = (
 Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
 STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
 ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
+STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
+# the RTI's QP condensed onto the torques (six intervals free, then held over 6 and 8) with two
+# slacks for the horizon, by DAQP (README, "C packages"): measured on the compare study's
+# scenarios against the whole QP, within 0.12 % energy and 0.072 m deviation (fewer free
+# intervals, 1-1-2-4-4-8 or 1-1-1-1-2-4-4-6, lose 2.5-8 % of scenario 3's energy); not the
+# named tunings' route: on the standard study's sine with dwell at 6.5A it spins out
+CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20]}
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec
@@ -243,13 +257,21 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "nonlinear MPC on the reduced model: ipopt to convergence, or SQP real-time iteration",
             {
                 "energy_rti": ENERGY_RTI,
-                "stability_rti": {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0},
+                "stability_rti": STABILITY_RTI,
+                "energy_rti_condensed": ENERGY_RTI | CONDENSED,
+                "stability_rti_condensed": STABILITY_RTI | CONDENSED,
             },
             step_us=_nmpc_step_us,
             space=NMPC_SPACE,
             build_s=_nmpc_build_s,
             bench=(
                 BenchEntry("nmpc_rti", ENERGY_RTI, note="energy_rti, horizon 20 x 50 ms, qrqp"),
+                BenchEntry(
+                    "nmpc_rti_daqp",
+                    ENERGY_RTI | CONDENSED,
+                    note="energy_rti_condensed: as nmpc_rti, the QP condensed onto the torques "
+                    "(move blocks 1-1-1-1-1-1-6-8, two slacks) by DAQP, warm started",
+                ),
                 BenchEntry(
                     "nmpc_rti_hpipm",
                     ENERGY_RTI | {"qp_solver": "hpipm", "qp_max_iter": 14},

@@ -130,19 +130,21 @@ def test_harness_times_each_samples_fastest_replay_and_names_the_slowest(package
     assert times == sorted(times, reverse=True) and times[0] == pytest.approx(fastest["max"])
 
 
-def _nmpc_package(car, out, **update):
+def _nmpc_package(car, out, preset="energy_rti", **update):
     from controllers.registry import CONTROLLERS
 
-    tuning = CONTROLLERS["nmpc"].preset("energy_rti").model_copy(update=update)
+    spec = CONTROLLERS["nmpc"]
+    tuning = spec.tuning(**spec.preset(preset).model_dump() | update)
     generate(car, "nmpc", tuning, out, SimulationSettings())
     codegen.build(out)
     return codegen.check(out)
 
 
 def test_a_budgeted_qp_falls_back_alike_in_python_and_c(car, tmp_path):
-    """With a budget of one active-set iteration many samples fall back; the C step goes on
-    past the QP's failure flag (CasADi's generated caller would return on it) and reproduces
-    every result of the Python step, the fallback flag and the shifted plan included."""
+    """The whole QP by qrqp: with a budget of one active-set iteration many samples fall back;
+    the C step goes on past the QP's failure flag (CasADi's generated caller would return on
+    it) and reproduces every result of the Python step, the fallback flag and the shifted plan
+    included."""
     report = _nmpc_package(car, tmp_path / "budget", qp_max_iter=1)
     assert report["ok"], report
     assert report["max_rel_error"] <= 1e-6
@@ -158,7 +160,7 @@ def test_the_hpipm_route_replays_and_links_the_casadi_wheels_hpipm(car, tmp_path
     installed casadi and replays the Python trace to 1e-6; beyond libm its step calls only
     HPIPM, BLASFEO and (CasADi's HPIPM glue, per solve) malloc and free."""
     out = tmp_path / "hpipm"
-    report = _nmpc_package(car, out, qp_solver="hpipm")
+    report = _nmpc_package(car, out, qp_solver="hpipm")  # the whole QP, in stage order
     assert report["ok"], report
     assert report["max_rel_error"] <= 1e-6 and report["steps"] > 400
     assert "-lhpipm -lblasfeo" in (out / "Makefile").read_text()
@@ -178,18 +180,19 @@ def _external_symbols(out, prefixes) -> tuple[set[str], set[str]]:
 
 
 def test_the_condensed_daqp_route_replays_and_links_the_casadi_wheels_daqp(car, tmp_path):
-    """The QP condensed onto the torques and slacks, by DAQP: its package links the casadi
-    wheel's static libdaqpstat, replays the Python trace to 1e-6 and goes on past a DAQP
-    failure flag (its solver has memory: a checked-out call, then the flag)."""
+    """energy_rti_condensed's package (the QP condensed onto the torques and slacks, move
+    blocked, by DAQP) replays the Python trace (the Python controller runs the same compiled C)
+    to 1e-6, links the casadi wheel's static libdaqpstat, warm starts DAQP from the previous
+    multipliers and goes on past a DAQP failure flag (its solver has memory: a checked-out call,
+    then the flag); beyond libm its step calls only DAQP."""
     out = tmp_path / "daqp"
-    report = _nmpc_package(car, out, qp_solver="daqp")
+    report = _nmpc_package(car, out, "energy_rti_condensed")
     assert report["ok"], report
     assert report["max_rel_error"] <= 1e-6 and report["steps"] > 400
     assert "-ldaqpstat" in (out / "Makefile").read_text()
-    assert (
-        "(void)flag; /* nmpc_qp: its flag is judged by the step */"
-        in (out / "nmpc_rti_step.c").read_text()
-    )
+    source = (out / "nmpc_rti_step.c").read_text()
+    assert "(void)flag; /* nmpc_qp: its flag is judged by the step */" in source
+    assert "DAQP's first working set, the initial multipliers'" in source
     solver, rest = _external_symbols(out, ("daqp",))
     assert solver and rest <= ALLOWED
 

@@ -30,12 +30,8 @@ class Recording(NMPC):
         return super()._rti(x0, par, lbx, ubx)
 
 
-@pytest.fixture(scope="module")
-def recorded(car):
-    """QPs of a closed loop braking at 1.72 m/s^2 in the turn (every fourth sample from the
-    braking onset, where the envelopes and the motor limit are active)."""
-    nmpc = Recording(car, NMPCTuning(**TUNING))
-    nmpc.recorded = []
+def _short_run(car, nmpc: NMPC):
+    """A closed loop braking at 1.72 m/s^2 in the turn, the NMPC at 20 Hz."""
     scenario = Scenario(
         name="s3_short",
         steering=SteeringProfile(t_start=0.2, lateral_accel_fraction=0.6),
@@ -43,7 +39,16 @@ def recorded(car):
         duration=1.6,
     )
     simulator = Simulator(car, SimulationSettings(controller_rate_hz=20.0))
-    result = simulator.run(resolve_driver(car, scenario), nmpc)
+    return simulator.run(resolve_driver(car, scenario), nmpc)
+
+
+@pytest.fixture(scope="module")
+def recorded(car):
+    """QPs of a closed loop braking at 1.72 m/s^2 in the turn (every fourth sample from the
+    braking onset, where the envelopes and the motor limit are active)."""
+    nmpc = Recording(car, NMPCTuning(**TUNING))
+    nmpc.recorded = []
+    result = _short_run(car, nmpc)
     assert result.status == "ok", result.reason
     return nmpc, nmpc.recorded[12::4]
 
@@ -180,11 +185,19 @@ def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held
     assert moved >= 1  # a plan whose values inside a block differed before the step
 
 
-def test_move_blocks_must_cover_the_horizon_and_need_the_condensed_qp():
-    with pytest.raises(ValueError, match="sum to 7 intervals; they must sum to the horizon, 8"):
-        NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=(1, 2, 4))
-    with pytest.raises(ValueError, match=r"qp_solver 'daqp'.*got solver 'rti', qp_solver 'qrqp'"):
-        NMPCTuning(**TUNING, move_blocks=(4, 4))
+def test_move_blocks_end_at_the_horizon_and_need_the_condensed_qp():
+    """The last block is lengthened or cut to end at the horizon (a horizon tuned with the
+    blocks kept); the slacks follow the moves unless given; ipopt ignores the blocks as it
+    ignores the QP solver, the RTI on the whole QP refuses them."""
+    blocked = {"solver": "rti", "qp_solver": "daqp", "move_blocks": (1, 1, 1, 1, 1, 1, 6, 8)}
+    assert NMPCTuning(**blocked, horizon=30).blocks("move_blocks") == (1,) * 6 + (6, 18)
+    assert NMPCTuning(**blocked, horizon=10).blocks("move_blocks") == (1,) * 6 + (4,)
+    assert NMPCTuning(**blocked, horizon=10).blocks("slack_blocks") == (1,) * 6 + (4,)
+    assert NMPCTuning(**blocked, slack_blocks=(20,), horizon=12).blocks("slack_blocks") == (12,)
+    assert NMPCTuning(solver="rti", horizon=3).blocks("move_blocks") == (1, 1, 1)
+    NMPCTuning(**blocked | {"solver": "ipopt"})
+    with pytest.raises(ValueError, match="qp_solver 'qrqp' solves the whole QP"):
+        NMPCTuning(**blocked | {"qp_solver": "qrqp"})
 
 
 def test_the_condensed_rti_iterated_to_convergence_is_the_multiple_shooting_fixed_point(car):
@@ -198,17 +211,6 @@ def test_the_condensed_rti_iterated_to_convergence_is_the_multiple_shooting_fixe
         assert command.status == "ok" and command.stats["sqp_steps"] < 40
         plans[solver] = nmpc.x_prev
     np.testing.assert_allclose(plans["daqp"], plans["qrqp"], atol=1e-8)
-
-
-def _short_run(car, nmpc: NMPC):
-    scenario = Scenario(
-        name="s3_short",
-        steering=SteeringProfile(t_start=0.2, lateral_accel_fraction=0.6),
-        braking=BrakingProfile(t_start=0.6, decel=1.72),
-        duration=1.6,
-    )
-    simulator = Simulator(car, SimulationSettings(controller_rate_hz=20.0))
-    return simulator.run(resolve_driver(car, scenario), nmpc)
 
 
 @pytest.mark.slow  # ~40 s: two blocked NMPCs compiled, two closed loops
