@@ -237,6 +237,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                     note="stability; Python qrqp",
                 ),
                 BenchEntry(
+                    "two_stage_daqp",
+                    STABILITY | {"solver": "daqp"},
+                    note="stability; both QPs by DAQP (the casadi wheel's), Python and C alike",
+                ),
+                BenchEntry(
                     "two_stage_clarabel",
                     STABILITY | {"solver": "clarabel"},
                     generated=False,

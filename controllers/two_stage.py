@@ -12,7 +12,9 @@ Lower level: :class:`controllers.allocation.Allocator` splits the driver's braki
 M_z over the five actuators within the motor's limit (its map and the battery's charge-power
 limit the reference carries) and each wheel's friction ellipse (loads
 and lateral forces from the shared model at the quasi-static slips of the previous command).
-A QP failure falls back to the phased allocation for that step, and is counted.
+A QP failure falls back to the phased allocation for that step, and is counted. With
+``solver`` qrqp or daqp (CasADi's conics) the whole step runs as its C package's code, compiled:
+the QPs inside it, their iterate taken whatever their flag (as CasADi's Python evaluation does).
 """
 
 from __future__ import annotations
@@ -33,8 +35,16 @@ from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, P
 from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
+from models.generated_c import patched
 from models.layout import Input, Reduced
 from models.limits import KN
+
+# CasADi's conics the step Function can hold (their C generated into the package), the casadi
+# wheel's libraries each links, and the step's QPs: their iterate is taken whatever the flag,
+# in Python (error_on_fail off) and in the C alike
+STEP_SOLVERS = ("qrqp", "daqp")
+LIBRARIES = {"qrqp": (), "daqp": ("daqpstat",)}
+JUDGED = ("tracking_qp", "regen_qp")
 
 
 class TwoStageTuning(Tuning):
@@ -69,8 +79,9 @@ class TwoStageTuning(Tuning):
     solver: str = Field(
         default="osqp",
         description="the QP solver: any qpsolvers backend (osqp and clarabel also through their "
-        "own APIs), or qrqp, CasADi's active-set solver inside the step Function (the code "
-        "`workbench codegen` emits) [-]",
+        "own APIs), or qrqp (CasADi's active set) or daqp (DAQP's dual active set, the casadi "
+        "wheel's), CasADi conics inside the step Function, the code `workbench codegen` emits "
+        "(daqp here is CasADi's, not qpsolvers') [-]",
     )
     api: Literal["direct", "qpsolvers"] = Field(
         default="direct",
@@ -82,16 +93,19 @@ class TwoStageTuning(Tuning):
     def _installed(cls, solver: str) -> str:
         import qpsolvers
 
-        if solver != "qrqp" and solver not in qpsolvers.available_solvers:
+        if solver not in STEP_SOLVERS and solver not in qpsolvers.available_solvers:
             raise ValueError(
-                f"not an installed QP solver; installed: qrqp, {qpsolvers.available_solvers}"
+                f"not an installed QP solver; installed: {', '.join(STEP_SOLVERS)}, "
+                f"{qpsolvers.available_solvers}"
             )
         return solver
 
     @model_validator(mode="after")
     def _direct_api(self) -> TwoStageTuning:
-        if self.api == "direct" and self.solver not in ("osqp", "clarabel", "qrqp"):
-            raise ValueError("api 'direct' exists for osqp, clarabel and qrqp; use api: qpsolvers")
+        if self.api == "direct" and self.solver not in ("osqp", "clarabel", *STEP_SOLVERS):
+            raise ValueError(
+                "api 'direct' exists for osqp, clarabel, qrqp and daqp; use api: qpsolvers"
+            )
         return self
 
 
@@ -131,10 +145,15 @@ class TwoStage(Deployable):
         )
         p = car.params.vehicle
         self.allocator = Allocator(p.R, p.l, tuning.w_F, tuning.w_M, tuning.solver, tuning.api)
+        # the step's QPs: the tuning's CasADi conic, else qrqp (the C of a qpsolvers tuning)
+        self.qp_solver = tuning.solver if tuning.solver in STEP_SOLVERS else "qrqp"
         self.law = two_stage_law(car, tuning, grid, gains, self.allocator.eps_tracking,
-                                 self.allocator.eps_split)  # fmt: skip
+                                 self.allocator.eps_split, self.qp_solver)  # fmt: skip
         self._demand = compiled(self.law.demand)
-        self._step = compiled(self.law.step) if tuning.solver == "qrqp" else None
+        self._step = None
+        if tuning.solver in STEP_SOLVERS:  # the package's C, its fixes included
+            libraries = LIBRARIES[self.qp_solver]
+            self._step = compiled(self.law.step, "-O2", lambda s: patched(s, JUDGED), libraries)
         speed = ca.SX.sym("speed")
         self._gain = ca.Function("gain", [speed], [interpolated_gain(speed, grid, gains)])
 
@@ -150,16 +169,18 @@ class TwoStage(Deployable):
         self.last_call: tuple[list, list] | None = None
 
     def deployment(self) -> Deployment:
-        """The step for code generation: ``two_stage_step`` (demand + two ``qrqp`` QPs); a
-        Python controller on another QP solver is matched to 1e-5 (the solvers' agreement)."""
+        """The step for code generation: ``two_stage_step`` (demand + two QPs by CasADi's
+        ``qrqp``, or DAQP); a Python controller on another QP solver is matched to 1e-5 (the
+        solvers' agreement)."""
         ports = two_stage_ports()
-        tolerance = 1e-9 if self.tuning.solver == "qrqp" else 1e-5
+        tolerance = 1e-9 if self.tuning.solver in STEP_SOLVERS else 1e-5
+        by = {"qrqp": "CasADi's qrqp", "daqp": "DAQP (dual active set)"}[self.qp_solver]
         summary = (
             "two-stage braking controller: speed-scheduled LQR yaw moment on [beta, r], then a "
-            "lexicographic QP allocation (tracking, then regeneration) by CasADi's qrqp"
+            f"lexicographic QP allocation (tracking, then regeneration) by {by}"
         )
         return Deployment("two_stage", self.law.step, *ports, summary, tolerance,
-                          {"torques": "u_prev"})  # fmt: skip
+                          {"torques": "u_prev"}, LIBRARIES[self.qp_solver], JUDGED)  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         """The LQR yaw-moment demand at the state, then the two QPs of the allocation (or the phased

@@ -6,7 +6,8 @@
   [kN m] beside its lateral force (loads and forces at the quasi-static slips of u_prev);
 - ``allocation(F, M_z, motor_limit, capacity)`` -> x [kN m]: the two QPs of
   :mod:`controllers.allocation` (tracking, then regeneration at the achieved demand, the latter
-  in the null space of the demand rows), each by CasADi's active-set ``qrqp``;
+  in the null space of the demand rows), each by CasADi's active-set ``qrqp`` or DAQP's dual
+  active set (both CasADi conics, generated into the step's C);
 - ``step``: both, in N m; the code ``workbench codegen two_stage`` emits.
 """
 
@@ -25,8 +26,12 @@ from models.layout import WHEEL_TORQUES, Input, Reduced
 from models.limits import KN, friction_torque_capacity, motor_torque_limit
 from models.smooth import Expr
 
-QP_OPTIONS = {"print_iter": False, "print_header": False, "print_info": False,
-              "error_on_fail": False}  # fmt: skip
+QP_OPTIONS = {
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
+             "error_on_fail": False},
+    "daqp": {"error_on_fail": False},
+}  # fmt: skip
+ROW_TOLERANCE = {"qrqp": 0.0, "daqp": 1e-5}  # 10x DAQP's default primal_tol [kN m]
 
 
 class TwoStageLaw(NamedTuple):
@@ -70,7 +75,9 @@ def _demand(car: CarModel, tuning, grid: np.ndarray, gains: np.ndarray) -> ca.Fu
     )
 
 
-def _allocation(car: CarModel, tuning, eps_tracking: float, eps_split: float) -> ca.Function:
+def _allocation(
+    car: CarModel, tuning, eps_tracking: float, eps_split: float, qp_solver: str
+) -> ca.Function:
     p = car.params.vehicle
     n = Input.size()
     D = demand_rows(p.R, p.l)
@@ -82,10 +89,15 @@ def _allocation(car: CarModel, tuning, eps_tracking: float, eps_split: float) ->
     cap = ca.fmax(capacity, 0.0)
     H1 = ca.DM(2.0 * (D.T @ W @ D + eps_tracking * np.eye(n)))
     A1 = ca.DM(WHEEL_TORQUES)
-    tracking = ca.conic("tracking_qp", "qrqp", {"h": H1.sparsity(), "a": A1.sparsity()},
-                        QP_OPTIONS)  # fmt: skip
+    tracking = ca.conic("tracking_qp", qp_solver, {"h": H1.sparsity(), "a": A1.sparsity()},
+                        QP_OPTIONS[qp_solver])  # fmt: skip
     g1 = -2.0 * ca.mtimes(ca.DM(D.T @ W), ca.vertcat(F, M_z))
     x1 = tracking(h=H1, g=g1, a=A1, lba=-ca.DM.inf(4), uba=cap, lbx=lbx, ubx=ubx)["x"]
+    if qp_solver == "daqp":
+        # DAQP's result meets its bounds to its tolerance only (measured: 1.6e-6 below a zero
+        # bound, which left the second QP infeasible and DAQP's iterate braking with no
+        # demand): held within them, the second QP keeps x1 feasible; qrqp's are exact
+        x1 = ca.fmin(ca.fmax(x1, lbx), ubx)
     # regeneration at the achieved demand, x = x1 + N y with N a basis of D's null space: the
     # demand rows hold by construction, so the active set has no dependent equality rows
     # (with equality rows qrqp fails where force and yaw moment come from the same wheels)
@@ -93,10 +105,13 @@ def _allocation(car: CarModel, tuning, eps_tracking: float, eps_split: float) ->
     friction = np.diag(FRICTION)
     H2 = ca.DM(2.0 * eps_split * basis.T @ friction @ basis)
     A2 = ca.DM(np.vstack([basis, WHEEL_TORQUES @ basis]))
-    regen = ca.conic("regen_qp", "qrqp", {"h": H2.sparsity(), "a": A2.sparsity()}, QP_OPTIONS)
+    regen = ca.conic("regen_qp", qp_solver, {"h": H2.sparsity(), "a": A2.sparsity()},
+                     QP_OPTIONS[qp_solver])  # fmt: skip
     g2 = ca.mtimes(ca.DM(basis.T), ca.DM(FRICTION) + 2.0 * eps_split * ca.mtimes(friction, x1))
+    # and its capacity rows to its tolerance: widened by that much for DAQP
+    slack = ROW_TOLERANCE[qp_solver]
     lba = ca.vertcat(lbx - x1, -ca.DM.inf(4))
-    uba = ca.vertcat(ubx - x1, cap - ca.mtimes(ca.DM(WHEEL_TORQUES), x1))
+    uba = ca.vertcat(ubx - x1, cap - ca.mtimes(ca.DM(WHEEL_TORQUES), x1) + slack)
     y = regen(h=H2, g=g2, a=A2, lba=lba, uba=uba)["x"]
     x2 = x1 + ca.mtimes(ca.DM(basis), y)
     return ca.Function(
@@ -110,11 +125,12 @@ def _allocation(car: CarModel, tuning, eps_tracking: float, eps_split: float) ->
 
 def two_stage_law(
     car: CarModel, tuning, grid: np.ndarray, gains: np.ndarray, eps_tracking: float,
-    eps_split: float
+    eps_split: float, qp_solver: str = "qrqp"
 ) -> TwoStageLaw:  # fmt: skip
-    """The Functions for ``tuning`` (a :class:`TwoStageTuning`) and the LQR gains on ``grid``."""
+    """The Functions for ``tuning`` (a :class:`TwoStageTuning`) and the LQR gains on ``grid``,
+    the allocation's QPs by the CasADi conic ``qp_solver`` (qrqp or daqp)."""
     demand = _demand(car, tuning, grid, gains)
-    allocation = _allocation(car, tuning, eps_tracking, eps_split)
+    allocation = _allocation(car, tuning, eps_tracking, eps_split, qp_solver)
     args = [ca.MX.sym(demand.name_in(i), demand.sparsity_in(i)) for i in range(demand.n_in())]
     F, M_z, limit, capacity = demand(*args)
     x = allocation(F, M_z, limit, capacity)

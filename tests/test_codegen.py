@@ -168,10 +168,10 @@ def test_the_hpipm_route_replays_and_links_the_casadi_wheels_hpipm(car, tmp_path
     assert solver and rest <= ALLOWED | {"malloc", "free"}
 
 
-def _external_symbols(out, prefixes) -> tuple[set[str], set[str]]:
+def _external_symbols(out, prefixes, target="nmpc") -> tuple[set[str], set[str]]:
     """The symbols the package's library needs from elsewhere: the solver's (``prefixes``),
     and the rest."""
-    symbols = subprocess.run(["nm", str(out / "libregen_nmpc.a")], capture_output=True,
+    symbols = subprocess.run(["nm", str(out / f"libregen_{target}.a")], capture_output=True,
                              text=True, check=True)  # fmt: skip
     rows = [line.split() for line in symbols.stdout.splitlines() if len(line.split()) >= 2]
     external = {r[-1] for r in rows if r[-2] == "U"} - {r[-1] for r in rows if r[-2] != "U"}
@@ -221,3 +221,24 @@ def test_the_instruction_count_per_step_sums_to_the_whole_replays_and_repeats_ex
                  if line.startswith("totals:"))  # fmt: skip
     assert total == per_step.sum()
     assert 2e4 < counted["mean"] < 2e5  # the SDRE step: tens of thousands (63 k measured)
+
+
+def test_the_two_stage_daqp_route_replays_to_the_bit_and_links_the_casadi_wheels_daqp(
+    car, tmp_path
+):
+    """With solver daqp both allocation QPs are DAQP's inside the step; the Python controller
+    runs the package's compiled C, so the replay agrees to 1e-9; beyond libm the step calls
+    only DAQP."""
+    from controllers.registry import CONTROLLERS
+
+    spec = CONTROLLERS["two_stage"]
+    tuning = spec.tuning(**spec.preset("stability").model_dump() | {"solver": "daqp"})
+    out = tmp_path / "two_stage_daqp"
+    generate(car, "two_stage", tuning, out, SimulationSettings())
+    codegen.build(out)
+    report = codegen.check(out)
+    assert report["ok"], report
+    assert report["max_rel_error"] <= 1e-9 and report["steps"] > 400
+    assert "-ldaqpstat" in (out / "Makefile").read_text()
+    solver, rest = _external_symbols(out, ("daqp",), "two_stage")
+    assert solver and rest <= ALLOWED

@@ -64,12 +64,16 @@ def test_infeasible_demands_hold_the_bounds_and_leave_the_least_squares_residual
         assert cost(out.x) == pytest.approx(ref.fun, rel=1e-5, abs=1e-9)
 
 
-def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
+def test_osqp_clarabel_qrqp_and_daqp_agree_on_a_closed_loop_trace(car, simulator):
+    """The allocation's two QPs on the demands of a closed loop: OSQP and Clarabel to 1e-4 kN m,
+    qrqp to OSQP to 1e-6, DAQP (its tolerance 1e-6 on an ill-conditioned tracking QP) to qrqp
+    to 1e-4 kN m (0.1 N m)."""
     from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 
     scenario = Scenario(name="s", steering=SteeringProfile(t_start=0.5, lateral_accel_fraction=0.6),
                         braking=BrakingProfile(t_start=1.5, decel=1.18), duration=4.0)  # fmt: skip
     controller = TwoStage(car, TwoStageTuning(Q_r=100.0, w_M=10.0))
+    daqp = TwoStage(car, TwoStageTuning(Q_r=100.0, w_M=10.0, solver="daqp"))
     result = simulator.run(resolve_driver(car, scenario), controller)
     assert result.status == "ok", result.reason
     tr = result.trace
@@ -90,6 +94,8 @@ def test_osqp_clarabel_and_qrqp_agree_on_a_closed_loop_trace(car, simulator):
         c = np.asarray(controller.law.allocation(F, M_z, limit, cap)).ravel()  # qrqp
         np.testing.assert_allclose(a.x, b.x, atol=1e-4)
         np.testing.assert_allclose(c, a.x, atol=1e-6)
+        d = np.asarray(daqp.law.allocation(F, M_z, limit, cap)).ravel()
+        np.testing.assert_allclose(d, c, atol=1e-4)
         compared += 1
     assert compared > 5
 
