@@ -48,7 +48,7 @@ from controllers.nmpc_condensed import condensed_qp, stage_blocks
 from controllers.nmpc_step import RtiQP, kkt_function, multiple_shooting_qp, rti_step_function
 from models.build import CarModel
 from models.compiled import compiled
-from models.generated_c import patched
+from models.generated_c import LIBRARIES, compiled_step
 from models.layout import Input, Reduced
 from models.limits import KN, motor_torque_limit
 from models.ocp import stage_functions
@@ -222,10 +222,12 @@ class NMPC(Deployable):
 
     def __init__(self, car: CarModel, tuning: NMPCTuning) -> None:
         self.car, self.tuning = car, tuning
-        # DAQP is a dense solver: its QP is the condensed one
+        # DAQP is a dense solver: its QP is the condensed one, and its real-time iteration runs
+        # as the package's C (DAQP warm started there only)
         self.condensed = tuning.qp_solver == "daqp"
+        self.runs_c = self.condensed and tuning.solver == "rti" and tuning.rti_iterations == 1
         self._build()
-        if self.condensed and tuning.solver == "rti" and tuning.rti_iterations == 1:
+        if self.runs_c:
             self.compiled_step  # noqa: B018  (compiled now: not in the first sample's time)
 
     def _build(self) -> None:
@@ -433,9 +435,7 @@ class NMPC(Deployable):
         """:attr:`rti_step` as the C package compiles it (the fixes of :mod:`models.generated_c`:
         DAQP warm started from the previous multipliers, its iteration limit, a judged flag), so
         that the Python controller runs the package's code; compiled once, cached by source."""
-        judged, limits, libraries = self._c_fixes()
-        return compiled(self.rti_step, "-O1", lambda source: patched(source, judged, limits),
-                        libraries)  # fmt: skip
+        return compiled_step(self.rti_step, *self._c_fixes(), optimisation="-O1")
 
     def _c_fixes(self) -> tuple[tuple[str, ...], dict[str, int], tuple[str, ...]]:
         """What the step's C needs beside CasADi's generation: the QP solvers whose flag the
@@ -443,8 +443,7 @@ class NMPC(Deployable):
         tu = self.tuning
         judged = tuple(f.name() for f in (self.qp, self.qp_cold) if f is not None)
         limits = {self.qp.name(): tu.qp_max_iter} if self.condensed and tu.qp_max_iter else {}
-        libraries = {"hpipm": ("hpipm", "blasfeo"), "daqp": ("daqpstat",)}.get(tu.qp_solver, ())
-        return judged, limits, libraries
+        return judged, limits, LIBRARIES.get(tu.qp_solver, ())
 
     def _qp_of(self) -> Any:
         """The RTI's QP as MX expressions of (plan, par, lbx, ubx), for :attr:`rti_step`."""
@@ -631,11 +630,7 @@ class NMPC(Deployable):
         ref = reference
         args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
                 ref.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
-        # the condensed route runs its C (DAQP warm started there only)
-        tu = self.tuning
-        if tu.solver == "rti" and (
-            tu.qp_max_iter is not None or (self.condensed and tu.rti_iterations == 1)
-        ):
+        if self.runs_c or (self.tuning.solver == "rti" and self.tuning.qp_max_iter is not None):
             return self._budgeted(start, args + memory[1:], initialised)
         x0, x0_rti, lbx, ubx, par, limits = (np.asarray(v).ravel() for v in self.prepare(*args))
         limit = float(limits[0])

@@ -48,7 +48,8 @@ class StageBlocks(NamedTuple):
     move block a held torque's rate is zero), and those Jacobians."""
 
     function: ca.Function
-    linear: np.ndarray
+    linear: list[int]
+    nonlinear: list[int]  # the others: the Function's R_z, R_u and R_last rows
     R_u: ca.DM
     R_last: ca.DM
 
@@ -105,9 +106,9 @@ def stage_blocks(
     def constant(M: Any, i: int) -> bool:
         return all(M[i, j].is_constant() for j in range(M.size2()))
 
-    linear = np.array([i for i in range(res.numel()) if R_z[i, :].nnz() == 0
-                       and constant(R_u, i) and constant(R_last, i)], dtype=int)  # fmt: skip
-    rest_rows = [i for i in range(res.numel()) if i not in linear]
+    linear = [i for i in range(res.numel()) if R_z[i, :].nnz() == 0
+              and constant(R_u, i) and constant(R_last, i)]  # fmt: skip
+    nonlinear = [i for i in range(res.numel()) if i not in linear]
     grad_kappa = block(REST, KAPPA).T
     grad_z = block(REST, Z).T + K_z.T @ grad_kappa
     grad_u = block(REST, U).T + K_u.T @ grad_kappa
@@ -119,13 +120,13 @@ def stage_blocks(
     function = ca.Function(
         "nmpc_stage_blocks",
         [z, u, kappa, s, z_next, u_last, par],
-        [K_c, K_z, K_u, a, A, B, r, R_z[rest_rows, :], R_u[rest_rows, :], R_last[rest_rows, :],
+        [K_c, K_z, K_u, a, A, B, r, R_z[nonlinear, :], R_u[nonlinear, :], R_last[nonlinear, :],
          grad_z, grad_u, grad_s, envelope, E_z, E_s],
         names_in,
         names_out,
     )  # fmt: skip
-    lin = linear.tolist()
-    return StageBlocks(function, linear, ca.DM(R_u[lin, :]), ca.DM(R_last[lin, :]))
+    return StageBlocks(function, linear, nonlinear, ca.DM(R_u[linear, :]),
+                       ca.DM(R_last[linear, :]))  # fmt: skip
 
 
 def condensed_qp(
@@ -183,7 +184,6 @@ def condensed_qp(
     r_rows: list[Any] = []
     J_lin: list[ca.DM] = []
     r_lin_rows: list[Any] = []
-    rest = [i for i in range(blocks.function.size1_out("r")) if i not in blocks.linear]
     grad = ca.MX(n_y, 1)
     A_rows: list[Any] = []
     lo_rows: list[Any] = []
@@ -201,7 +201,7 @@ def condensed_qp(
         z_k = w[base - NZ : base] if k else w[:NZ]
         out = blocks.function(z_k, u_k, kappa_k, s_k, z_next, u_last, par[:5])
         K_c, K_z, K_u, a, A, B, r_all_k, R_z, R_u, R_last, g_z, g_u, g_s, e, E_z, E_s = out
-        r, r_lin = r_all_k[rest], r_all_k[blocks.linear.tolist()]
+        r, r_lin = r_all_k[blocks.nonlinear], r_all_k[blocks.linear]
         E_u, E_sk = u_picks[u_block[k]], s_picks[s_block[k]]
         c_u, c_s = held(k, u_first[k], 0, NU), held(k, s_first[k], NU + NK, NS)
         S_kappa, c_kappa = K_z @ S_z + K_u @ E_u, K_c + K_z @ c_z + K_u @ c_u

@@ -35,15 +35,14 @@ from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, P
 from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
-from models.generated_c import patched
+from models.generated_c import LIBRARIES, compiled_step
 from models.layout import Input, Reduced
 from models.limits import KN
 
-# CasADi's conics the step Function can hold (their C generated into the package), the casadi
-# wheel's libraries each links, and the step's QPs: their iterate is taken whatever the flag,
-# in Python (error_on_fail off) and in the C alike
+# CasADi's conics the step Function can hold (their C generated into the package), and the
+# step's QPs: their iterate is taken whatever the flag, in Python (error_on_fail off) and in
+# the C alike
 STEP_SOLVERS = ("qrqp", "daqp")
-LIBRARIES = {"qrqp": (), "daqp": ("daqpstat",)}
 JUDGED = ("tracking_qp", "regen_qp")
 
 
@@ -152,8 +151,8 @@ class TwoStage(Deployable):
         self._demand = compiled(self.law.demand)
         self._step = None
         if tuning.solver in STEP_SOLVERS:  # the package's C, its fixes included
-            libraries = LIBRARIES[self.qp_solver]
-            self._step = compiled(self.law.step, "-O2", lambda s: patched(s, JUDGED), libraries)
+            self._step = compiled_step(self.law.step, JUDGED, None,
+                                       LIBRARIES.get(self.qp_solver, ()))  # fmt: skip
         speed = ca.SX.sym("speed")
         self._gain = ca.Function("gain", [speed], [interpolated_gain(speed, grid, gains)])
 
@@ -180,7 +179,8 @@ class TwoStage(Deployable):
             f"lexicographic QP allocation (tracking, then regeneration) by {by}"
         )
         return Deployment("two_stage", self.law.step, *ports, summary, tolerance,
-                          {"torques": "u_prev"}, LIBRARIES[self.qp_solver], JUDGED)  # fmt: skip
+                          {"torques": "u_prev"}, LIBRARIES.get(self.qp_solver, ()),
+                          JUDGED)  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         """The LQR yaw-moment demand at the state, then the two QPs of the allocation (or the phased

@@ -24,6 +24,13 @@ from __future__ import annotations
 
 import re
 
+import casadi as ca
+
+from models.compiled import compiled
+
+# the casadi wheel's libraries a step's C links, by the CasADi conic inside it (none: libm)
+LIBRARIES = {"hpipm": ("hpipm", "blasfeo"), "daqp": ("daqpstat",)}
+
 HPIPM_OPTIONS = re.compile(
     r"^( *)(p\.hpipm_options\.mu0 = (?:.*\n)*? *p\.hpipm_options\.mode = (\d+);)", re.MULTILINE
 )
@@ -82,3 +89,16 @@ def patched(source: str, judged: tuple[str, ...], limits: dict[str, int] | None 
         if count == 0:
             raise ValueError(f"no call of {name!r} in the step's C")
     return source
+
+
+def compiled_step(
+    f: ca.Function,
+    judged: tuple[str, ...],
+    limits: dict[str, int] | None = None,
+    libraries: tuple[str, ...] = (),
+    optimisation: str = "-O2",
+) -> ca.Function:
+    """The step ``f`` compiled as its C package compiles it (:func:`patched` with ``judged``
+    and ``limits``, linked with the casadi wheel's ``libraries``), for the Python controller
+    to run the package's code."""
+    return compiled(f, optimisation, lambda source: patched(source, judged, limits), libraries)
