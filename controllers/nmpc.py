@@ -224,8 +224,8 @@ class NMPC(Deployable):
         self.car, self.tuning = car, tuning
         # DAQP is a dense solver: its QP is the condensed one, and its real-time iteration runs
         # as the package's C (DAQP warm started there only)
-        self.condensed = tuning.qp_solver == "daqp"
-        self.runs_c = self.condensed and tuning.solver == "rti" and tuning.rti_iterations == 1
+        self.condensed = tuning.qp_solver == "daqp" and tuning.solver == "rti"
+        self.runs_c = self.condensed and tuning.rti_iterations == 1
         self._build()
         if self.runs_c:
             self.compiled_step  # noqa: B018  (compiled now: not in the first sample's time)
@@ -428,6 +428,7 @@ class NMPC(Deployable):
         return rti_step_function(
             self.prepare, self._qp_of(), self.qp, self.qp_cold, self.sizes,
             self.car.params.vehicle.max_friction_torque, self.tuning.kkt_tolerance,
+            restart=self.condensed,
         )  # fmt: skip
 
     @functools.cached_property
@@ -649,9 +650,12 @@ class NMPC(Deployable):
         else:
             self.failures += 1
             status = "fallback"
-            u = x0[nx : nx + nu] * KN if initialised else self.u_prev  # the shifted plan
+            # the shifted plan, kept (as rti_step_function's fallback; the condensed QP's
+            # restarts: the previous command, the next step cold)
+            kept = initialised and not self.condensed
+            u = x0[nx : nx + nu] * KN if kept else self.u_prev
             # a plan whose model went non-finite is dropped: the next step starts cold
-            self.x_prev = x0 if initialised and not self.diverged else None
+            self.x_prev = x0 if kept and not self.diverged else None
         u = np.clip(u, 0.0, np.r_[np.full(4, self.car.params.vehicle.max_friction_torque), limit])
         slack = x[nx + nu + nk : nx + nu + nk + ns] if ok else np.zeros(ns)
         if ok and self.tuning.solver == "rti" and self.tuning.rti_iterations == 1:

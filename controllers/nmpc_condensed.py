@@ -14,10 +14,21 @@ shooting gaps (5). Both are eliminated exactly here:
 - **the states** by condensing: dz_{k+1} = a_k + A_k dz_k + B_k du_k, so every dz_k is affine
   in the initial state's step and u_0 ... u_{k-1}.
 
-What is left is a dense QP in y = (du_k, ds_k) for k = 0 ... N-1 (7 N variables; with move
-blocking one (du, ds) per block of intervals, the torques and slacks held over it): the torque and
-slack limits are simple bounds; the soft envelopes (4 per interval), the slip bounds (4) and the
-car's minimum speed (1) are general rows. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
+What is left is a dense QP in y = (du_k, ds_k) for k = 0 ... N-1 and one slack sigma of the
+slip bounds (7 N + 1 variables; with move blocking one (du, ds) per block of intervals, the
+torques and slacks held over it): the torque and slack limits are simple bounds; the soft
+envelopes (4 per interval), the slip bounds (each side a row, 8) and the car's minimum speed (1)
+are general rows.
+
+The slip bounds are soft (kappa_lo - sigma <= kappa <= kappa_hi + sigma, sigma >= 0 priced
+linearly at :data:`SLIP_PENALTY`: an exact penalty, so sigma is zero where the bounds can be
+met). They are the pure-slip peak, where the tyre's slope and so the wheel equations' Jacobian in
+the slips vanish: a plan at its peak slip makes the eliminated slips' sensitivity to the torques
+unbounded, and the linearised bounds can then be impossible to meet (measured in the standard
+study's sine with dwell at 6.5A: Clarabel finds the hard-bounded QP infeasible, as DAQP does, and
+feasible without the slip rows). The multiple-shooting QP, whose slips are variables, has no such
+singularity; making the slips the condensed QP's decisions and the friction torques their
+explicit outputs would remove it here too. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
 Jacobian composed with the elimination (the torque-rate residuals' part is constant: it is
 computed once, as numbers, and is zero inside a move block); the multiple-shooting QP's
 regularisation rho on the eliminated slips and states has no counterpart (they are not
@@ -39,6 +50,10 @@ import numpy as np
 from controllers.nmpc_step import RtiQP
 
 NZ, NU, NK, NS = 5, 5, 4, 2  # state, torques, slips, slacks per interval
+# the price of the slip bounds' slack sigma [per unit of scaled slip]: large against the slip
+# rows' multipliers, so that a QP whose bounds can be met has sigma = 0 (then its step is the
+# hard-bounded one: tests/test_nmpc_condensed.py, on recorded closed-loop QPs)
+SLIP_PENALTY = 1e3
 
 
 class StageBlocks(NamedTuple):
@@ -152,7 +167,8 @@ def condensed_qp(
     block's first interval."""
     N, per = sum(move_blocks), NU + NK + NS + NZ
     n_u = len(move_blocks) * NU
-    n_y = n_u + len(slack_blocks) * NS
+    n_s = n_u + len(slack_blocks) * NS
+    n_y = n_s + 1  # the slip bounds' slack last
     env_lo, env_hi = (ca.DM(b[NK:]) for b in envelope_bounds)
 
     def firsts(blocks: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -177,6 +193,7 @@ def condensed_qp(
     s_block, s_first = firsts(slack_blocks)
     u_picks = [pick(b * NU, NU) for b in range(len(move_blocks))]
     s_picks = [pick(n_u + b * NS, NS) for b in range(len(slack_blocks))]
+    slip_slack = pick(n_s, 1)
     S_z, c_z = ca.MX(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
     S_parts: list[Any] = [S_z]
     c_parts: list[Any] = [c_z]
@@ -212,11 +229,15 @@ def condensed_qp(
         J_lin.append(ca.sparsify(blocks.R_u @ E_u + blocks.R_last @ E_last))
         r_lin_rows.append(r_lin + blocks.R_u @ c_u + blocks.R_last @ c_last)
         grad += S_z.T @ g_z + E_u.T @ g_u + E_sk.T @ g_s
-        # the envelopes, then the slip bounds, on this interval
+        # the envelopes, then the slip bounds (each side a row, softened by the slip slack),
+        # on this interval
         e_lin = e + E_z @ c_z + E_s @ c_s
-        A_rows += [E_z @ S_z + E_s @ E_sk, S_kappa]
-        lo_rows += [env_lo - e_lin, lbx[base + NU : base + NU + NK] - kappa_k - c_kappa]
-        hi_rows += [env_hi - e_lin, ubx[base + NU : base + NU + NK] - kappa_k - c_kappa]
+        slack_k = ca.repmat(slip_slack, NK, 1)
+        A_rows += [E_z @ S_z + E_s @ E_sk, S_kappa + slack_k, S_kappa - slack_k]
+        lo_rows += [env_lo - e_lin, lbx[base + NU : base + NU + NK] - kappa_k - c_kappa,
+                    -ca.DM.inf(NK)]  # fmt: skip
+        hi_rows += [env_hi - e_lin, ca.DM.inf(NK),
+                    ubx[base + NU : base + NU + NK] - kappa_k - c_kappa]  # fmt: skip
         for start, at, offset, size in (
             (u_block[k] * NU, u_k + c_u, 0, NU),
             (n_u + s_block[k] * NS, s_k + c_s, NU + NK, NS),
@@ -232,6 +253,8 @@ def condensed_qp(
         S_parts += [E_u, S_kappa, E_sk, S_next]
         c_parts += [c_u, c_kappa, c_s, c_next]
         S_z, c_z, u_last, E_last, c_last = S_next, c_next, u_k, E_u, c_u
+    lby[n_s], uby[n_s] = 0.0, ca.inf
+    grad += SLIP_PENALTY * slip_slack.T
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
     L = ca.vertcat(*J_lin)
     H_lin = ca.sparsify(2 * (L.T @ L) + regularization * ca.DM.eye(n_y))

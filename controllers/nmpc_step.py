@@ -9,7 +9,8 @@ the QP's result is used only if it satisfies the QP's KKT conditions to a tolera
 feasibility, stationarity, multiplier signs and complementarity; any NaN fails). A QP that the
 iteration budget stopped short, or one that failed, is a **fallback**: the torques of the
 shifted previous plan (before the first solve: the previous command), that plan and the
-previous multipliers kept for the next sample; the step says so in its ``fallback`` result.
+previous multipliers kept for the next sample, or, restarting, the previous command and a cold
+start at the next sample; the step says so in its ``fallback`` result.
 """
 
 from __future__ import annotations
@@ -109,13 +110,22 @@ def rti_step_function(
     sizes: tuple[int, ...],
     max_friction_torque: float,
     tolerance: float,
+    restart: bool = False,
 ) -> ca.Function:
     """``nmpc_rti_step``: prepare's arguments and the previous multipliers -> torques [N m],
     the plan, its multipliers, ``initialised_next``, the slacks, ``fallback`` (1: the QP's
     result was not accepted, see the module docstring) and the KKT residual. ``qp_of``: the
     step's QP at (plan, par, lbx, ubx); ``qp_cold``: the QP solver of the first sample (a cold
     start needs many more iterations than a warm one: 137 against a median of 1 on the paper's
-    scenario 2), else ``qp`` for every sample."""
+    scenario 2), else ``qp`` for every sample.
+
+    ``restart``: a fallback holds the previous command and the next sample starts cold,
+    instead of applying and keeping the shifted plan. The condensed QP's: its failures come
+    from a plan whose slips sit at the tyre's peak, where the slips' elimination is singular
+    (:mod:`controllers.nmpc_condensed`); the shifted plan keeps those slips, so its QPs kept
+    failing and its torques were stale for seconds (measured in the standard study's sine with
+    dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8: 21 fallbacks in 493 samples, 276 with the slacks
+    blocked as the moves; restarted, 2 and 2)."""
     nx, nu, nk, ns, _, _ = sizes
     args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
     named = dict(zip(prepare.name_in(), args, strict=True))
@@ -137,11 +147,13 @@ def rti_step_function(
     x = x0_rti + (d if S is None else ca.mtimes(S, d) + c)
     upper = ca.vertcat(ca.DM.ones(4) * max_friction_torque, limit)
     planned = x[nx : nx + nu] * KN
-    shifted = ca.if_else(initialised > 0.5, x0[nx : nx + nu] * KN, named["u_prev"])
-    torques = ca.fmin(ca.fmax(ca.if_else(ok, planned, shifted), 0.0), upper)
-    finite = nans == 0
-    # a fallback keeps the shifted plan (a plan that left the model's domain: a cold start)
-    kept = ca.if_else(ca.logic_and(initialised > 0.5, finite), 1.0, 0.0)
+    held: Any = named["u_prev"]
+    kept: Any = 0.0
+    if not restart:
+        held = ca.if_else(initialised > 0.5, x0[nx : nx + nu] * KN, named["u_prev"])
+        # a plan that left the model's domain is not kept: a cold start
+        kept = ca.if_else(ca.logic_and(initialised > 0.5, nans == 0), 1.0, 0.0)
+    torques = ca.fmin(ca.fmax(ca.if_else(ok, planned, held), 0.0), upper)
     return ca.Function(
         "nmpc_rti_step",
         [*args, lam_x0, lam_g0],

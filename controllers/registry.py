@@ -164,9 +164,10 @@ ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
 # the RTI's QP condensed onto the torques (six intervals free, then held over 6 and 8) with two
 # slacks for the horizon, by DAQP (README, "C packages"): measured on the compare study's
-# scenarios against the whole QP, within 0.12 % energy and 0.072 m deviation (fewer free
+# scenarios against the whole QP, within 0.13 % energy and 0.07 m deviation (fewer free
 # intervals, 1-1-2-4-4-8 or 1-1-1-1-2-4-4-6, lose 2.5-8 % of scenario 3's energy); not the
-# named tunings' route: on the standard study's sine with dwell at 6.5A it spins out
+# named tunings' route: beyond the road's friction (the friction sweep's mu = 0.1 at 1.18 and
+# 1.72 m/s^2) it locks the wheels, its slips' elimination singular at their peak bound
 CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20]}
 
 CONTROLLERS: dict[str, ControllerSpec] = {

@@ -4,6 +4,8 @@ and qrqp agree on it."""
 
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -110,9 +112,9 @@ def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blo
 
 def test_the_condensed_qp_has_the_torques_and_slacks_as_variables(condensed):
     qp = condensed[0].qp_data
-    assert qp.sparsity_out("H").shape == (7 * HORIZON, 7 * HORIZON)
-    # per interval: 4 envelope rows, 4 slip bounds, the minimum speed
-    assert qp.sparsity_out("A").shape == (9 * HORIZON, 7 * HORIZON)
+    assert qp.sparsity_out("H").shape == (7 * HORIZON + 1, 7 * HORIZON + 1)  # + the slip slack
+    # per interval: 4 envelope rows, 4 slip bounds (each side a row), the minimum speed
+    assert qp.sparsity_out("A").shape == (13 * HORIZON, 7 * HORIZON + 1)
 
 
 @pytest.mark.slow  # ~1.5 min: a closed loop, two NMPCs compiled, Clarabel on 5 QPs
@@ -139,7 +141,7 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
                 if residual > 1e-6:
                     continue
                 qrqp_accepted += 1
-            assert residual < 1e-9, solver
+            assert residual < 1e-8, solver  # against gradients up to the slip slack's 1e3
             got = (qp.S @ y + qp.c)[nx:].reshape(N, per)
             for part, scale, atol in (
                 (slice(0, nu), 1.0, 1e-6),  # torques [kN m]
@@ -163,7 +165,7 @@ def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held
     blocks, slack_blocks = (1, 2, 2, 3), (3, 5)
     nmpc = NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=blocks,
                                 slack_blocks=slack_blocks))  # fmt: skip
-    n_y = 5 * len(blocks) + 2 * len(slack_blocks)
+    n_y = 5 * len(blocks) + 2 * len(slack_blocks) + 1
     assert nmpc.qp_data.sparsity_out("H").shape == (n_y, n_y)
     nx, nu, nk, ns, per, N = ms.sizes
     moved = 0
@@ -218,7 +220,8 @@ def test_the_condensed_route_runs_its_c_warm_started_and_within_its_iteration_li
     """The Python controller runs the C step (DAQP warm started from the previous multipliers):
     its closed loop is the cold plugin's (every sample re-solved cold from the same QP data
     gives the same plan to 1e-7); with a limit of one iteration the run completes and every
-    warm sample falls back (DAQP's first iteration cannot finish), counted."""
+    warm sample falls back (DAQP's first iteration cannot finish), counted, and restarts: the
+    next sample is a cold start (its solver without the limit), which succeeds."""
     tuning = NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=(1, 1, 2, 4))
     nmpc = NMPC(car, tuning)
     result = _short_run(car, nmpc)
@@ -230,7 +233,11 @@ def test_the_condensed_route_runs_its_c_warm_started_and_within_its_iteration_li
     assert "p.settings.iter_limit = 1;" in patched_step_source(limited)
     result = _short_run(car, limited)
     assert result.status == "ok"
-    assert limited.failures >= len(result.trace) - 2  # every warm sample (one row per sample)
+    statuses = result.controller_status  # one per sample
+    assert statuses[0] == "ok" and limited.failures == statuses.count("fallback")
+    # every warm sample falls back, every cold one (the next) succeeds
+    assert all(b == ("ok" if a == "fallback" else "fallback")
+               for a, b in itertools.pairwise(statuses))  # fmt: skip
 
 
 def patched_step_source(nmpc: NMPC) -> str:
@@ -239,3 +246,51 @@ def patched_step_source(nmpc: NMPC) -> str:
     cg = ca.CodeGenerator("step.c")
     cg.add(nmpc.rti_step)
     return patched(cg.dump(), judged, limits)
+
+
+def test_slip_bounds_that_cannot_be_met_are_met_to_the_least_violation(condensed):
+    """The condensed QP's slip bounds are soft (an exact penalty on one slack): where they can be
+    met the slack is zero; where they cannot (here interval 0's front-right slip required to be
+    at least half the peak's, with the torques of interval 0 fixed at zero, so the wheel rolls
+    freely), the hard-bounded QP is infeasible (Clarabel says so) and the soft one's slack is the
+    least violation: the slip it plans is the bound less the slack."""
+    nmpc = condensed[0]
+    nx, nu, _, _, per, _ = nmpc.sizes
+    nmpc.reset(ControlContext(0.05))
+    args = [Z, REF.delta, REF.decel_cmd, REF.r_des, REF.beta_des, REF.charge_power_limit, REF.mu,
+            np.zeros(nu), np.zeros(nx + HORIZON * per), 0.0]  # fmt: skip
+    _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    n_y = nmpc.qp_data.sparsity_out("H").size1()
+
+    def solve(lbx, ubx):
+        qp = nmpc._qp_at(x, par, lbx, ubx)
+        sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+        assert nmpc.qp.stats()["success"]
+        y = np.asarray(sol["x"]).ravel()
+        return qp, y, x + qp.S @ y + qp.c
+
+    _, y, _ = solve(lbx, ubx)
+    assert y[-1] == pytest.approx(0.0, abs=1e-9)  # met: no slack
+    lbx, ubx = lbx.copy(), ubx.copy()
+    torques, slip = slice(nx, nx + nu), nx + nu  # interval 0's, its front-right slip
+    lbx[torques] = ubx[torques] = 0.0
+    lbx[slip] = 0.5 * ubx[slip]
+    qp, y, plan = solve(lbx, ubx)
+    sigma = y[-1]
+    assert sigma > 0.1 * ubx[slip]
+    assert plan[slip] == pytest.approx(lbx[slip] - sigma, abs=1e-6)
+    assert np.abs(plan[torques]).max() < 1e-9
+    # the same QP with hard slip bounds (the slack held at zero) has no solution
+    A = qp.A.full()
+    fixed = np.zeros(n_y)
+    fixed[-1] = 1.0
+    finite_lo, finite_hi = np.isfinite(qp.lba), np.isfinite(qp.uba)
+    with pytest.warns(UserWarning, match="PrimalInfeasible"):
+        hard = qpsolvers.solve_qp(
+            sparse.csc_matrix(qp.H.full()), np.asarray(qp.g).ravel(),
+            sparse.csc_matrix(np.vstack([A[finite_hi], -A[finite_lo]])),
+            np.r_[qp.uba[finite_hi], -qp.lba[finite_lo]], sparse.csc_matrix(fixed[None, :]),
+            np.zeros(1), lb=np.maximum(qp.lbd, -1e20), ub=np.minimum(qp.ubd, 1e20),
+            solver="clarabel",
+        )  # fmt: skip
+    assert hard is None
