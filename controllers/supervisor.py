@@ -10,11 +10,10 @@ by well under 1 %, and the charge-power limit with it). Its model is the control
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from controllers.base import Reference
 from models.build import CarModel
-from models.compiled import compiled
+from models.compiled import Native
 from models.steady_state import reference_model
 
 
@@ -26,7 +25,7 @@ class Supervisor:
         u_f, delta, mu, soc = (ca.SX.sym(n) for n in ("u_f", "delta", "mu", "soc"))
         r_des, beta_ref = reference_model(car.vehicle, u_f, delta, mu)
         charge_limit = car.powertrain.battery(0.0, soc)[3]  # depends on the SoC only
-        self._signals = compiled(
+        self._signals = Native(
             ca.Function(
                 "supervisor",
                 [u_f, delta, mu, soc],
@@ -42,5 +41,5 @@ class Supervisor:
         """The controller's :class:`Reference` at time ``t`` [s] from the known forward speed
         ``u_f`` [m/s], steer ``delta`` [rad], friction ``mu`` and SoC, for the driver's
         deceleration demand ``decel_cmd`` [m/s^2]."""
-        r_des, beta_ref, limit = np.asarray(self._signals(u_f, delta, mu, soc)).ravel()
+        r_des, beta_ref, limit = self._signals(u_f, delta, mu, soc)[0]
         return Reference(t, delta, decel_cmd, float(r_des), float(beta_ref), float(limit), mu=mu)

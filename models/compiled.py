@@ -1,7 +1,9 @@
-"""CasADi Functions generated to C and compiled once, cached by the hash of their source."""
+"""CasADi Functions generated to C and compiled once, cached by the hash of their source; and
+:class:`Native`, such a library called through ctypes where the per-call cost matters."""
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -9,8 +11,10 @@ import subprocess
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
 
 def cache_dir() -> Path:
@@ -42,8 +46,19 @@ def compiled(
     The same source always maps to the same library, so a study compiles each Function once;
     the library is written under a temporary name and renamed, so concurrent workers are safe.
     """
+    library = compiled_library(f, optimisation, patch, libraries)
+    return f if library is None else ca.external(f.name(), str(library))
+
+
+def compiled_library(
+    f: ca.Function,
+    optimisation: str = "-O2",
+    patch: Callable[[str], str] | None = None,
+    libraries: tuple[str, ...] = (),
+) -> Path | None:
+    """:func:`compiled`'s shared library of ``f`` (None without gcc)."""
     if shutil.which("gcc") is None:
-        return f
+        return None
     with tempfile.TemporaryDirectory() as tmp:
         name = f.name()
         cg = ca.CodeGenerator(f"{name}.c")
@@ -71,4 +86,60 @@ def compiled(
             os.close(fd)
             shutil.copyfile(partial, staged)
             os.replace(staged, library)
-    return ca.external(name, str(library))
+    return library
+
+
+_INT = ctypes.c_longlong  # casadi_int of the generated code (long long int)
+
+
+class Native:
+    """A Function with dense inputs and outputs, called as its compiled C through ctypes:
+    numpy (or float) arguments in, one float array per output (column-major, flat) out. A
+    CasADi Function call from Python costs tens of µs beyond what it computes (its arguments
+    converted to DM and back); this one a few (``benchmarks/loop_overhead.py``: the plant's
+    interval 139 -> 69 µs here). Without gcc it calls the Function itself.
+
+    Single-threaded: its work arrays are its own, and each call's outputs are fresh copies."""
+
+    def __init__(self, f: ca.Function, optimisation: str = "-O2") -> None:
+        for i in range(f.n_in()):
+            if not f.sparsity_in(i).is_dense():
+                raise ValueError(f"{f.name()}: input {f.name_in(i)} is not dense")
+        for i in range(f.n_out()):
+            if not f.sparsity_out(i).is_dense():
+                raise ValueError(f"{f.name()}: output {f.name_out(i)} is not dense")
+        self.function = f
+        self.n_in = [f.nnz_in(i) for i in range(f.n_in())]
+        self.n_out = [f.nnz_out(i) for i in range(f.n_out())]
+        library = compiled_library(f, optimisation)
+        self._lib = None if library is None else ctypes.CDLL(str(library))
+        if self._lib is None:
+            return
+        name = f.name()
+        sizes = [_INT() for _ in range(4)]
+        getattr(self._lib, f"{name}_work")(*(ctypes.byref(v) for v in sizes))
+        n_arg, n_res, n_iw, n_w = (v.value for v in sizes)
+        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(n_w, 1))
+        self._inputs = [np.zeros(n) for n in self.n_in]
+        self._outputs = [np.zeros(n) for n in self.n_out]
+        pointer = ctypes.POINTER(ctypes.c_double)
+        self._arg = (pointer * max(n_arg, 1))(*(a.ctypes.data_as(pointer) for a in self._inputs))
+        self._res = (pointer * max(n_res, 1))(*(r.ctypes.data_as(pointer) for r in self._outputs))
+        self._call = getattr(self._lib, name)
+        self._call.restype = ctypes.c_int
+        self._call.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                               ctypes.c_int]  # fmt: skip
+        self._mem = getattr(self._lib, f"{name}_checkout")()
+        self._iw_p, self._w_p = self._iw.ctypes.data, self._w.ctypes.data
+
+    def __call__(self, *args: Any) -> tuple[np.ndarray, ...]:
+        """The outputs at ``args`` (each an array of its output's entries, column-major)."""
+        if self._lib is None:
+            out = self.function.call(list(args))
+            return tuple(np.asarray(o).ravel(order="F") for o in out)
+        for buffer, value, n in zip(self._inputs, args, self.n_in, strict=True):
+            buffer[:] = np.ravel(np.asarray(value, dtype=float), order="F") if n > 1 else value
+        if self._call(self._arg, self._res, self._iw_p, self._w_p, self._mem):
+            raise RuntimeError(f"{self.function.name()} failed")
+        return tuple(r.copy() for r in self._outputs)

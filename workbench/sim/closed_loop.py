@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from models.build import CarModel
-from models.compiled import compiled
+from models.compiled import Native
 from models.integration import rk4_step
 from models.layout import WHEEL_LABELS, WHEEL_SPEEDS, Input, Reduced, State, runtime_layout
 from models.limits import motor_torque_limit
@@ -94,10 +94,11 @@ def mean_friction(mu: ca.SX) -> ca.SX:
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """CasADi Functions of the closed loop for one model and sample period."""
+    """The closed loop's compiled Functions for one model and sample period, called natively
+    (:class:`models.compiled.Native`: arrays in and out)."""
 
-    interval: ca.Function  # (s, M_cmd[5], delta_rate, road, tau) -> (s_next, outputs at s_next)
-    outputs: ca.Function  # (s, road) -> outputs
+    interval: Native  # (s, M_cmd[5], delta_rate, road, tau) -> (s_next, outputs at s_next)
+    outputs: Native  # (s, road) -> (outputs,)
 
 
 def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
@@ -206,4 +207,4 @@ def interval_function(car: CarModel, sample_time: float, plant_step: float) -> c
 def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedLoop:
     """The compiled sample-period integrator and the outputs at a state."""
     _, outputs = _augmented(car)
-    return ClosedLoop(compiled(interval_function(car, sample_time, plant_step)), compiled(outputs))
+    return ClosedLoop(Native(interval_function(car, sample_time, plant_step)), Native(outputs))

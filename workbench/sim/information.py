@@ -148,7 +148,7 @@ class InformationChain:
         reference = self.supervisor.reference(
             k * self.sample_time, delta, decel_cmd, float(z[Reduced.u_f]), mu, float(s[Sim.soc])
         )
-        log = np.r_[held, estimates, mu, reference.r_des]
+        log = np.concatenate((held, estimates, (mu, reference.r_des)))
         return Knowledge(z, reference, log)
 
     def commanded(self, torques: np.ndarray) -> None:

@@ -38,11 +38,15 @@ def delay_samples(spec: SensorSpec, sample_time: float) -> int:
     return math.ceil(spec.latency_s / sample_time - 1e-9)
 
 
+# where each MEASURED signal's truth is: in the outputs (their index) or in the state
+_FROM_OUT = np.array([n in _TRUTH for n in MEASURED])
+_INDEX = np.array([_OUT[_TRUTH[n]] if n in _TRUTH else Sim[n] for n in MEASURED])
+
+
 def true_signals(s: np.ndarray, out: np.ndarray) -> np.ndarray:
     """The true value of every :data:`MEASURED` signal from the simulation state and outputs."""
-    return np.array(
-        [out[_OUT[_TRUTH[n]]] if n in _TRUTH else s[Sim[n]] for n in MEASURED], dtype=float
-    )
+    return np.where(_FROM_OUT, out[np.where(_FROM_OUT, _INDEX, 0)],
+                    s[np.where(_FROM_OUT, 0, _INDEX)])  # fmt: skip
 
 
 class Sensors:
@@ -54,16 +58,20 @@ class Sensors:
         self.delay = np.array([delay_samples(sp, sample_time) for sp in specs])
         self.noise = np.array([sp.noise for sp in specs])
         self.resolution = np.array([sp.resolution for sp in specs])
-        self.rng = np.random.default_rng(seed)
-        self.bias = self.rng.standard_normal(len(specs)) * np.array([sp.bias for sp in specs])
+        rng = np.random.default_rng(seed)
+        self.bias = rng.standard_normal(len(specs)) * np.array([sp.bias for sp in specs])
+        # every sample's noise drawn at once: the generator fills in order, so these are the
+        # draws one call per sample would make
+        self.draws = self.noise * rng.standard_normal((samples + 1, len(specs)))
+        self.quantised = self.resolution > 0
+        self.step = np.where(self.quantised, self.resolution, 1.0)
         self.values = np.full((samples + 1, len(specs)), np.nan)
 
     def measure(self, k: int, truth: np.ndarray) -> None:
         """Take the measurements of sample ``k`` from the true signals (every signal draws its
         noise at every sample, on its grid or not, so the draws do not depend on the rates)."""
-        y = truth + self.bias + self.noise * self.rng.standard_normal(len(truth))
-        step = np.where(self.resolution > 0, self.resolution, 1.0)
-        self.values[k] = np.where(self.resolution > 0, np.round(y / step) * step, y)
+        y = truth + self.bias + self.draws[k]
+        self.values[k] = np.where(self.quantised, np.round(y / self.step) * self.step, y)
 
     def taken(self, m: int) -> np.ndarray:
         """Which signals took a measurement at sample ``m`` (their grid), as 0/1."""

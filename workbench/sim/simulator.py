@@ -150,7 +150,7 @@ class Simulator:
             log[k, COL["decel_cmd"]] = driver.decel(t)
 
         s = self.initial_state(driver)
-        out = np.asarray(loop.outputs(s, road)).ravel()
+        (out,) = loop.outputs(s, road)
         chain = information or self.truth_chain()
         chain.start(n, seed, out[_OUT["mu_mean"]])
         controller.reset(ControlContext(sample_time=Ts))
@@ -189,7 +189,7 @@ class Simulator:
             s_next, out_next = loop.interval(*args)
             if observer is not None:
                 observer(args, [s_next, out_next])
-            s, out = np.asarray(s_next).ravel(), np.asarray(out_next).ravel()
+            s, out = s_next, out_next
             if t + Ts < driver.braking_start - 1e-9:
                 s[Sim.x_ref], s[Sim.y_ref] = s[Sim.x], s[Sim.y]
                 beta = math.atan2(s[Sim.v], s[Sim.u_f])
