@@ -22,7 +22,7 @@ shifted previous solution, with the Gauss-Newton Hessian of the least-squares te
 reward and the L1 prices enter through their gradient only) and each QP solved by CasADi's
 active-set ``qrqp`` (``qp_solver``: or HPIPM on the QP in stage order, or DAQP on the QP
 condensed onto the torques and slacks, :mod:`controllers.nmpc_condensed`, optionally with move
-blocking; the named tunings' route). Iterated
+blocking: the ``*_condensed`` named tunings; the others solve the whole QP by qrqp). Iterated
 (``rti_iterations``), the SQP converges to ipopt's KKT point: a fixed point of the step is one
 whatever the Hessian. Both warm start from the shifted primal and dual solution; a failed solve
 applies the shifted previous plan and is counted. With an iteration budget (``qp_max_iter``)

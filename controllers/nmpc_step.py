@@ -124,8 +124,8 @@ def rti_step_function(
     from a plan whose slips sit at the tyre's peak, where the slips' elimination is singular
     (:mod:`controllers.nmpc_condensed`); the shifted plan keeps those slips, so its QPs kept
     failing and its torques were stale for seconds (measured in the standard study's sine with
-    dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8: 21 fallbacks in 493 samples, 276 with the slacks
-    blocked as the moves; restarted, 2 and 2)."""
+    dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8, the slip bounds soft: 21 fallbacks in 493
+    samples, 276 with the slacks blocked as the moves; restarted, 2 in the first case)."""
     nx, nu, nk, ns, _, _ = sizes
     args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
     named = dict(zip(prepare.name_in(), args, strict=True))

@@ -97,7 +97,7 @@ class Native:
     numpy (or float) arguments in, one float array per output (column-major, flat) out. A
     CasADi Function call from Python costs tens of µs beyond what it computes (its arguments
     converted to DM and back); this one a few (``benchmarks/loop_overhead.py``: the plant's
-    interval 139 -> 69 µs here). Without gcc it calls the Function itself.
+    interval 132 -> 66 µs on one host). Without gcc it calls the Function itself.
 
     Single-threaded: its work arrays are its own, and each call's outputs are fresh copies."""
 

@@ -38,15 +38,16 @@ def delay_samples(spec: SensorSpec, sample_time: float) -> int:
     return math.ceil(spec.latency_s / sample_time - 1e-9)
 
 
-# where each MEASURED signal's truth is: in the outputs (their index) or in the state
+# where each MEASURED signal's truth is: in the outputs or in the state (each index 0 where
+# the signal is in the other)
 _FROM_OUT = np.array([n in _TRUTH for n in MEASURED])
-_INDEX = np.array([_OUT[_TRUTH[n]] if n in _TRUTH else Sim[n] for n in MEASURED])
+_OUT_INDEX = np.array([_OUT[_TRUTH[n]] if n in _TRUTH else 0 for n in MEASURED])
+_STATE_INDEX = np.array([0 if n in _TRUTH else Sim[n] for n in MEASURED])
 
 
 def true_signals(s: np.ndarray, out: np.ndarray) -> np.ndarray:
     """The true value of every :data:`MEASURED` signal from the simulation state and outputs."""
-    return np.where(_FROM_OUT, out[np.where(_FROM_OUT, _INDEX, 0)],
-                    s[np.where(_FROM_OUT, 0, _INDEX)])  # fmt: skip
+    return np.where(_FROM_OUT, out[_OUT_INDEX], s[_STATE_INDEX])
 
 
 class Sensors:
