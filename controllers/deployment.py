@@ -14,16 +14,32 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from models.layout import Input
+from models.layout import Input, Reduced
+from models.units import BASE_UNITS, SIGNAL_UNITS
 
 
 @dataclass(frozen=True)
 class Port:
-    """One argument or result of the step: its name in the Function, unit and meaning."""
+    """One argument or result of the step: its name in the Function, unit and meaning.
+
+    ``unit``: one unit for every element, or one per element separated by ", " (e.g.
+    "m/s, m/s, rad/s, rad, rad/s" for z); "-" is dimensionless, "SI" each element in the SI
+    unit of the signal it names (:data:`models.units.SIGNAL_UNITS`). ``names``: the elements'
+    names, where the port is a vector of named signals (what an FMU calls its variables)."""
 
     name: str
     unit: str
     doc: str
+    names: tuple[str, ...] = ()
+
+    def element_units(self, size: int) -> list[str]:
+        """Each element's unit ("" where the port does not state one an FMU could carry)."""
+        parts = self.unit.split(", ")
+        if len(parts) == size:
+            return parts
+        if self.unit == "SI" and len(self.names) == size:
+            return [SIGNAL_UNITS.get(name, "") for name in self.names]
+        return [self.unit if self.unit in BASE_UNITS else ""] * size
 
 
 @dataclass(frozen=True)
@@ -59,13 +75,21 @@ class Deployment:
             raise ValueError(f"ports of {self.name} do not match {f.name()}'s arguments")
 
 
-TORQUES = f"N m, {', '.join(Input.names())}"
+def torque_port(name: str, doc: str) -> Port:
+    """A port holding the five torques [N m] in :class:`models.layout.Input` order."""
+    return Port(name, "N m", f"{doc} ({', '.join(Input.names())})", Input.names())
+
 
 # arguments the controllers' steps share, documented once
 COMMON_PORTS = {
     port.name: port
     for port in (
-        Port("z", "m/s, m/s, rad/s, rad, rad/s", "reduced state u_f, v, r, phi, dphi"),
+        Port(
+            "z",
+            "m/s, m/s, rad/s, rad, rad/s",
+            "reduced state u_f, v, r, phi, dphi",
+            Reduced.names(),
+        ),
         Port("delta", "rad", "front wheel steer angle"),
         Port("mu", "-", "road friction coefficient the car believes (true, estimated or assumed)"),
         Port("decel", "m/s^2", "driver's deceleration demand (> 0 brakes)"),

@@ -43,7 +43,7 @@ import numpy as np
 from pydantic import Field, PositiveInt, model_validator
 
 from controllers.base import Command, ControlContext, Reference, Tuning
-from controllers.deployment import TORQUES, Deployable, Deployment, Port, ports
+from controllers.deployment import Deployable, Deployment, Port, ports, torque_port
 from controllers.nmpc_condensed import condensed_qp, stage_blocks
 from controllers.nmpc_step import RtiQP, kkt_function, multiple_shooting_qp, rti_step_function
 from models.build import CarModel
@@ -573,7 +573,6 @@ class NMPC(Deployable):
                              "rti_iterations 1")  # fmt: skip
         nx, _, _, _, per, N = self.sizes
         step = self.rti_step
-        torque = TORQUES
         n_w = nx + N * per
         state = "z" if nx == Reduced.size() else "z and the previous torques"
         plan = f"{n_w} (x_0, then per interval u, kappa, slacks, x_next; x: {state}; scaled)"
@@ -585,14 +584,14 @@ class NMPC(Deployable):
             "beta_des",
             "charge_limit",
             "mu",
-            Port("u_prev", torque, "previous command (input-rate term)"),
+            torque_port("u_prev", "previous command (input-rate term)"),
             Port("x_prev", "-", f"previous plan, {plan}"),
             Port("initialised", "-", "0 before the first solve (cold start), else 1"),
             Port("lam_x_prev", "-", "previous bound multipliers"),
             Port("lam_g_prev", "-", "previous constraint multipliers"),
         )
         outputs = (
-            Port("torques", torque, "command, within the bounds"),
+            torque_port("torques", "command, within the bounds"),
             Port("x", "-", f"the plan after one SQP step, {plan}"),
             Port("lam_x", "-", "bound multipliers"),
             Port("lam_g", "-", "constraint multipliers"),

@@ -51,7 +51,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Command, ControlContext, Reference, Tuning
-from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, Port, ports
+from controllers.deployment import REFERENCE, Deployable, Deployment, Port, ports, torque_port
 from controllers.riccati import RiccatiSolution, is_hurwitz, solve_are
 from controllers.sdre_law import base_weights, sdre_law
 from models.build import CarModel
@@ -178,16 +178,15 @@ class SDRE(Deployable):
 
     def deployment(self) -> Deployment:
         """The step for code generation: the ``sdre_step`` Function this controller runs."""
-        torque = TORQUES
         inputs = ports(
             "z",
-            Port("u_prev", torque, "previous command (the SDC operating point)"),
+            torque_port("u_prev", "previous command (the SDC operating point)"),
             Port("kappa_prev", "-", "previous operating-point wheel slips (Newton start)"),
             Port("P_prev", "-", "previous ARE solution, 5 x 5 column-major (warm start)"),
             *REFERENCE,
         )
         outputs = (
-            Port("torques", torque, "command, within 0 and the hard bounds"),
+            torque_port("torques", "command, within 0 and the hard bounds"),
             Port(
                 "P",
                 "-",

@@ -31,7 +31,7 @@ from pydantic import Field, field_validator, model_validator
 from controllers.allocation import Allocator, Demand
 from controllers.base import Command, ControlContext, Reference, Tuning
 from controllers.baselines import phased_torques
-from controllers.deployment import REFERENCE, TORQUES, Deployable, Deployment, Port, ports
+from controllers.deployment import REFERENCE, Deployable, Deployment, Port, ports, torque_port
 from controllers.two_stage_law import interpolated_gain, two_stage_law
 from models.build import CarModel
 from models.compiled import compiled
@@ -216,14 +216,13 @@ class TwoStage(Deployable):
 
 def two_stage_ports() -> tuple[tuple[Port, ...], tuple[Port, ...]]:
     """The documented arguments and results of the ``two_stage_step`` Function."""
-    torque = TORQUES
     inputs = ports(
         "z",
-        Port("u_prev", torque, "previous command (wheel loads and lateral forces at it)"),
+        torque_port("u_prev", "previous command (wheel loads and lateral forces at it)"),
         *REFERENCE,
     )
     outputs = (
-        Port("torques", torque, "command: motor first, within the bounds and friction limits"),
+        torque_port("torques", "command: motor first, within the bounds and friction limits"),
         Port("M_z", "N m", "upper level's yaw moment demand (> 0 to the left)"),
     )
     return inputs, outputs

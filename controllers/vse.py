@@ -56,7 +56,7 @@ import numpy as np
 from pydantic import Field
 
 from controllers.base import Tuning
-from controllers.deployment import TORQUES, Deployable, Deployment, Port
+from controllers.deployment import Deployable, Deployment, Port, torque_port
 from models.build import CarModel
 from models.compiled import compiled
 from models.integration import rk4_step
@@ -336,26 +336,37 @@ class VSE(Deployable):
 
     def deployment(self) -> Deployment:
         """The filter step for code generation."""
-        torque = TORQUES
-        state = "m/s, m/s, rad/s, rad, rad/s, -: " + ", ".join(ESTIMATED)
+        state = "m/s, m/s, rad/s, rad, rad/s, -"
         inputs = (
-            Port("x", state, "posterior at the previous measurement instant"),
+            Port("x", state, "posterior at the previous measurement instant", ESTIMATED),
             Port("P", "SI", "its covariance, 6 x 6 column-major"),
             Port("locked", "-", "wheels the last update found locked (1), fr1r ... 2l"),
-            Port("u_interval", torque, "estimated applied torques, average over the interval"),
-            Port("u_point", torque, "estimated applied torques at the measurement instant"),
+            torque_port("u_interval", "estimated applied torques, average over the interval"),
+            torque_port("u_point", "estimated applied torques at the measurement instant"),
             Port("delta", "rad", "measured front wheel steer angle at the measurement instant"),
-            Port("y", "m/s^2, m/s^2, rad/s, rad/s x4", "f_x, f_y, r, omega_1r ... omega_2l"),
+            Port(
+                "y",
+                "m/s^2, m/s^2, rad/s, rad/s, rad/s, rad/s, rad/s",
+                "f_x, f_y, r, omega_1r ... omega_2l",
+                MEASUREMENTS,
+            ),
             Port("available", "-", "1 where y holds a new measurement, else 0"),
             Port("q", "SI^2/s", "process noise spectral densities of x"),
             Port("r", "units of y", "measurement noise 1-sigma per row of y"),
-            Port("u_ahead", torque, f"applied torques of the {self.latency} intervals to now"),
+            Port(
+                "u_ahead",
+                "N m",
+                f"applied torques of the {self.latency} intervals to now, "
+                "5 x latency, each column in Input order",
+            ),
             Port("delta_ahead", "rad", "steer angles of those intervals"),
         )
         outputs = (
-            Port("x_post", state, "posterior at the measurement instant; feed back as x"),
+            Port(
+                "x_post", state, "posterior at the measurement instant; feed back as x", ESTIMATED
+            ),
             Port("P_post", "SI", "its covariance; feed back as P"),
-            Port("x_now", state, "estimate predicted to the present sample"),
+            Port("x_now", state, "estimate predicted to the present sample", ESTIMATED),
             Port("nis", "-", "normalised innovation squared of the rows used"),
             Port("used", "-", "measurement rows used"),
             Port("rejected", "-", "rows not used: gated out, or a wheel at its quasi-static bound"),

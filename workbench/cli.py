@@ -379,25 +379,36 @@ def codegen(
             help="YAML file overriding parameters (sections vehicle, tyre, motor, battery)."
         ),
     ] = None,
+    fmu: Annotated[
+        bool,
+        typer.Option(
+            "--fmu", help="Also build an FMI 2.0 co-simulation FMU of the step (docs/fmi.md)."
+        ),
+    ] = False,
 ) -> None:
     """Generate a self-contained C package of a controller's step (or the plant's), with a
     harness that replays a trace recorded from Python. Build with `make -C OUT`, check with
-    `make -C OUT check`."""
+    `make -C OUT check`. With --fmu, also OUT/regen_TARGET.fmu."""
     from models.build import build_model
+    from workbench.deploy.fmu import FmuError, write_fmu
     from workbench.deploy.targets import DeployError, generate
     from workbench.sim.simulator import SimulationSettings
 
     console = Console(stderr=True)
+    settings = SimulationSettings()
     try:
         car = build_model(load_params(params))
-        result = generate(car, target, tuning, out, SimulationSettings())
+        result = generate(car, target, tuning, out, settings)
+        name = f"regen_{result.deployment.name}"
+        fmu_path = out / f"{name}.fmu"
+        if fmu and (result.written or not fmu_path.is_file()):
+            write_fmu(result.deployment, out, settings.sample_time)
     except ParameterError as exc:
         _fail(str(exc))
-    except DeployError as exc:
+    except (DeployError, FmuError) as exc:
         _fail(str(exc))
     except OSError as exc:
         _fail(f"cannot write the package to {out}: {exc.strerror or exc}.")
-    name = f"regen_{result.deployment.name}"
     state = (
         f"written ({result.steps} samples recorded for the harness)"
         if result.written
@@ -405,6 +416,8 @@ def codegen(
     )
     console.print(f"{out}: {name} package {state}", highlight=False)
     console.print(f"build: make -C {out}    check: make -C {out} check", highlight=False)
+    if fmu:
+        console.print(f"FMU: {fmu_path} (FMI 2.0 co-simulation, linux64)", highlight=False)
 
 
 @app.command()

@@ -223,7 +223,8 @@ def _cmake_links(d: Deployment) -> dict[str, str]:
     }
 
 
-def _template(name: str, **values: object) -> str:
+def template(name: str, **values: object) -> str:
+    """The file ``templates/<name>`` with its ``${...}`` placeholders filled from ``values``."""
     text = (Path(__file__).parent / "templates" / name).read_text()
     return string.Template(text).substitute(values)
 
@@ -290,7 +291,7 @@ def write_package(
         f"{fn}.h": header,
         f"regen_{d.name}.h": _header(d, fn),
         f"regen_{d.name}.c": _source(d, fn, initial),
-        "harness.c": _template(
+        "harness.c": template(
             "harness.c",
             prefix=prefix,
             n_in=int(trace.args.shape[1]),
@@ -299,10 +300,8 @@ def write_package(
             n_ports=f.n_out(),
             ports=", ".join(str(i) for i, n in enumerate(_sizes(f, "out")) for _ in range(n)),
         ),
-        "Makefile": _template("Makefile", prefix=prefix, function=fn, **_make_links(d)),
-        "CMakeLists.txt": _template(
-            "CMakeLists.txt", prefix=prefix, function=fn, **_cmake_links(d)
-        ),
+        "Makefile": template("Makefile", prefix=prefix, function=fn, **_make_links(d)),
+        "CMakeLists.txt": template("CMakeLists.txt", prefix=prefix, function=fn, **_cmake_links(d)),
         "README.md": _readme(d, meta, len(trace.args)),
     }
     for name, text in files.items():

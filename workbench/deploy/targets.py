@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers.base import Controller, Tuning
-from controllers.deployment import Deployable, Deployment, Port
+from controllers.deployment import Deployable, Deployment, Port, torque_port
 from controllers.registry import CONTROLLERS
 from controllers.vse import VSE, VSETuning
 from models.build import CarModel
@@ -98,8 +98,8 @@ class PlantStep(Deployable):
             PLANT,
             f,
             (
-                Port("s", "SI", f"closed-loop state: {names}"),
-                Port("M_cmd", "N m", "commanded torques M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb"),
+                Port("s", "SI", f"closed-loop state: {names}", Sim.names()),
+                torque_port("M_cmd", "commanded torques"),
                 Port("delta_rate", "rad/s", "driver's steer rate over the interval"),
                 Port(
                     "road",
@@ -110,8 +110,13 @@ class PlantStep(Deployable):
                 Port("tau", "s", "actuator time constant"),
             ),
             (
-                Port("s_next", "SI", "closed-loop state one sample later (same layout as s)"),
-                Port("outputs", "SI", "signals at s_next: " + ", ".join(OUTPUTS)),
+                Port(
+                    "s_next",
+                    "SI",
+                    "closed-loop state one sample later (same layout as s)",
+                    Sim.names(),
+                ),
+                Port("outputs", "SI", "signals at s_next: " + ", ".join(OUTPUTS), tuple(OUTPUTS)),
             ),
             f"8-DOF plant with combined-slip tyres, actuator lags, battery and energy integrals: "
             f"one {settings.sample_time * 1e3:g} ms sample as "
