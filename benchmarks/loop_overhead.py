@@ -77,7 +77,7 @@ def main() -> None:
           f"(target 0.1 s)")  # fmt: skip
     s = simulator.initial_state(driver)
     args = [s, np.array([100.0, 100.0, 100.0, 100.0, 200.0]), 0.01, road_vector(driver.scenario),
-            settings.actuator_tau_s]  # fmt: skip
+            settings.actuator_tau_s, 0.0]  # fmt: skip
     interval = interval_function(car, settings.sample_time, settings.plant_step_s)
     print(f"plant interval: CasADi call {per_call_us(compiled(interval), args):.1f} µs, native "
           f"{per_call_us(simulator.loop.interval, args):.1f} µs")  # fmt: skip

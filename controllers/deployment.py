@@ -53,7 +53,9 @@ class Deployment:
     QP solvers inside the step whose failure the step judges itself (its results say so), so
     their flag must not end the step (CasADi's generated caller returns on it, while its
     Python evaluation goes on); ``limits``: a DAQP solver's iteration limit by name (the
-    generated C takes DAQP's defaults, :mod:`models.generated_c`).
+    generated C takes DAQP's defaults, :mod:`models.generated_c`); ``initial``: a Function of
+    the step's arguments giving its results before any step (an FMU's outputs after
+    initialisation: the plant's state and its signals there), None where they are 0.
     """
 
     name: str  # C identifier prefix: regen_<name>_step
@@ -66,6 +68,7 @@ class Deployment:
     libraries: tuple[str, ...] = ()
     judged: tuple[str, ...] = ()
     limits: dict[str, int] = field(default_factory=dict)
+    initial: ca.Function | None = None
 
     def __post_init__(self) -> None:
         f = self.function

@@ -39,6 +39,7 @@ def test_every_docs_file_a_tracked_file_names_exists():
 
 def test_the_study_reference_names_every_key_of_the_schema():
     from workbench.sim.driver import Circle, Lane, PreviewDriver
+    from workbench.sim.fmu_plant import PlantFmuConfig, PlantMap
     from workbench.sim.information import Information
     from workbench.sim.manoeuvres import ISO7975, FrictionDrop, SineWithDwellManoeuvre, SplitMu
     from workbench.sim.scenarios import (
@@ -54,7 +55,7 @@ def test_the_study_reference_names_every_key_of_the_schema():
     text = (ROOT / "docs" / "studies.md").read_text()
     models = [Study, SimulationSettings, Scenario, SteeringProfile, SineWithDwell, BrakingProfile,
               Patch, PreviewDriver, Lane, Circle, Information, Sweep, PaperValue, ISO7975,
-              SineWithDwellManoeuvre, SplitMu, FrictionDrop]  # fmt: skip
+              SineWithDwellManoeuvre, SplitMu, FrictionDrop, PlantFmuConfig, PlantMap]  # fmt: skip
     words = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", text))
     missing = [f"{model.__name__}.{name}" for model in models for name in model.model_fields
                if name not in words]  # fmt: skip

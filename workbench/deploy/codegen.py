@@ -285,7 +285,7 @@ def write_package(
         name: trace.args[0, offsets[names.index(name)] : offsets[names.index(name) + 1]]
         for name in d.memory.values()
     }
-    source, header = _generated(f)
+    source, header = generated_source(f)
     files = {
         f"{fn}.c": GENERATED_PRAGMA + patched(source, d.judged, d.limits),
         f"{fn}.h": header,
@@ -326,7 +326,7 @@ def _dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name(), args, results, f.name_in(), f.name_out())
 
 
-def _generated(f: ca.Function) -> tuple[str, str]:
+def generated_source(f: ca.Function) -> tuple[str, str]:
     """CasADi's C source and header for ``f`` (made dense)."""
     f = _dense(f)
     with tempfile.TemporaryDirectory() as tmp:

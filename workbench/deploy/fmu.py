@@ -35,7 +35,7 @@ import numpy as np
 
 from controllers.deployment import Deployment, Port
 from models.units import BASE_UNITS
-from workbench.deploy.codegen import CFLAGS, template
+from workbench.deploy.codegen import CFLAGS, GENERATED_PRAGMA, generated_source, template
 
 PLATFORM = "linux64"
 BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -227,6 +227,31 @@ def _feedback(d: Deployment, prefix: str) -> str:
     return "\n".join(lines) or f"    (void)inst; /* {prefix} keeps no memory */"
 
 
+def _initial(d: Deployment) -> dict[str, str]:
+    """The template's parts that evaluate ``d.initial`` into the results at initialisation."""
+    g = d.initial
+    if g is None:
+        return {"initial_include": "", "initial_fields": "",
+                "initial_body": "    (void)inst;\n    return 0;"}  # fmt: skip
+    f, name = d.function, g.name()
+    fields = (f"    const casadi_real* init_arg[{max(g.sz_arg(), 1)}];\n"
+              f"    casadi_real* init_res[{max(g.sz_res(), 1)}];\n"
+              f"    casadi_int init_iw[{max(g.sz_iw(), 1)}];\n"
+              f"    casadi_real init_w[{max(g.sz_w(), 1)}];")  # fmt: skip
+    body = []
+    for i, port in enumerate(d.inputs):
+        ref = "&" if f.numel_in(i) == 1 else ""
+        body.append(f"    inst->init_arg[{i}] = {ref}inst->in.{port.name};")
+    for i, port in enumerate(d.outputs):
+        ref = "&" if f.numel_out(i) == 1 else ""
+        body.append(f"    inst->init_res[{i}] = {ref}inst->out.{port.name};")
+    body.append(
+        f"    return {name}(inst->init_arg, inst->init_res, inst->init_iw, inst->init_w, 0);"
+    )
+    return {"initial_include": f'#include "{name}.h"\n', "initial_fields": fields,
+            "initial_body": "\n".join(body)}  # fmt: skip
+
+
 def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
     """Build ``<package>/regen_<name>.fmu`` from the C package written in ``package`` (its
     sources, its trace's first arguments as the start values, its fingerprint as the GUID, its
@@ -243,6 +268,8 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
     variables = _Variables(d, start, constants)
     fn = d.function.name()
     sources = [f"{fn}.c", f"{identifier}.c", "fmi2.c"]
+    if d.initial is not None:
+        sources.insert(1, f"{d.initial.name()}.c")
     wrapper = template(
         "fmi2.c",
         prefix=identifier,
@@ -255,6 +282,7 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
         input_start=_c_array(start),
         constants=_c_array(np.array([v for _, v in constants])),
         feedback=_feedback(d, identifier),
+        **_initial(d),
     )
     headers = ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -266,6 +294,10 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
         for name in headers:
             shutil.copy(fmi_headers() / name, src / name)
         (src / "fmi2.c").write_text(wrapper)
+        if d.initial is not None:
+            source, header = generated_source(d.initial)
+            (src / f"{d.initial.name()}.c").write_text(GENERATED_PRAGMA + source)
+            (src / f"{d.initial.name()}.h").write_text(header)
         binary = root / "binaries" / PLATFORM / f"{identifier}.so"
         binary.parent.mkdir(parents=True)
         _compile(d, src, sources, binary)

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from controllers.base import Controller, Tuning
@@ -26,7 +27,7 @@ from models.build import CarModel
 from models.parameters import load_sensors
 from workbench.deploy import codegen
 from workbench.files import digest
-from workbench.sim.closed_loop import OUTPUTS, Sim, interval_function
+from workbench.sim.closed_loop import OUTPUTS, Sim, closed_loop_outputs, interval_function
 from workbench.sim.information import Information, InformationChain
 from workbench.sim.scenarios import (
     BrakingProfile,
@@ -108,6 +109,12 @@ class PlantStep(Deployable):
                     "s_min, s_max, mu (workbench.sim.scenarios.road_vector)",
                 ),
                 Port("tau", "s", "actuator time constant"),
+                Port(
+                    "pin",
+                    "-",
+                    "1: the nominal path put on the car at the interval's end "
+                    "(before the driver brakes), else 0",
+                ),
             ),
             (
                 Port(
@@ -123,7 +130,15 @@ class PlantStep(Deployable):
             f"{round(settings.sample_time / settings.plant_step_s)} RK4 steps",
             tolerance=1e-9,
             memory={"s_next": "s"},
+            initial=_plant_initial(f, self.car),
         )
+
+
+def _plant_initial(f: ca.Function, car: CarModel) -> ca.Function:
+    """The plant's results before any interval: its state as it is and the signals there."""
+    args = f.mx_in()
+    outputs = closed_loop_outputs(car)(args[0], args[3])
+    return ca.Function(f"{f.name()}_initial", args, [args[0], outputs], f.name_in(), f.name_out())
 
 
 def estimating_chain(

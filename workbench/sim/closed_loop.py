@@ -97,7 +97,7 @@ class ClosedLoop:
     """The closed loop's compiled Functions for one model and sample period, called natively
     (:class:`models.compiled.Native`: arrays in and out)."""
 
-    interval: Native  # (s, M_cmd[5], delta_rate, road, tau) -> (s_next, outputs at s_next)
+    interval: Native  # (s, M_cmd[5], delta_rate, road, tau, pin) -> (s_next, outputs at s_next)
     outputs: Native  # (s, road) -> (outputs,)
 
 
@@ -179,8 +179,12 @@ def _augmented(car: CarModel) -> tuple[ca.Function, ca.Function]:
 
 
 def interval_function(car: CarModel, sample_time: float, plant_step: float) -> ca.Function:
-    """``closed_loop_interval(s, M_cmd, delta_rate, road, tau) -> (s_next, outputs)``: one sample
-    period as ``round(sample_time / plant_step)`` RK4 steps (MX over one SX step: generates)."""
+    """``closed_loop_interval(s, M_cmd, delta_rate, road, tau, pin) -> (s_next, outputs)``: one
+    sample period as ``round(sample_time / plant_step)`` RK4 steps (MX over one SX step:
+    generates). ``pin`` = 1 puts the nominal path on the car at the interval's end (before the
+    driver brakes, :mod:`workbench.sim.simulator`): x_ref, y_ref = x, y and the course matched,
+    psi_ref + beta_ref = psi + beta; so the step's own results are the loop's (an FMU of it,
+    its state inside, needs nothing done to that state from outside)."""
     substeps = round(sample_time / plant_step)
     if substeps < 1 or abs(substeps * plant_step - sample_time) > 1e-9 * sample_time:
         raise ValueError(
@@ -192,19 +196,31 @@ def interval_function(car: CarModel, sample_time: float, plant_step: float) -> c
     s = ca.MX.sym("s", Sim.size())
     M_cmd = ca.MX.sym("M_cmd", Input.size())
     delta_rate, road, tau = ca.MX.sym("delta_rate"), ca.MX.sym("road", ROAD_SIZE), ca.MX.sym("tau")
+    pin = ca.MX.sym("pin")
     sk = s
     for _ in range(substeps):
         sk = step(sk, M_cmd, delta_rate, road, tau)
+    out = outputs(sk, road)
+    course = sk[Sim.psi] + ca.atan2(sk[Sim.v], sk[Sim.u_f])
+    on_car = ca.vertcat(course - out[OUTPUTS.index("beta_ref")], sk[Sim.x], sk[Sim.y])
+    # psi_ref, x_ref, y_ref are consecutive in Sim
+    reference = ca.if_else(pin > 0.5, on_car, sk[Sim.psi_ref : Sim.y_ref + 1])
+    sk = ca.vertcat(sk[: Sim.psi_ref], reference, sk[Sim.y_ref + 1 :])
     return ca.Function(
         "closed_loop_interval",
-        [s, M_cmd, delta_rate, road, tau],
-        [sk, outputs(sk, road)],
-        ["s", "M_cmd", "delta_rate", "road", "tau"],
+        [s, M_cmd, delta_rate, road, tau, pin],
+        [sk, out],
+        ["s", "M_cmd", "delta_rate", "road", "tau", "pin"],
         ["s_next", "outputs"],
     )
 
 
+def closed_loop_outputs(car: CarModel) -> ca.Function:
+    """``closed_loop_outputs(s, road) -> outputs``: the signals (:data:`OUTPUTS`) at a state."""
+    return _augmented(car)[1]
+
+
 def closed_loop(car: CarModel, sample_time: float, plant_step: float) -> ClosedLoop:
     """The compiled sample-period integrator and the outputs at a state."""
-    _, outputs = _augmented(car)
-    return ClosedLoop(Native(interval_function(car, sample_time, plant_step)), Native(outputs))
+    interval = interval_function(car, sample_time, plant_step)
+    return ClosedLoop(Native(interval), Native(closed_loop_outputs(car)))

@@ -40,6 +40,7 @@ from models.layout import Input, State
 from models.parameters import load_sensors
 from models.vehicle import free_rolling_state
 from workbench.sim.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
+from workbench.sim.fmu_plant import FmuPlantLoop, PlantFmu
 from workbench.sim.information import INFO_COLUMNS, Information, InformationChain
 from workbench.sim.scenarios import Driver, Strict, road_vector
 
@@ -80,10 +81,16 @@ class RunResult:
 class Simulator:
     """Builds the closed loop once; simulates any number of (driver, controller) runs."""
 
-    def __init__(self, car: CarModel, settings: SimulationSettings) -> None:
+    def __init__(
+        self, car: CarModel, settings: SimulationSettings, plant: PlantFmu | None = None
+    ) -> None:
+        """``plant``: an FMU in place of the built-in plant (:mod:`workbench.sim.fmu_plant`)."""
         self.car = car
         self.settings = settings
         self.loop: ClosedLoop = closed_loop(car, settings.sample_time, settings.plant_step_s)
+        self.fmu = FmuPlantLoop(plant, car, settings.sample_time) if plant else None
+        # the state entries the failure test reads: every one, or what an FMU's map gives
+        self.known = self.fmu.known if self.fmu else np.ones(Sim.size(), dtype=bool)
         self._truth: InformationChain | None = None
 
     def truth_chain(self) -> InformationChain:
@@ -107,7 +114,7 @@ class Simulator:
 
     def _failure(self, s: np.ndarray) -> str | None:
         cfg = self.settings
-        if not math.isfinite(s.sum()):
+        if not np.isfinite(s[self.known]).all():
             return "non-finite state"
         u, v = s[Sim.u_f], s[Sim.v]
         if u <= 0 or abs(s[Sim.r]) > 5.0 or s[Sim.omega_1r : Sim.omega_2l + 1].min() < -1.0:
@@ -149,8 +156,13 @@ class Simulator:
             log[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
             log[k, COL["decel_cmd"]] = driver.decel(t)
 
-        s = self.initial_state(driver)
-        (out,) = loop.outputs(s, road)
+        if self.fmu is not None:
+            s, out = self.fmu.start(self.initial_state(driver), road, cfg.actuator_tau_s)
+            interval: Callable[..., tuple] = self.fmu.interval
+        else:
+            s = self.initial_state(driver)
+            (out,) = loop.outputs(s, road)
+            interval = loop.interval
         chain = information or self.truth_chain()
         chain.start(n, seed, out[_OUT["mu_mean"]])
         controller.reset(ControlContext(sample_time=Ts))
@@ -185,15 +197,13 @@ class Simulator:
             else:
                 speed = math.hypot(s[Sim.u_f], s[Sim.v])
                 delta_rate = follower.rate(s[Sim.x], s[Sim.y], s[Sim.psi], speed, s[Sim.delta])
-            args = [s, applied, delta_rate, road, cfg.actuator_tau_s]
-            s_next, out_next = loop.interval(*args)
+            # the nominal path stays on the car until the driver brakes (the interval pins it)
+            pin = 1.0 if t + Ts < driver.braking_start - 1e-9 else 0.0
+            args = [s, applied, delta_rate, road, cfg.actuator_tau_s, pin]
+            s_next, out_next = interval(*args)
             if observer is not None:
                 observer(args, [s_next, out_next])
             s, out = s_next, out_next
-            if t + Ts < driver.braking_start - 1e-9:
-                s[Sim.x_ref], s[Sim.y_ref] = s[Sim.x], s[Sim.y]
-                beta = math.atan2(s[Sim.v], s[Sim.u_f])
-                s[Sim.psi_ref] = s[Sim.psi] + beta - out[_OUT["beta_ref"]]
             failure = self._failure(s)
             if failure:
                 status, reason = "failed", f"{failure} at t = {t + Ts:.2f} s"
@@ -204,6 +214,8 @@ class Simulator:
                 break
         if np.isnan(log[last, COL["t"]]):
             record(last, s, out)
+        if self.fmu is not None:
+            self.fmu.close()
         trace = pd.DataFrame(log[: last + 1], columns=COLUMNS)
         if any(stats):  # the controller's own statistics, one column each (stat_<name>)
             extra = pd.DataFrame(stats).add_prefix("stat_").reindex(range(len(trace)))

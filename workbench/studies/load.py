@@ -44,6 +44,7 @@ from models.parameters import (
     validation_detail,
 )
 from workbench.files import digest, yaml_mapping
+from workbench.sim.fmu_plant import PlantFmu, PlantFmuConfig, PlantFmuError, check_plant_fmu
 from workbench.sim.information import Information
 from workbench.sim.scenarios import Scenario, Strict
 from workbench.sim.simulator import SimulationSettings
@@ -168,6 +169,8 @@ class Study(Strict):
     seed: int = Field(default=0, ge=0)
     sensors: str | None = None
     estimator: VSETuning = Field(default_factory=VSETuning)
+    # an FMU in place of the built-in plant (workbench.sim.fmu_plant, docs/fmi.md)
+    plant: PlantFmuConfig | None = None
 
     @field_validator("information")
     @classmethod
@@ -209,6 +212,7 @@ class RunSpec:
     seed: int = 0
     sensors: SensorSet | None = None  # None: models/params/sensors.yaml
     estimator: VSETuning = field(default_factory=VSETuning)
+    plant: PlantFmu | None = None  # None: the built-in plant
 
     @property
     def run_id(self) -> str:
@@ -234,6 +238,8 @@ class RunSpec:
             info["controller_params"] = self.controller_params_sha256
         if info:
             config["information"] = info
+        if self.plant is not None:  # the FMU by its content, with its map
+            config["plant"] = {"fmu": self.plant.sha256, "map": self.plant.map.model_dump()}
         if self.information.uses_estimator:
             config["seed"] = self.seed
             config["sensors"] = (self.sensors or load_sensors()).model_dump(mode="json")
@@ -400,6 +406,7 @@ def _expand(
     car: Car,
     conditions: dict[str, tuple[Information, Car | None]],
     sensors: SensorSet | None,
+    plant: PlantFmu | None,
 ) -> list[RunSpec]:
     """Every run: scenarios x controllers x tunings x conditions x sweep points, duplicates
     dropped. ``conditions``: name -> (condition, the ECU's own car where it names one)."""
@@ -455,6 +462,7 @@ def _expand(
                 seed=int(point.get("seed", study.seed)),
                 sensors=sensors,
                 estimator=study.estimator,
+                plant=plant,
             )
             if (tuning_name, run.run_id) not in seen:  # an axis that does not apply adds none
                 seen.add((tuning_name, run.run_id))
@@ -491,7 +499,18 @@ def study_from_mapping(data: dict[str, Any], path: Path, label: str) -> LoadedSt
         except ParameterError as exc:
             raise StudyError(f"{label}: 'sensors': {exc}") from None
     _check_axes(study, label)
-    runs = _expand(study, label, car, conditions, sensors)
+    plant = None
+    if study.plant is not None:
+        if study.bound:
+            raise StudyError(
+                f"{label}: 'bound' = true with a 'plant' FMU: the clairvoyant bound solves the "
+                "built-in plant's model, not the FMU's; set bound: false."
+            )
+        try:
+            plant = check_plant_fmu(study.plant, path.parent, study.simulation.sample_time)
+        except PlantFmuError as exc:
+            raise StudyError(f"{label}: {exc}") from None
+    runs = _expand(study, label, car, conditions, sensors, plant)
     return LoadedStudy(study=study, path=path, runs=runs)
 
 

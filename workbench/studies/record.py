@@ -58,6 +58,9 @@ def run_record(
     if spec.information.uses_estimator:
         record["sensors"] = (spec.sensors or load_sensors()).model_dump(mode="json")
         record["estimator"] = spec.estimator.model_dump(mode="json")
+    if spec.plant is not None:  # an FMU in place of the built-in plant: its file and content
+        record["plant"] = {"fmu": str(spec.plant.path), "sha256": spec.plant.sha256,
+                           "map": spec.plant.map.model_dump()}  # fmt: skip
     return record
 
 

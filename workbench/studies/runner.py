@@ -91,9 +91,10 @@ def _car(params: ModelParams, sha256: str) -> CarModel:
 def _simulator(spec: RunSpec) -> tuple[CarModel, Simulator]:
     def build() -> tuple[CarModel, Simulator]:
         car = _car(spec.params, spec.params_sha256)
-        return car, Simulator(car, spec.simulation)
+        return car, Simulator(car, spec.simulation, spec.plant)
 
-    key = (spec.params_sha256, spec.simulation.model_dump_json())
+    plant = f"{spec.plant.sha256}{spec.plant.map.model_dump_json()}" if spec.plant else ""
+    key = (spec.params_sha256, spec.simulation.model_dump_json() + plant)
     return _cached(_WORKER_CACHE, key, build)
 
 

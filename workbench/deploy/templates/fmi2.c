@@ -13,7 +13,7 @@
 #include <string.h>
 #include "fmi2Functions.h"
 #include "${prefix}.h"
-
+${initial_include}
 #define N_IN ${n_in}
 #define N_OUT ${n_out}
 #define N_CONST ${n_const}
@@ -41,6 +41,7 @@ typedef struct {
     ${prefix}_out out;
     ${prefix}_work work;
     double start[N_IN]; /* the memory arguments' start values (the parameters) */
+${initial_fields}
     double time;
     Phase phase;
     int logging;
@@ -72,6 +73,11 @@ static void load_memory(Instance* inst) {
 
 static void feed_back(Instance* inst) {
 ${feedback}
+}
+
+/* the results before any step (0 where the step has no such function) */
+static int initial_results(Instance* inst) {
+${initial_body}
 }
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -135,6 +141,10 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance* inst = (Instance*)c;
     load_memory(inst);
+    if (initial_results(inst) != 0) {
+        report(inst, fmi2Error, "the results at the start could not be evaluated");
+        return fmi2Error;
+    }
     inst->phase = STEPPING;
     return fmi2OK;
 }
