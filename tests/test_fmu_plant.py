@@ -179,3 +179,89 @@ def test_the_nmpc_and_the_estimated_condition_run_alike_on_the_own_plant_fmu(pla
                    and pd.api.types.is_numeric_dtype(series[c])]  # fmt: skip
         got, want = other[columns].to_numpy(float), series[columns].to_numpy(float)
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def _outputs(slave, md, prefix: str, names) -> np.ndarray:
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    return np.array(slave.getReal([refs[f"{prefix}.{n}"] for n in names]))
+
+
+def test_the_sdre_fmu_on_the_plant_fmu_under_a_master_of_fmpy_calls_is_the_workbench_run(
+    car, plant_fmu, tmp_path
+):
+    """Software in the loop without the workbench's loop: the SDRE's FMU and the plant's FMU,
+    stepped by fmpy's FMU2Slave in the Gauss-Seidel order (the plant's outputs at t_k to the
+    controller, its torques to the plant over [t_k, t_k+1]), the references from the
+    supervisor; the plant's path and the torques are the workbench's run's to 1e-6."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from controllers.registry import CONTROLLERS as FAMILIES
+    from controllers.supervisor import Supervisor
+    from workbench.deploy.targets import trace_scenario
+    from workbench.sim.closed_loop import OUTPUTS, Sim
+    from workbench.sim.scenarios import resolve_driver, road_vector
+    from workbench.sim.simulator import Simulator
+
+    settings = SimulationSettings()
+    dt = settings.sample_time
+    driver = resolve_driver(car, trace_scenario())
+    spec = FAMILIES["sdre"]
+    truth = Simulator(car, settings).run(driver, spec.build(car, spec.preset("Q2"))).trace
+    result = generate(car, "sdre", "Q2", tmp_path / "sdre", settings)
+    controller_fmu = write_fmu(result.deployment, tmp_path / "sdre", dt)
+
+    def slave(fmu: Path, name: str):
+        md = read_model_description(fmu)
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), instanceName=name,
+                      modelIdentifier=md.coSimulation.modelIdentifier)  # fmt: skip
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        return s, md, {v.name: v.valueReference for v in md.modelVariables}
+
+    plant, plant_md, p_ref = slave(plant_fmu, "plant")
+    sdre, _, c_ref = slave(controller_fmu, "sdre")
+    road = road_vector(driver.scenario)
+    s0 = Simulator(car, settings).initial_state(driver)
+    plant.setReal([p_ref[f"start.s.{n}"] for n in Sim.names()], list(s0))
+    plant.setReal([p_ref[f"road[{i + 1}]"] for i in range(len(road))], list(road))
+    plant.setReal([p_ref["tau"]], [settings.actuator_tau_s])
+    for s in (plant, sdre):
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+    supervisor = Supervisor(car)
+    torques_in = [p_ref[f"M_cmd.{n}"] for n in ("M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l", "M_rb")]
+    torques_out = [c_ref[f"torques.{n}"] for n in ("M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l", "M_rb")]
+    z_in = [c_ref[f"z.{n}"] for n in ("u_f", "v", "r", "phi", "dphi")]
+    reference_in = [c_ref[n] for n in ("delta", "mu", "decel", "r_des", "beta_des", "charge_limit")]
+    states, commands = [], []
+    n = len(truth) - 1
+    for k in range(n):
+        t = k * dt
+        s = _outputs(plant, plant_md, "s_next", Sim.names())
+        out = _outputs(plant, plant_md, "outputs", OUTPUTS)
+        states.append(s)
+        mu, decel = out[OUTPUTS.index("mu_mean")], driver.decel(t)
+        ref = supervisor.reference(t, s[Sim.delta], decel, s[Sim.u_f], mu, s[Sim.soc])
+        sdre.setReal(z_in, list(s[:5]))
+        sdre.setReal(reference_in, [s[Sim.delta], mu, decel, ref.r_des, ref.beta_des,
+                                    ref.charge_power_limit])  # fmt: skip
+        sdre.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        torques = np.maximum(np.array(sdre.getReal(torques_out)), 0.0)
+        torques[4] = min(torques[4], out[OUTPUTS.index("motor_limit")])
+        commands.append(torques)
+        plant.setReal(torques_in, list(torques))
+        rate = (driver.steer(t + dt) - driver.steer(t)) / dt
+        pin = 1.0 if t + dt < driver.braking_start - 1e-9 else 0.0
+        plant.setReal([p_ref["delta_rate"], p_ref["pin"]], [rate, pin])
+        plant.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+    for s in (plant, sdre):
+        s.terminate()
+        s.freeInstance()
+    got, want = np.array(states), truth[list(Sim.names())].to_numpy()[:n]
+    scale = np.maximum(np.abs(want).max(axis=0), 1e-9)
+    assert np.max(np.abs(got - want) / scale) <= 1e-6
+    commanded = truth[[f"{m}_cmd" for m in ("M_fr1r", "M_fr1l", "M_fr2r", "M_fr2l", "M_rb")]]
+    braking = commanded.to_numpy()[:n]
+    assert braking.max() > 100.0  # the trace brakes: the comparison is not of zeros
+    np.testing.assert_allclose(np.array(commands), braking, rtol=0, atol=1e-6 * braking.max())
