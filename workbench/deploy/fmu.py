@@ -311,6 +311,9 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
                     # a fixed date: the same package gives the same FMU, byte for byte
                     info = zipfile.ZipInfo(path.relative_to(root).as_posix(), (2020, 1, 1, 0, 0, 0))
                     info.compress_type = zipfile.ZIP_DEFLATED
+                    # the shared object executable, the rest readable, once unpacked
+                    mode = 0o755 if path.suffix == ".so" else 0o644
+                    info.external_attr = mode << 16
                     zf.writestr(info, path.read_bytes())
         part.replace(target)
     return target
