@@ -32,9 +32,9 @@ from workbench.search.tune import (
     tuned_tunings,
 )
 from workbench.search.tune_file import LoadedTune
+from workbench.studies.style import family_colour
 
 REPORT_FILE = "report.md"
-FAMILY_COLOURS = {"sdre": "#0072B2", "two_stage": "#D55E00", "nmpc": "#009E73"}  # Okabe-Ito
 BASELINE_MARKERS = {"friction_only": "s", "phased_regen": "D"}
 
 
@@ -84,7 +84,7 @@ def _front_figure(
 ) -> None:
     fig, ax = plt.subplots(figsize=(8.5, 5.0))
     for family, points in result.points.items():
-        colour = FAMILY_COLOURS.get(family, "grey")
+        colour = family_colour(family)
         ok = [p for p in points if p.ok]
         ax.scatter([p.deviation[scenario] for p in ok], [p.energy[scenario] / 1e3 for p in ok],
                    s=8, color=colour, alpha=0.25, linewidths=0)  # fmt: skip
@@ -129,7 +129,7 @@ def _convergence_figure(loaded: LoadedTune, result: TuneResult, path: Path) -> N
                 if p.within(budget) and not p.energy_J <= best:
                     best = p.energy_J
                 curve.append(best / 1e3)
-            ax.plot(range(len(curve)), curve, color=FAMILY_COLOURS.get(family, "grey"),
+            ax.plot(range(len(curve)), curve, color=family_colour(family),
                     label=family)  # fmt: skip
         ax.set_title(f"budget {budget:g} m")
         ax.set_xlabel("evaluation")

@@ -17,6 +17,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from workbench.studies.style import Curve, legend_outside
+
 TRUTH = "truth"
 _KEYS = ["scenario", "controller", "tuning", "information"]
 
@@ -93,19 +95,18 @@ def degradation_lines(summary: pd.DataFrame) -> list[str]:
 
 def estimation_figure(
     scenario: str,
-    runs: list[tuple[str, pd.DataFrame]],
+    runs: list[Curve],
     path: Path,
     save: Callable[[plt.Figure, Path], None],
 ) -> bool:
     """Estimated vs true side slip and friction over time for the runs that ran the VSE; False
     (nothing drawn) when none did."""
-    runs = [(label, tr) for label, tr in runs if "v_est" in tr and tr["v_est"].notna().any()]
+    runs = [c for c in runs if "v_est" in c.trace and c.trace["v_est"].notna().any()]
     if not runs:
         return False
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, (label, tr) in enumerate(runs):
-        c = colours[i % len(colours)]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, layout="constrained")
+    for curve in runs:
+        c, label, tr = curve.colour, curve.label, curve.trace
         beta = np.degrees(np.arctan2(tr["v"], tr["u_f"]))
         beta_est = np.degrees(np.arctan2(tr["v_est"], tr["u_f_est"]))
         top.plot(tr["t"], beta, color=c, lw=1.2, label=f"{label}: true")
@@ -116,12 +117,12 @@ def estimation_figure(
         band = tr["mu_std_est"]
         bottom.fill_between(tr["t"], tr["mu_est"] - band, tr["mu_est"] + band, color=c,
                             alpha=0.12, lw=0)  # fmt: skip
-    road = runs[0][1]
+    road = runs[0].trace
     bottom.plot(road["t"], road["mu_mean"], "k", lw=1.5, label="road (mean under the wheels)")
     top.set(ylabel="side slip [deg]", title=f"{scenario}: the VSE's side slip and friction")
     bottom.set(xlabel="t [s]", ylabel="mu [-] (estimate ± 1 sd)", ylim=(0.0, 1.0))
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
+        legend_outside(ax)
     save(fig, path)
     return True

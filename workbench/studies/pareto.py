@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from workbench.studies.style import LINE_STYLES, family_colour, legend_outside
+
 ENERGY = "recuperated_energy_J"
 DEVIATION = "max_deviation_m"
 PAPER_TUNINGS = ("Q1", "Q2")
@@ -45,9 +47,10 @@ def tradeoff_figure(key: tuple, group: pd.DataFrame, path: Path, save) -> list[s
     lines = []
     for family, runs in group.groupby("controller", sort=False):
         mask = pareto_mask(runs[DEVIATION].to_numpy(), runs[ENERGY].to_numpy())
-        (dots,) = ax.plot(runs[DEVIATION], runs[ENERGY] / 1e3, "o", alpha=0.45, label=family)
+        colour = family_colour(str(family))
+        ax.plot(runs[DEVIATION], runs[ENERGY] / 1e3, "o", alpha=0.45, color=colour, label=family)
         front = runs[mask].sort_values(DEVIATION)
-        ax.plot(front[DEVIATION], front[ENERGY] / 1e3, "-", color=dots.get_color(), lw=1.5)
+        ax.plot(front[DEVIATION], front[ENERGY] / 1e3, "-", color=colour, lw=1.5)
         points = zip(front.tuning, front[DEVIATION], front[ENERGY], strict=True)
         names = ", ".join(f"{t} ({d:.2f} m, {e / 1e3:.1f} kJ)" for t, d, e in points)
         lines.append(f"- {family}: {int(mask.sum())} of {len(runs)} runs on the front: {names}")
@@ -65,7 +68,7 @@ def tradeoff_figure(key: tuple, group: pd.DataFrame, path: Path, save) -> list[s
     ax.set_ylabel("recuperated energy [kJ]")
     ax.set_title(f"{scenario}, mu = {mu:g}, {decel:g} m/s²: energy vs deviation (— front)")
     ax.grid(alpha=0.3)
-    ax.legend()
+    legend_outside(ax)
     save(fig, path)
     plt.close(fig)
     return lines
@@ -78,8 +81,10 @@ def friction_sweep_figure(summary: pd.DataFrame, path: Path, save) -> bool:
     if ok["mu"].nunique() < 2:
         return False
     decels = sorted(ok["decel_cmd"].unique())
-    labels = sorted({f"{c}/{t}" for c, t in zip(ok.controller, ok.tuning, strict=True)})
-    colours = {label: f"C{i % 10}" for i, label in enumerate(labels)}
+    tunings: dict[str, list[str]] = {}
+    for controller, tuning in zip(ok.controller, ok.tuning, strict=True):
+        if tuning not in tunings.setdefault(controller, []):
+            tunings[controller].append(tuning)
     fig, axes = plt.subplots(2, len(decels), figsize=(4.2 * len(decels), 7), sharex=True,
                              squeeze=False)  # fmt: skip
     for j, decel in enumerate(decels):
@@ -88,7 +93,8 @@ def friction_sweep_figure(summary: pd.DataFrame, path: Path, save) -> bool:
         ):
             runs = runs.sort_values("mu")
             label = f"{controller}/{tuning}"
-            style = {"color": colours[label], "marker": "o"}
+            line = LINE_STYLES[tunings[controller].index(tuning) % len(LINE_STYLES)]
+            style = {"color": family_colour(controller), "ls": line, "marker": "o", "ms": 4}
             axes[0, j].plot(runs["mu"], runs[ENERGY] / 1e3, label=label, **style)
             axes[1, j].plot(runs["mu"], runs[DEVIATION], **style)
         axes[0, j].set_title(f"{decel:g} m/s²")
@@ -97,7 +103,7 @@ def friction_sweep_figure(summary: pd.DataFrame, path: Path, save) -> bool:
     axes[1, 0].set_ylabel("max path deviation [m]")
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
+    legend_outside(axes[0, -1])
     fig.suptitle("friction sweep (failed runs left out)")
     save(fig, path)
     plt.close(fig)

@@ -13,7 +13,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-import numpy as np
 import pandas as pd
 
 from models.layout import WHEEL_LABELS
@@ -25,7 +24,17 @@ from workbench.studies.glance import glance_lines
 from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
-from workbench.studies.tables import COLOURS, cell
+from workbench.studies.style import (
+    LINE_STYLES,
+    Curve,
+    braking_start,
+    curves,
+    grid_of,
+    legend_outside,
+    panels,
+    time_window,
+)
+from workbench.studies.tables import cell
 
 TABLE_COLUMNS = {
     "recuperated_energy_J": ("recuperated [kJ]", 1e-3, "{:.1f}"),
@@ -53,6 +62,10 @@ BOUND_TABLE_COLUMNS = {  # studies with ``bound: true``
     "energy_pct_of_bound": ("of bound [%]", 1.0, "{:.1f}"),
 }
 WHEEL_NAMES = {"1r": "front right", "1l": "front left", "2r": "rear right", "2l": "rear left"}
+# the torque channels' colours: the torques plot draws one run per panel, so a channel's
+# colour cannot clash with a family's there
+TORQUE_COLOURS = ("#56B4E9", "#0072B2", "#E69F00", "#D55E00", "#000000")
+HATCHES = ("", "//", "..", "xx", "\\\\", "oo", "--", "++")
 TORQUES = {
     "M_fr1r": "friction front right",
     "M_fr1l": "friction front left",
@@ -76,88 +89,119 @@ def _save(fig: plt.Figure, path: Path) -> None:
     plt.close(fig)
 
 
-def _braking_start(trace: pd.DataFrame) -> float:
-    braking = trace.loc[trace["decel_cmd"] > 0, "t"]
-    return float(braking.iloc[0]) if len(braking) else float(trace["t"].iloc[-1])
-
-
-Runs = list[tuple[str, pd.DataFrame]]
-
-
-def _coloured(runs: Runs) -> list[tuple[str, str, pd.DataFrame]]:
-    return [(COLOURS[i % len(COLOURS)], label, tr) for i, (label, tr) in enumerate(runs)]
-
-
 def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
     ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_outside(ax)
 
 
-def _trajectory(scenario: str, runs: Runs) -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 5.5))
-    for c, label, tr in _coloured(runs):
-        ax.plot(tr["x"], tr["y"], color=c, label=f"{label}: vehicle")
-        after = tr["t"] >= _braking_start(tr)
-        ax.plot(tr.loc[after, "x_ref"], tr.loc[after, "y_ref"], "--", color=c, lw=1,
-                label=f"{label}: nominal path")  # fmt: skip
+def _trajectory(scenario: str, runs: list[Curve]) -> plt.Figure:
+    """The whole run: each vehicle's path, and from the braking onset its nominal path."""
+    fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+    for c in runs:
+        tr = c.trace
+        ax.plot(tr["x"], tr["y"], color=c.colour, ls=c.linestyle, lw=1.3, label=c.label)
+        after = tr["t"] >= braking_start(tr)
+        ax.plot(tr.loc[after, "x_ref"], tr.loc[after, "y_ref"], color=c.colour, lw=0.6,
+                alpha=0.6)  # fmt: skip
+    ax.plot([], [], color="0.4", lw=0.6, label="thin: each run's nominal path from braking on")
     ax.set_aspect("equal", adjustable="datalim")
-    _finish(ax, "x [m]", "y [m]", f"{scenario}: trajectory (cf. paper Fig. 8)")
+    _finish(ax, "x [m]", "y [m]", f"{scenario}: trajectory, whole run (cf. paper Fig. 8)")
     return fig
 
 
-def _deviation(scenario: str, runs: Runs) -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for c, label, tr in _coloured(runs):
-        ax.plot(tr["t"], tr["deviation"], color=c, label=label)
-    _finish(ax, "t [s]", "deviation from the scenario's reference [m]",
-            f"{scenario}: deviation (cf. paper Figs. 9, 12, 14)")  # fmt: skip
-    return fig
-
-
-def _tyre_forces(scenario: str, runs: Runs) -> plt.Figure:
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True, layout="constrained")
-    for ax, wheel in zip(axes.ravel(), WHEEL_LABELS, strict=True):
-        for c, label, tr in _coloured(runs):
-            force = np.hypot(tr[f"Fx_{wheel}"], tr[f"Fy_{wheel}"])
-            ax.plot(tr["t"], force / 1e3, color=c, label=f"{label}: |F|")
-            mu = tr[f"mu_{wheel}"] if f"mu_{wheel}" in tr else tr["mu"]  # older traces: scalar
-            ax.plot(tr["t"], mu * tr[f"Fz_{wheel}"] / 1e3, ":", color=c, lw=1,
-                    label=f"{label}: max mu Fz")  # fmt: skip
-        ax.set(title=WHEEL_NAMES[wheel], ylabel="tyre force [kN]")
+def _over_time(scenario: str, runs: list[Curve], ylabel: str, title: str, draw) -> plt.Figure:
+    """``draw(ax, curve)`` for every run, one panel per family where they would crowd, on the
+    braking window."""
+    groups = panels(runs)
+    fig, axes = grid_of(len(groups))
+    for ax, (family, group) in zip(axes, groups, strict=True):
+        for c in group:
+            draw(ax, c)
+        ax.set(ylabel=ylabel, title=family or None)
         ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"{scenario}: total tyre force and its maximum per wheel (cf. paper Fig. 13)")
+        legend_outside(ax)
+    axes[-1].set(xlabel="t [s]", xlim=time_window(c.trace for c in runs))
+    fig.suptitle(f"{scenario}: {title}")
     return fig
 
 
-def _torques(scenario: str, runs: Runs) -> plt.Figure:
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.6 * len(runs)), sharex=True,
+def _deviation(scenario: str, runs: list[Curve]) -> plt.Figure:
+    def draw(ax: plt.Axes, c: Curve) -> None:
+        ax.plot(c.trace["t"], c.trace["deviation"], color=c.colour, ls=c.linestyle, label=c.label)
+
+    title = "deviation from the scenario's reference (cf. paper Figs. 9, 12, 14)"
+    return _over_time(scenario, runs, "deviation [m]", title, draw)
+
+
+def _tyre_forces(scenario: str, runs: list[Curve]) -> plt.Figure:
+    """Each wheel's utilisation |F| / (mu Fz), 1 the friction limit (paper Fig. 13 draws the
+    force and its maximum; their ratio is what saturates): a column per wheel, a row per family
+    where the runs would crowd one axis."""
+    groups = panels(runs)
+    size = (13, max(2.0 * len(groups), 3.5))
+    fig, axes = plt.subplots(len(groups), 4, figsize=size, sharex=True, sharey=True,
                              squeeze=False, layout="constrained")  # fmt: skip
-    for ax, (label, tr) in zip(axes[:, 0], runs, strict=True):
-        for name, text in TORQUES.items():
-            ax.plot(tr["t"], tr[name], label=text, lw=1.8 if name == "M_rb" else 1.2)
-        ax.set(ylabel="torque [N m]", title=f"{label}: braking torques applied")
-        ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncol=2)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(f"{scenario}: braking torque distribution (cf. paper Fig. 15)")
+    for row, (family, group) in zip(axes, groups, strict=True):
+        for ax, wheel in zip(row, WHEEL_LABELS, strict=True):
+            for c in group:
+                ax.plot(c.trace["t"], c.trace[f"util_{wheel}"], color=c.colour, ls=c.linestyle,
+                        lw=1.1, label=c.label)  # fmt: skip
+            ax.axhline(1.0, color="k", lw=0.8, ls=":")
+            ax.grid(alpha=0.3)
+        row[0].set_ylabel(f"{family}\n|F| / (mu Fz)" if family else "|F| / (mu Fz) [-]")
+        legend_outside(row[-1])
+    for ax, wheel in zip(axes[0], WHEEL_LABELS, strict=True):
+        ax.set_title(WHEEL_NAMES[wheel])
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes[-1, -1].set_xlim(time_window(c.trace for c in runs))
+    fig.suptitle(f"{scenario}: tyre utilisation per wheel, 1 = the friction limit "
+                 "(cf. paper Fig. 13)")  # fmt: skip
     return fig
 
 
-def _energy(scenario: str, runs: Runs) -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for c, label, tr in _coloured(runs):
-        since = tr["t"] >= _braking_start(tr)
+def _torques(scenario: str, runs: list[Curve]) -> plt.Figure:
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.4 * len(runs)), sharex=True,
+                             sharey=True, squeeze=False, layout="constrained")  # fmt: skip
+    for ax, c in zip(axes[:, 0], runs, strict=True):
+        for (name, text), colour in zip(TORQUES.items(), TORQUE_COLOURS, strict=True):
+            ax.plot(c.trace["t"], c.trace[name], color=colour, label=text,
+                    lw=1.8 if name == "M_rb" else 1.1)  # fmt: skip
+        ax.set(ylabel="torque [N m]")
+        ax.set_title(c.label, color=c.colour, fontsize=9)
+        ax.grid(alpha=0.3)
+    legend_outside(axes[0, 0])
+    axes[-1, 0].set(xlabel="t [s]", xlim=time_window(c.trace for c in runs))
+    fig.suptitle(f"{scenario}: braking torques applied (cf. paper Fig. 15)")
+    return fig
+
+
+def _energy(scenario: str, runs: list[Curve]) -> plt.Figure:
+    """Per run over the braking phase: the braking energy (light bar) and what of it was
+    recuperated (dark bar, its share written on it), runs grouped by family."""
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(runs) + 2.5), 4.5), layout="constrained")
+    for i, c in enumerate(runs):
+        tr = c.trace
+        since = tr["t"] >= braking_start(tr)
         base = tr.loc[since].iloc[0] if since.any() else tr.iloc[-1]
-        for column, style, text in (("E_braking", "--", "braking energy"),
-                                    ("E_recuperated", "-", "recuperated")):  # fmt: skip
-            energy = (tr[column] - base[column]).clip(lower=0) / 1e3
-            ax.plot(tr["t"], energy, style, color=c, label=f"{label}: {text}")
-    _finish(ax, "t [s]", "energy since braking start [kJ]",
-            f"{scenario}: braking and recuperated energy")  # fmt: skip
+        braking = max(float(tr["E_braking"].iloc[-1] - base["E_braking"]), 0.0) / 1e3
+        recuperated = max(float(tr["E_recuperated"].iloc[-1] - base["E_recuperated"]), 0.0) / 1e3
+        ax.bar(i, braking, color=c.colour, alpha=0.3, width=0.8)
+        ax.bar(i, recuperated, color=c.colour, width=0.55, hatch=HATCHES[LINE_STYLES.index(
+            c.linestyle) % len(HATCHES)])  # fmt: skip
+        if braking > 0:
+            ax.text(i, recuperated, f"{100 * recuperated / braking:.0f} %", ha="center",
+                    va="bottom", fontsize=7)  # fmt: skip
+    ax.set_xticks(range(len(runs)), [c.label for c in runs], rotation=35, ha="right", fontsize=7)
+    for tick, c in zip(ax.get_xticklabels(), runs, strict=True):
+        tick.set_color(c.colour)
+    ax.bar([0], [0], color="0.5", alpha=0.3, label="braking energy")
+    ax.bar([0], [0], color="0.5", label="recuperated (share of braking)")
+    ax.set(ylabel="energy over the braking phase [kJ]")
+    ax.grid(alpha=0.3, axis="y")
+    legend_outside(ax)
+    ax.set_title(f"{scenario}: braking and recuperated energy, per run")
     return fig
 
 
@@ -170,7 +214,7 @@ FIGURES = {
 }
 
 
-def _plots(scenario: str, runs: Runs, folder: Path) -> list[str]:
+def _plots(scenario: str, runs: list[Curve], folder: Path) -> list[str]:
     """Write the scenario's figures; return their file names."""
     names = []
     for kind, draw in FIGURES.items():
@@ -319,8 +363,8 @@ def _estimation_plots(summary: pd.DataFrame, traces: dict, folder: Path) -> list
     lines = []
     first = summary[(summary["status"] == "ok") & (summary["seed"] == summary["seed"].min())]
     for (scenario, condition), group in first.groupby(["scenario", "information"], sort=False):
-        runs = [(_label(row).split(" [")[0], traces[row.run_id]) for _, row in group.iterrows()
-                if row.run_id in traces]  # fmt: skip
+        runs = curves((row, _label(row).split(" [")[0], traces[row.run_id])
+                      for _, row in group.iterrows() if row.run_id in traces)  # fmt: skip
         name = f"{scenario}_{condition}_estimation.png"
         if estimation_figure(f"{scenario}, {condition}", runs, folder / name, _save):
             lines += [f"![{name}](figures/{name})", ""]
@@ -365,13 +409,13 @@ def write_report(out_dir: Path) -> Path:
             ]
             lines.append("| " + " | ".join(str(c) for c in cells) + " |")
             if row.run_id in traces:
-                runs.append((_label(row), traces[row.run_id]))
+                runs.append((row, _label(row), traces[row.run_id]))
         lines.append("")
         if len(runs) > MAX_PLOTTED_RUNS:
             lines += [f"({len(runs)} runs: time-series plots are drawn for at most "
                       f"{MAX_PLOTTED_RUNS} per scenario.)", ""]  # fmt: skip
         elif runs:
-            for name in _plots(str(scenario), runs, folder):
+            for name in _plots(str(scenario), curves(runs), folder):
                 lines += [f"![{name}](figures/{name})", ""]
     failed = summary[summary["status"] != "ok"]
     if len(failed):

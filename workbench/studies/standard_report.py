@@ -14,7 +14,8 @@ import pandas as pd
 
 from workbench.sim.manoeuvres import YAW_SETTLE_RAD_S
 from workbench.sim.standards import FMVSS126_YAW_RATIO_LIMITS
-from workbench.studies.tables import COLOURS, cell
+from workbench.studies.style import Curve, curves, legend_outside
+from workbench.studies.tables import cell
 
 Label = Callable[[pd.Series], str]
 Save = Callable[[plt.Figure, Path], None]
@@ -146,19 +147,25 @@ def _figure(rows: int, title: str) -> tuple[plt.Figure, np.ndarray]:
     return fig, np.atleast_1d(axes)
 
 
+def _curves(runs: list) -> list[Curve]:
+    """(label, row, trace) runs in the report's visual language."""
+    return curves((row, name, tr) for name, row, tr in runs)
+
+
 def _yaw_with_limits(scenario: str, runs: list, folder: Path, save: Save) -> str:
     """Yaw rate with each run's FMVSS 126 limits: |r| at 1.0 s and 1.75 s after completion of
     steer within 35 % and 20 % of its first peak."""
     fig, (ax,) = _figure(1, f"{scenario}: yaw rate and the FMVSS 126 limits")
-    for colour, (name, row, tr) in zip(COLOURS, runs, strict=False):
-        ax.plot(tr["t"], tr["r"] * DEG, color=colour, label=name)
+    for c, (_, row, tr) in zip(_curves(runs), runs, strict=True):
+        colour = c.colour
+        ax.plot(tr["t"], tr["r"] * DEG, color=colour, ls=c.linestyle, label=c.label)
         peak, completion = abs(row.first_yaw_peak), row.steer_completion_s
         for after, limit in FMVSS126_YAW_RATIO_LIMITS.items():
             ax.hlines([limit * peak * DEG, -limit * peak * DEG], completion + after,
                       tr["t"].iloc[-1], colors=colour, linestyles=":", lw=1)  # fmt: skip
     ax.set(xlabel="t [s]", ylabel="yaw rate [deg/s]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_outside(ax)
     name = f"{scenario}_yaw_limits.png"
     save(fig, folder / name)
     return name
@@ -169,13 +176,13 @@ def _signals(
 ) -> str:
     fig, axes = _figure(len(signals), f"{scenario}: {kind}")
     for ax, (ylabel, signal, threshold) in zip(axes, signals, strict=True):
-        for colour, (name, _, tr) in zip(COLOURS, runs, strict=False):
-            ax.plot(tr["t"], signal(tr), color=colour, label=name)
+        for c in _curves(runs):
+            ax.plot(c.trace["t"], signal(c.trace), color=c.colour, ls=c.linestyle, label=c.label)
         if threshold is not None:
             ax.axhline(threshold, color="k", ls=":", lw=1)
         ax.set(ylabel=ylabel)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    legend_outside(axes[0])
     axes[-1].set(xlabel="t [s]")
     name = f"{scenario}_{kind.replace(' ', '_')}.png"
     save(fig, folder / name)

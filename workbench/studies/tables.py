@@ -5,10 +5,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import matplotlib.pyplot as plt
-
-COLOURS: list[str] = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-
 
 def cell(value: Any, scale: float, fmt: str) -> str:
     """``value`` times ``scale`` in ``fmt``, or "–" where there is none (None or NaN)."""
