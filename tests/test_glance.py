@@ -96,3 +96,29 @@ def test_a_bad_bench_file_is_one_paragraph_and_nothing_is_written(tmp_path):
     result = runner.invoke(app, ["run", str(study), "--bench", str(tmp_path / "nowhere.json")])
     assert result.exit_code == 2 and "cannot read it" in result.output
     assert not (out / C_TIMES_FILE).exists()
+
+
+def test_over_seeds_one_row_per_controller_and_condition_and_the_worst_seed_decides(tmp_path):
+    """Three seeds: sdre has the most energy on average but one seed leaves the lane, so the
+    verdict goes to nmpc, whose every seed stays within it."""
+    from workbench.studies.report import _label as report_label
+
+    rows = []
+    for seed, (e_sdre, d_sdre, e_nmpc, d_nmpc) in enumerate(
+        [(95e3, 0.6, 80e3, 0.8), (97e3, 1.3, 82e3, 0.9), (93e3, 0.7, 78e3, 0.7)]
+    ):
+        for controller, energy, deviation in (("sdre", e_sdre, d_sdre), ("nmpc", e_nmpc, d_nmpc)):
+            rows.append({"scenario": "s1", "controller": controller, "tuning": "t",
+                         "information": "estimated", "seed": seed, "status": "ok",
+                         "recuperated_energy_J": energy, "max_deviation_m": deviation,
+                         "max_sideslip_deg": 1.0 + seed, "solve_time_median_us": 100,
+                         "solve_time_max_us": 300 + seed})  # fmt: skip
+    rows.append(rows[0] | {"scenario": "s2"})  # a second scenario, one seed
+    text = "\n".join(glance_lines(pd.DataFrame(rows), report_label, tmp_path))
+    table = [line for line in text.splitlines() if line.startswith("| sdre") or
+             line.startswith("| nmpc")]  # fmt: skip
+    assert len(table) == 2  # one row per controller and condition, not per seed
+    assert ("| sdre / t [estimated] | 95.0 kJ (93.0–97.0) · 1.30 m worst (0.87 mean) · 3.00° · "
+            "3 seeds |") in text  # fmt: skip
+    assert "- `s1`: most energy within 1 m: **nmpc / t [estimated]** (80.0 kJ, 0.90 m)." in text
+    assert "the verdict takes the mean energy" in text

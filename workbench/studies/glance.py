@@ -62,18 +62,67 @@ def _c_times(out_dir: Path) -> tuple[dict[str, dict], str] | None:
     return stored["families"], stored["source"]
 
 
+SEED_RULE = (
+    "Where a condition runs several noise seeds, its row is their distribution: mean energy "
+    "(min–max) · the worst seed's deviation (mean) · the worst side slip; the verdict takes "
+    "the mean energy among the controllers whose every seed ran and stayed within the lane"
+)
+GROUP = ["scenario", "controller", "tuning", "information"]
+
+
+def over_seeds(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per scenario, controller, tuning and condition: the mean energy, the worst
+    (largest) deviation and side slip over its seeds, their spread, and ``status`` "ok" only
+    where every seed's run is (a run per condition without seeds: its own numbers)."""
+    runs = runs.copy()
+    if "information" not in runs.columns:
+        runs["information"] = "truth"
+    rows = []
+    for _, group in runs.groupby(GROUP, sort=False, dropna=False):
+        first = group.iloc[0]
+        ok = group[group["status"] == "ok"]
+        energy, deviation = ok["recuperated_energy_J"], ok["max_deviation_m"]
+        failed = len(group) - len(ok)
+        row = first.to_dict() | {
+            "seeds": len(group),
+            "failed_seeds": failed,
+            "status": "ok" if failed == 0 else "failed",
+            "recuperated_energy_J": energy.mean(),
+            "energy_min_J": energy.min(),
+            "energy_max_J": energy.max(),
+            "max_deviation_m": deviation.max(),
+            "deviation_mean_m": deviation.mean(),
+            "max_sideslip_deg": ok["max_sideslip_deg"].max(),
+            "solve_time_median_us": group["solve_time_median_us"].median(),
+            "solve_time_max_us": group["solve_time_max_us"].max(),
+        }
+        row["seed"] = math.nan  # the row is the condition's, whatever its seeds
+        if "energy_pct_of_bound" in group:
+            row["energy_pct_of_bound"] = ok["energy_pct_of_bound"].mean()
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def _cell(row: pd.Series) -> str:
+    seeds = int(row.get("seeds", 1))
     if row.status != "ok":
-        return "failed"
-    text = (f"{row.recuperated_energy_J / 1e3:.1f} kJ · {row.max_deviation_m:.2f} m · "
-            f"{row.max_sideslip_deg:.2f}°")  # fmt: skip
+        return "failed" if seeds == 1 else f"{int(row.failed_seeds)} of {seeds} seeds failed"
+    if seeds > 1:
+        text = (f"{row.recuperated_energy_J / 1e3:.1f} kJ ({row.energy_min_J / 1e3:.1f}–"
+                f"{row.energy_max_J / 1e3:.1f}) · {row.max_deviation_m:.2f} m worst "
+                f"({row.deviation_mean_m:.2f} mean) · {row.max_sideslip_deg:.2f}° · "
+                f"{seeds} seeds")  # fmt: skip
+    else:
+        text = (f"{row.recuperated_energy_J / 1e3:.1f} kJ · {row.max_deviation_m:.2f} m · "
+                f"{row.max_sideslip_deg:.2f}°")  # fmt: skip
     share = row.get("energy_pct_of_bound", math.nan)
     return text + (f" · {share:.0f} % of bound" if pd.notna(share) else "")
 
 
 def verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
     """A scenario's verdict: the run with the most energy among those within the lane's
-    deviation (or, if none is, the closest), named by ``label``."""
+    deviation (or, if none is, the closest), named by ``label``. On :func:`over_seeds`' rows:
+    the mean energy, the worst seed's deviation (:data:`SEED_RULE`)."""
     ok = group[(group["status"] == "ok") & (group["max_deviation_m"] <= LANE_DEVIATION_M)]
     if ok.empty:
         closest = group[group["status"] == "ok"].sort_values("max_deviation_m")
@@ -98,6 +147,8 @@ def glance_lines(
     runs = summary[summary["manoeuvre"].isna()] if "manoeuvre" in summary.columns else summary
     if runs.empty or runs["scenario"].nunique() * runs.apply(label, axis=1).nunique() < 2:
         return []
+    runs = over_seeds(runs)
+    seeded = bool((runs["seeds"] > 1).any())
     scenarios = list(dict.fromkeys(runs["scenario"]))
     stored = _c_times(out_dir)
     c_times, source = stored if stored else ({}, "")
@@ -113,7 +164,7 @@ def glance_lines(
     lines = ["## At a glance", "",
              "Per scenario: recuperated energy · max path deviation · max side slip (and the "
              "share of the clairvoyant bound where computed). Python step: median / max over "
-             f"the scenarios' samples. {about_c}", "",
+             f"the scenarios' samples. {about_c}" + (f" {SEED_RULE}." if seeded else ""), "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]  # fmt: skip
     labels = runs.apply(label, axis=1)
     for name, group in runs.groupby(labels, sort=False):

@@ -7,6 +7,7 @@ Rendered from the saved results alone (``summary.csv`` and ``runs/*.parquet``), 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import matplotlib
@@ -79,7 +80,8 @@ def _label(row: pd.Series) -> str:
     label = row.controller if row.tuning == "default" else f"{row.controller} / {row.tuning}"
     condition = row.get("information", "truth")
     if isinstance(condition, str) and condition != "truth":
-        label += f" [{condition}, seed {row.seed}]"
+        seed = row.get("seed", math.nan)  # NaN: a row over every seed (glance.over_seeds)
+        label += f" [{condition}, seed {int(seed)}]" if pd.notna(seed) else f" [{condition}]"
     return label
 
 
