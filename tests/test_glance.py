@@ -65,7 +65,8 @@ controllers:
 """
 
 
-def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_path):
+def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no results/bench/bench.json of the repository's own
     study, out = tmp_path / "glance.yaml", tmp_path / "out"
     study.write_text(STUDY)
     result = runner.invoke(app, ["run", str(study), "--out", str(out), "--jobs", "1"])
@@ -81,6 +82,23 @@ def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_p
     phased = next(line for line in lines if line.startswith("| phased_regen"))
     assert phased.endswith("| 7.2 / 31 (phased) |")  # no C for friction_only: a dash
     assert next(line for line in lines if line.startswith("| friction_only")).endswith("| – |")
+
+
+def test_the_c_column_comes_from_results_bench_without_naming_it(tmp_path, monkeypatch):
+    """`workbench bench` writes results/bench/bench.json: a study run from the same folder
+    finds it, and the report says where its C times come from."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results" / "bench").mkdir(parents=True)
+    _bench(
+        tmp_path / "results" / "bench" / "bench.json", [("phased", "phased_regen", (7.25, 31.0))]
+    )
+    (tmp_path / "glance.yaml").write_text(STUDY)
+    result = runner.invoke(app, ["run", "glance.yaml", "--out", "out", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "from `results/bench/bench.json`" in text
+    phased = next(line for line in text.splitlines() if line.startswith("| phased_regen"))
+    assert phased.endswith("| 7.2 / 31 (phased) |")
 
 
 def test_a_bad_bench_file_is_one_paragraph_and_nothing_is_written(tmp_path):

@@ -105,8 +105,10 @@ SCHEDULER_OPTION = typer.Option(
 )
 BENCH_OPTION = typer.Option(
     help="A `workbench bench` bench.json: the report's at-a-glance table shows each family's "
-    "C step time from it (kept with the results)."
+    "C step time from it (kept with the results); default results/bench/bench.json where "
+    "`workbench bench` has written one."
 )
+DEFAULT_BENCH = Path("results/bench/bench.json")  # where `workbench bench` writes by default
 
 
 @app.command()
@@ -127,8 +129,15 @@ def run(
 
     from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_estimator, write_paper_values, write_report
-    from workbench.studies.runner import SchedulerError, estimated_wall_s, pending, run_all
+    from workbench.studies.runner import (
+        SchedulerError,
+        estimated_wall_s,
+        measured_costs,
+        pending,
+        run_all,
+    )
 
+    bench = bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH
     c_times = _c_times(bench)
     mode = _executor(executor, scheduler)
     try:
@@ -138,7 +147,9 @@ def run(
     out_dir = out or loaded.output
     console = Console(stderr=True)
     todo = pending(loaded.runs, out_dir / "runs")
-    estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs)
+    # calibrated by the runs this machine has stored: this study's and results/'s
+    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs, measured)
     console.print(
         f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}; "
         f"{len(loaded.runs) - len(todo)} done already, {len(todo)} to run "
@@ -198,7 +209,7 @@ def fit(
     from workbench.search.fit_file import FitError, load_fit
     from workbench.search.fit_report import write_fit
     from workbench.search.fitting import Evaluator, planned_runs, run_fit
-    from workbench.studies.runner import SchedulerError, estimated_wall_s
+    from workbench.studies.runner import SchedulerError, measured_costs, run_s
 
     mode = _executor(executor, scheduler)
     try:
@@ -208,7 +219,8 @@ def fit(
     out_dir = out or loaded.output
     runs = planned_runs(loaded)
     specs = loaded.specs(loaded.start())
-    estimate = estimated_wall_s(specs, 1) * runs / len(specs) / jobs
+    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    estimate = sum(run_s(spec, measured) for spec in specs) * runs / len(specs) / jobs
     console = Console(stderr=True)
     console.print(
         f"fit [bold]{loaded.fit.name}[/]: {len(loaded.names)} parameters, {len(loaded.rows)} "
@@ -277,11 +289,10 @@ def tune(
     )
     from workbench.search.tune_file import TuneError, load_tune
     from workbench.search.tune_report import write_tune
-    from workbench.studies.runner import SchedulerError, estimated_wall_s
+    from workbench.studies.runner import SchedulerError, measured_costs, run_s
 
     mode = _executor(executor, scheduler)
-    default_bench = Path("results/bench/bench.json")
-    c_times = _c_times(bench if bench is not None or not default_bench.is_file() else default_bench)
+    c_times = _c_times(bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH)
     try:
         loaded = load_tune(tune_file)
     except TuneError as exc:
@@ -290,7 +301,10 @@ def tune(
     runs = planned_runs(loaded)
     solve_s = 20.0  # one frontier problem, ipopt (~15-20 s for a 6 s braking phase, measured)
     frontier_s = solve_s * len(loaded.scenarios) * len(loaded.tune.budgets)
-    estimate = estimated_search_s(loaded, jobs, lambda specs: estimated_wall_s(specs, 1))
+    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    estimate = estimated_search_s(
+        loaded, jobs, lambda specs: sum(run_s(s, measured) for s in specs)
+    )
     estimate += frontier_s
     console = Console(stderr=True)
     evaluations = evaluations_per_family(loaded)

@@ -65,7 +65,7 @@ BOUND_TABLE_COLUMNS = {  # studies with ``bound: true``
 WHEEL_NAMES = {"1r": "front right", "1l": "front left", "2r": "rear right", "2l": "rear left"}
 # the torque channels' colours: the torques plot draws one run per panel, so a channel's
 # colour cannot clash with a family's there
-TORQUE_COLOURS = ("#56B4E9", "#0072B2", "#E69F00", "#D55E00", "#000000")
+TORQUE_COLOURS = ("#0072B2", "#0072B2", "#D55E00", "#D55E00", "#000000")
 HATCHES = ("", "//", "..", "xx", "\\\\", "oo", "--", "++")
 TORQUES = {
     "M_fr1r": "friction front right",
@@ -168,8 +168,9 @@ def _torques(scenario: str, runs: list[Curve]) -> plt.Figure:
                              sharey=True, squeeze=False, layout="constrained")  # fmt: skip
     for ax, c in zip(axes[:, 0], runs, strict=True):
         for (name, text), colour in zip(TORQUES.items(), TORQUE_COLOURS, strict=True):
-            ax.plot(c.trace["t"], c.trace[name], color=colour, label=text,
-                    lw=1.8 if name == "M_rb" else 1.1)  # fmt: skip
+            # an axle's two wheels share a hue, the left one dashed
+            style = {"ls": "--" if "left" in text else "-", "lw": 1.8 if name == "M_rb" else 1.1}
+            ax.plot(c.trace["t"], c.trace[name], color=colour, label=text, **style)
         ax.set(ylabel="torque [N m]")
         ax.set_title(c.label, color=c.colour, fontsize=9)
         ax.grid(alpha=0.3)

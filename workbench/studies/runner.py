@@ -23,9 +23,10 @@ import multiprocessing
 import os
 import sys
 import tempfile
+import time
 import traceback
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -269,7 +270,10 @@ def outcome(spec: RunSpec) -> Outcome:
         car, simulator = _simulator(spec)
         record = run_record(spec, car.params, spec.controller_params)
         driver = resolve_driver(car, spec.scenario)
+        started = time.perf_counter()
         controller = _controller(spec)
+        # what building it cost this worker (0 where it had it): the estimate's calibration
+        record["controller_build_s"] = time.perf_counter() - started
         with native_stdout_silenced():
             result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
         simulated = True
@@ -402,24 +406,103 @@ def _results(
 
 
 # µs of the closed loop's own cost per 10 ms sample, of sensors + the VSE from Python, and of a
-# worker's start (spawn, imports, model build), measured by `workbench bench` (issue 7's note)
+# worker's start (spawn, imports, model build), measured by `workbench bench` (issue 7's note):
+# the estimate's model where no run of the kind has been measured on this machine
 SAMPLE_US = 130.0
 VSE_STEP_US = 350.0
 WORKER_START_S = 3.0
+# the client's own start (imports, the study's load) and one report figure's rendering (measured:
+# 60 figures of the standard study in 26 s, the other core busy)
+CLIENT_START_S = 2.0
+FIGURE_S = 0.4
+MEASURED_FILES = 4000  # the most recent stored runs the calibration reads
+BUILT_S = 0.05  # a controller "built" faster than this was the worker's already
 
 
-def estimated_wall_s(specs: list[RunSpec], jobs: int) -> float:
-    """A rough wall time for ``specs`` on ``jobs`` workers, from typical per-step costs."""
-    total = 0.0
-    for spec in specs:
-        steps = spec.scenario.duration * spec.simulation.controller_rate_hz
-        plant = SAMPLE_US * spec.simulation.sample_time / 0.01
-        family = CONTROLLERS[spec.controller]
-        step = family.step_us(family.tuning.model_validate(spec.tuning))
-        step += VSE_STEP_US if spec.information.uses_estimator else 0.0
-        total += steps * (plant + step) * 1e-6
+def _config(controller: str, tuning: dict) -> str:
+    """A controller configuration's key: its family and tuning."""
+    return controller + json.dumps(tuning, sort_keys=True, default=str)
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What runs have cost on this machine (:func:`measured_costs`): per controller family and
+    whether a state estimator ran, the median wall time per sample [µs]; per configuration
+    (family and tuning), its latest build in a worker that did not have it [s] (a compile, or
+    a load from the compile cache)."""
+
+    sample_us: dict[tuple[str, bool], float]
+    build_s: dict[str, float]
+
+
+def measured_costs(folders: Iterable[Path]) -> Measured:
+    """:class:`Measured` from the stored runs (``<folder>/runs/*.json``, the most recent
+    :data:`MEASURED_FILES`; samples of runs that ended ``ok``)."""
+    files = [f for folder in folders for f in (folder / "runs").glob("*.json")]
+    files = sorted(files, key=lambda f: f.stat().st_mtime)[-MEASURED_FILES:]
+    costs: dict[tuple[str, bool], list[float]] = {}
+    builds: dict[str, float] = {}
+    for path in files:
+        try:
+            row = json.loads(path.read_text())
+            record = row.get("record") or {}
+            samples = record["scenario"]["duration"] * record["simulation"]["controller_rate_hz"]
+            wall = float(row["wall_time_s"])
+        except (OSError, ValueError, KeyError, TypeError):  # not a run row of this version
+            continue
+        build = record.get("controller_build_s")
+        if isinstance(build, float) and build > BUILT_S and "tuning" in record:
+            builds[_config(str(row["controller"]), record["tuning"])] = build
+        if row.get("status") != "ok" or not samples or not math.isfinite(wall):
+            continue
+        estimator = "estimated" in (row.get("info_state"), row.get("info_mu"))
+        costs.setdefault((str(row["controller"]), estimator), []).append(1e6 * wall / samples)
+    return Measured({kind: float(np.median(v)) for kind, v in costs.items()}, builds)
+
+
+def run_s(spec: RunSpec, measured: Measured | None = None) -> float:
+    """One run's simulation [s]: its samples at the measured cost of its kind
+    (:func:`measured_costs`), else at the model's (the loop, the family's step, the VSE)."""
+    steps = spec.scenario.duration * spec.simulation.controller_rate_hz
+    kind = (spec.controller, spec.information.uses_estimator)
+    if measured and kind in measured.sample_us:
+        return steps * measured.sample_us[kind] * 1e-6
+    plant = SAMPLE_US * spec.simulation.sample_time / 0.01
+    family = CONTROLLERS[spec.controller]
+    step = family.step_us(family.tuning.model_validate(spec.tuning))
+    step += VSE_STEP_US if spec.information.uses_estimator else 0.0
+    return steps * (plant + step) * 1e-6
+
+
+def estimated_wall_s(specs: list[RunSpec], jobs: int, measured: Measured | None = None) -> float:
+    """The wall time of running ``specs`` on ``jobs`` workers and writing the report [s]: the
+    runs (:func:`run_s`) and every worker's builds of the controllers it meets (the latest
+    measured build of the configuration, else the family's cold compile,
+    :attr:`controllers.registry.ControllerSpec.build_s`) shared out over the workers, the
+    workers' and the client's start, and the report's figures."""
+    if not specs:
+        return 0.0
     workers = max(1, min(jobs, len(specs)))
-    return total / workers + WORKER_START_S * (workers > 1)
+    runs = sum(run_s(spec, measured) for spec in specs)
+    configs: dict[str, tuple[float, int]] = {}
+    for spec in specs:
+        family = CONTROLLERS[spec.controller]
+        key = _config(spec.controller, spec.tuning)
+        if key not in configs:
+            known = measured.build_s.get(key) if measured else None
+            cold = family.build_s(family.tuning.model_validate(spec.tuning))
+            configs[key] = (cold if known is None else known, 0)
+        build, count = configs[key]
+        configs[key] = (build, count + 1)
+    # a worker builds each configuration it runs once: min(workers, its runs) builds of each
+    builds = sum(build * min(workers, count) for build, count in configs.values())
+    scenarios = {(spec.scenario.name, spec.information_name) for spec in specs}
+    figures = 6 * len({name for name, _ in scenarios}) + sum(
+        1 for spec in {(s.scenario.name, s.information_name): s for s in specs}.values()
+        if spec.information.uses_estimator
+    )  # fmt: skip
+    start = CLIENT_START_S + WORKER_START_S * (workers > 1)
+    return (runs + builds) / workers + start + FIGURE_S * figures
 
 
 def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
