@@ -32,6 +32,16 @@ def casadi_dir() -> Path:
     return Path(ca.__file__).parent
 
 
+def casadi_flags(libraries: tuple[str, ...]) -> list[str]:
+    """gcc's flags (after the sources) for C that calls the installed casadi's solver
+    ``libraries``: its headers, the libraries and an rpath to them; none without libraries."""
+    if not libraries:
+        return []
+    folder = casadi_dir()
+    return [f"-I{folder / 'include'}", f"-L{folder}", *(f"-l{lib}" for lib in libraries),
+            f"-Wl,-rpath,{folder}"]  # fmt: skip
+
+
 def compiled(
     f: ca.Function,
     optimisation: str = "-O2",
@@ -73,12 +83,9 @@ def compiled_library(
         library = folder / f"{name}-{digest}{optimisation}.so"
         if not library.exists():
             partial = Path(tmp) / "lib.so"
-            links = [f"-l{lib}" for lib in libraries]
-            paths = [f"-I{casadi_dir() / 'include'}", f"-L{casadi_dir()}",
-                     f"-Wl,-rpath,{casadi_dir()}"] if libraries else []  # fmt: skip
             subprocess.run(
-                ["gcc", optimisation, "-shared", "-fPIC", *paths, "-o", str(partial),
-                 str(source), *links, "-lm"],
+                ["gcc", optimisation, "-shared", "-fPIC", "-o", str(partial), str(source),
+                 *casadi_flags(libraries), "-lm"],
                 check=True,
                 capture_output=True,
             )  # fmt: skip

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from models.layout import WHEEL_LABELS, Input
 
-# each unit as exponents of the SI base units (and the radian, which FMI 2.0 lists beside them)
+# FMI 2.0's base units, in its order: the SI seven and the radian
+BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+# each unit as exponents of the base units
 BASE_UNITS: dict[str, dict[str, int]] = {
     "m": {"m": 1},
     "s": {"s": 1},

@@ -132,12 +132,12 @@ def run(
     from workbench.studies.runner import (
         SchedulerError,
         estimated_wall_s,
-        measured_costs,
+        machine_costs,
         pending,
         run_all,
     )
 
-    bench = bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH
+    bench = _bench_or_default(bench)
     c_times = _c_times(bench)
     mode = _executor(executor, scheduler)
     try:
@@ -147,8 +147,7 @@ def run(
     out_dir = out or loaded.output
     console = Console(stderr=True)
     todo = pending(loaded.runs, out_dir / "runs")
-    # calibrated by the runs this machine has stored: this study's and results/'s
-    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    measured = machine_costs(out_dir)
     estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs, measured)
     console.print(
         f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}; "
@@ -209,7 +208,7 @@ def fit(
     from workbench.search.fit_file import FitError, load_fit
     from workbench.search.fit_report import write_fit
     from workbench.search.fitting import Evaluator, planned_runs, run_fit
-    from workbench.studies.runner import SchedulerError, measured_costs, run_s
+    from workbench.studies.runner import SchedulerError, machine_costs, run_s
 
     mode = _executor(executor, scheduler)
     try:
@@ -219,7 +218,7 @@ def fit(
     out_dir = out or loaded.output
     runs = planned_runs(loaded)
     specs = loaded.specs(loaded.start())
-    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    measured = machine_costs(out_dir)
     estimate = sum(run_s(spec, measured) for spec in specs) * runs / len(specs) / jobs
     console = Console(stderr=True)
     console.print(
@@ -289,10 +288,10 @@ def tune(
     )
     from workbench.search.tune_file import TuneError, load_tune
     from workbench.search.tune_report import write_tune
-    from workbench.studies.runner import SchedulerError, measured_costs, run_s
+    from workbench.studies.runner import SchedulerError, machine_costs, run_s
 
     mode = _executor(executor, scheduler)
-    c_times = _c_times(bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH)
+    c_times = _c_times(_bench_or_default(bench))
     try:
         loaded = load_tune(tune_file)
     except TuneError as exc:
@@ -301,7 +300,7 @@ def tune(
     runs = planned_runs(loaded)
     solve_s = 20.0  # one frontier problem, ipopt (~15-20 s for a 6 s braking phase, measured)
     frontier_s = solve_s * len(loaded.scenarios) * len(loaded.tune.budgets)
-    measured = measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    measured = machine_costs(out_dir)
     estimate = estimated_search_s(
         loaded, jobs, lambda specs: sum(run_s(s, measured) for s in specs)
     )
@@ -496,6 +495,11 @@ def report(
     if bench is not None and c_times is not None:
         write_c_times(c_times, bench, folder)
     typer.echo(str(write_report(folder)))
+
+
+def _bench_or_default(bench: Path | None) -> Path | None:
+    """``--bench FILE``, else :data:`DEFAULT_BENCH` where `workbench bench` has written it."""
+    return bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH
 
 
 def _c_times(bench: Path | None) -> dict[str, dict] | None:

@@ -34,11 +34,11 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from controllers.deployment import Deployment, Port
-from models.units import BASE_UNITS
+from models.compiled import casadi_flags
+from models.units import BASE_ORDER, BASE_UNITS
 from workbench.deploy.codegen import CFLAGS, GENERATED_PRAGMA, generated_source, template
 
 PLATFORM = "linux64"
-BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 class FmuError(Exception):
@@ -73,9 +73,7 @@ def _element_names(port: Port, shape: tuple[int, int]) -> list[str]:
 
 def _flat_numbers(prefix: str, value: Any) -> list[tuple[str, float]]:
     """The numbers of a tuning (nested mappings and lists) as (structured name, value)."""
-    if isinstance(value, bool):
-        return [(prefix, float(value))]
-    if isinstance(value, int | float):
+    if isinstance(value, int | float):  # bool too
         return [(prefix, float(value))]
     if isinstance(value, dict):
         return [item for key, v in value.items() for item in _flat_numbers(f"{prefix}.{key}", v)]
@@ -322,15 +320,9 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
 def _compile(d: Deployment, src: Path, sources: list[str], binary: Path) -> None:
     if shutil.which("gcc") is None:
         raise FmuError("the FMU's binary needs gcc, which is not on the PATH")
-    from models.compiled import casadi_dir
-
-    links = []
-    if d.libraries:
-        links = [f"-I{casadi_dir() / 'include'}", f"-L{casadi_dir()}",
-                 *(f"-l{name}" for name in d.libraries), f"-Wl,-rpath,{casadi_dir()}"]  # fmt: skip
     command = ["gcc", *CFLAGS.split(), "-Wno-unused-parameter", "-fPIC", "-shared",
                "-fvisibility=default", *(str(src / s) for s in sources), "-o", str(binary),
-               *links, "-lm"]  # fmt: skip
+               *casadi_flags(d.libraries), "-lm"]  # fmt: skip
     proc = subprocess.run(command, capture_output=True, text=True)
     if proc.returncode != 0:
         raise FmuError(

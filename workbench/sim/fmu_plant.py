@@ -42,9 +42,9 @@ import numpy as np
 from pydantic import Field
 
 from models.build import CarModel
-from models.layout import Input, State
+from models.layout import WHEEL_LABELS, Input, State
 from models.steady_state import reference_model
-from models.units import BASE_UNITS, SIGNAL_UNITS
+from models.units import BASE_ORDER, BASE_UNITS, SIGNAL_UNITS
 from workbench.sim.closed_loop import OUTPUTS, ROAD_SIZE, Sim
 from workbench.sim.scenarios import Strict
 
@@ -53,12 +53,11 @@ STEERING = ("delta_rate", "delta")
 OPTIONAL_INPUTS = ("tau", "pin", *(f"road[{i + 1}]" for i in range(ROAD_SIZE)))
 REQUIRED_OUTPUTS = (*State.names(), "delta", "soc", "f_x", "f_y", "omega_m", "M_m", "V_batt",
                     "I_batt", "motor_limit")  # fmt: skip
-INPUT_UNITS = dict.fromkeys(Input.names(), "N m") | {"delta_rate": "rad/s", "delta": "rad",
-                                                     "tau": "s"}  # fmt: skip
+# the inputs' units beside the signals' (SIGNAL_UNITS has the torques and delta)
+INPUT_UNITS = SIGNAL_UNITS | {"delta_rate": "rad/s", "tau": "s"}
 # integrated or computed by the workbench where the map leaves them out
 PATH = ("psi_ref", "x_ref", "y_ref")
 _OUT = {name: i for i, name in enumerate(OUTPUTS)}
-BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 class PlantFmuError(ValueError):
@@ -255,7 +254,7 @@ class FmuPlantLoop:
             s[Sim.delta] = self.delta
         if not self.mu_mapped:  # the road the study states: the FMU's own cannot be seen
             out[_OUT["mu_mean"]] = road[0]
-            for w in ("1r", "1l", "2r", "2l"):
+            for w in WHEEL_LABELS:
                 out[_OUT[f"mu_{w}"]] = road[0]
         if self.own["r_des"] or self.own["beta_ref"]:
             r_des, beta_ref = reference_model(

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from workbench.studies.style import LINE_STYLES, family_colour, legend_outside
+from workbench.studies.style import LINE_STYLES, family_colour, legend_outside, variants
 
 ENERGY = "recuperated_energy_J"
 DEVIATION = "max_deviation_m"
@@ -81,10 +81,8 @@ def friction_sweep_figure(summary: pd.DataFrame, path: Path, save) -> bool:
     if ok["mu"].nunique() < 2:
         return False
     decels = sorted(ok["decel_cmd"].unique())
-    tunings: dict[str, list[str]] = {}
-    for controller, tuning in zip(ok.controller, ok.tuning, strict=True):
-        if tuning not in tunings.setdefault(controller, []):
-            tunings[controller].append(tuning)
+    pairs = list(zip(ok.controller, ok.tuning, strict=True))
+    number = dict(zip(pairs, variants(pairs), strict=True))
     fig, axes = plt.subplots(2, len(decels), figsize=(4.2 * len(decels), 7), sharex=True,
                              squeeze=False)  # fmt: skip
     for j, decel in enumerate(decels):
@@ -93,7 +91,7 @@ def friction_sweep_figure(summary: pd.DataFrame, path: Path, save) -> bool:
         ):
             runs = runs.sort_values("mu")
             label = f"{controller}/{tuning}"
-            line = LINE_STYLES[tunings[controller].index(tuning) % len(LINE_STYLES)]
+            line = LINE_STYLES[number[(controller, tuning)] % len(LINE_STYLES)]
             style = {"color": family_colour(controller), "ls": line, "marker": "o", "ms": 4}
             axes[0, j].plot(runs["mu"], runs[ENERGY] / 1e3, label=label, **style)
             axes[1, j].plot(runs["mu"], runs[DEVIATION], **style)

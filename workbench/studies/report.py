@@ -26,7 +26,6 @@ from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
 from workbench.studies.style import (
-    LINE_STYLES,
     Curve,
     braking_start,
     curves,
@@ -191,8 +190,8 @@ def _energy(scenario: str, runs: list[Curve]) -> plt.Figure:
         braking = max(float(tr["E_braking"].iloc[-1] - base["E_braking"]), 0.0) / 1e3
         recuperated = max(float(tr["E_recuperated"].iloc[-1] - base["E_recuperated"]), 0.0) / 1e3
         ax.bar(i, braking, color=c.colour, alpha=0.3, width=0.8)
-        ax.bar(i, recuperated, color=c.colour, width=0.55, hatch=HATCHES[LINE_STYLES.index(
-            c.linestyle) % len(HATCHES)])  # fmt: skip
+        hatch = HATCHES[c.variant % len(HATCHES)]
+        ax.bar(i, recuperated, color=c.colour, width=0.55, hatch=hatch)
         if braking > 0:
             ax.text(i, recuperated, f"{100 * recuperated / braking:.0f} %", ha="center",
                     va="bottom", fontsize=7)  # fmt: skip

@@ -25,7 +25,7 @@ import sys
 import tempfile
 import time
 import traceback
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -474,33 +474,39 @@ def run_s(spec: RunSpec, measured: Measured | None = None) -> float:
     return steps * (plant + step) * 1e-6
 
 
+def machine_costs(out_dir: Path) -> Measured:
+    """:func:`measured_costs` of the runs this machine has stored: in ``out_dir`` and in the
+    folders of ``results/``."""
+    return measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+
+
+def _build_s(spec: RunSpec, measured: Measured | None) -> float:
+    """The configuration's latest measured build, else its family's cold compile
+    (:attr:`controllers.registry.ControllerSpec.build_s`)."""
+    known = measured.build_s.get(_config(spec.controller, spec.tuning)) if measured else None
+    if known is not None:
+        return known
+    family = CONTROLLERS[spec.controller]
+    return family.build_s(family.tuning.model_validate(spec.tuning))
+
+
 def estimated_wall_s(specs: list[RunSpec], jobs: int, measured: Measured | None = None) -> float:
     """The wall time of running ``specs`` on ``jobs`` workers and writing the report [s]: the
-    runs (:func:`run_s`) and every worker's builds of the controllers it meets (the latest
-    measured build of the configuration, else the family's cold compile,
-    :attr:`controllers.registry.ControllerSpec.build_s`) shared out over the workers, the
-    workers' and the client's start, and the report's figures."""
+    runs (:func:`run_s`) and every worker's builds of the configurations it meets
+    (:func:`_build_s`) shared out over the workers, the workers' and the client's start, and
+    the report's figures."""
     if not specs:
         return 0.0
     workers = max(1, min(jobs, len(specs)))
     runs = sum(run_s(spec, measured) for spec in specs)
-    configs: dict[str, tuple[float, int]] = {}
-    for spec in specs:
-        family = CONTROLLERS[spec.controller]
-        key = _config(spec.controller, spec.tuning)
-        if key not in configs:
-            known = measured.build_s.get(key) if measured else None
-            cold = family.build_s(family.tuning.model_validate(spec.tuning))
-            configs[key] = (cold if known is None else known, 0)
-        build, count = configs[key]
-        configs[key] = (build, count + 1)
+    configs = Counter(_config(spec.controller, spec.tuning) for spec in specs)
+    one = {_config(spec.controller, spec.tuning): spec for spec in specs}  # one tuning each
     # a worker builds each configuration it runs once: min(workers, its runs) builds of each
-    builds = sum(build * min(workers, count) for build, count in configs.values())
-    scenarios = {(spec.scenario.name, spec.information_name) for spec in specs}
-    figures = 6 * len({name for name, _ in scenarios}) + sum(
-        1 for spec in {(s.scenario.name, s.information_name): s for s in specs}.values()
-        if spec.information.uses_estimator
-    )  # fmt: skip
+    builds = sum(_build_s(one[key], measured) * min(workers, n) for key, n in configs.items())
+    # six figures per scenario, and an estimation figure per scenario and estimating condition
+    conditions = {(spec.scenario.name, spec.information_name): spec for spec in specs}
+    figures = 6 * len({name for name, _ in conditions})
+    figures += sum(spec.information.uses_estimator for spec in conditions.values())
     start = CLIENT_START_S + WORKER_START_S * (workers > 1)
     return (runs + builds) / workers + start + FIGURE_S * figures
 

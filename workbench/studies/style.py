@@ -44,34 +44,43 @@ def family_colour(family: str) -> str:
 
 @dataclass(frozen=True)
 class Curve:
-    """One run as a figure draws it."""
+    """One run as a figure draws it: ``variant`` numbers its family's tunings (conditions,
+    seeds) in the order they came."""
 
     label: str
     family: str
     colour: str
-    linestyle: Any
+    variant: int
     trace: pd.DataFrame
 
+    @property
+    def linestyle(self) -> Any:
+        """The variant's line style."""
+        return LINE_STYLES[self.variant % len(LINE_STYLES)]
 
-def variant(row: Any) -> tuple:
-    """What tells a family's runs apart in a study: tuning, condition, seed."""
-    return (row.tuning, getattr(row, "information", "truth"), getattr(row, "seed", 0))
+
+def variants(keys: Iterable[tuple[str, Any]]) -> list[int]:
+    """For each (family, variant key): its variant's number within its family, in the order
+    the keys first come."""
+    seen: dict[str, list[Any]] = {}
+    numbers = []
+    for family, key in keys:
+        known = seen.setdefault(family, [])
+        if key not in known:
+            known.append(key)
+        numbers.append(known.index(key))
+    return numbers
 
 
 def curves(rows: Iterable[tuple[Any, str, pd.DataFrame]]) -> list[Curve]:
-    """(summary row, label, time series) -> curves, each family's variants styled in the order
-    they come."""
-    seen: dict[str, list[tuple]] = {}
-    out = []
-    for row, label, trace in rows:
-        family = str(row.controller)
-        variants = seen.setdefault(family, [])
-        key = variant(row)
-        if key not in variants:
-            variants.append(key)
-        style = LINE_STYLES[variants.index(key) % len(LINE_STYLES)]
-        out.append(Curve(label, family, family_colour(family), style, trace))
-    return out
+    """(summary row, label, time series) -> curves; a family's variants are its runs' tunings,
+    conditions and seeds."""
+    rows = list(rows)
+    keys = [(str(row.controller), (row.tuning, getattr(row, "information", "truth"),
+                                   getattr(row, "seed", 0))) for row, _, _ in rows]  # fmt: skip
+    return [Curve(label, family, family_colour(family), number, trace)
+            for (row, label, trace), (family, _), number in zip(rows, keys, variants(keys),
+                                                                 strict=True)]  # fmt: skip
 
 
 def panels(all_curves: list[Curve]) -> list[tuple[str, list[Curve]]]:

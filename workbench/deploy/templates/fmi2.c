@@ -253,42 +253,20 @@ static fmi2Status refuse(fmi2Component c, const char* what) {
     return fmi2Error;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2GetInteger (every variable is Real)") : fmi2OK;
-}
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2GetBoolean (every variable is Real)") : fmi2OK;
-}
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2GetString (every variable is Real)") : fmi2OK;
-}
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2SetInteger (every variable is Real)") : fmi2OK;
-}
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2SetBoolean (every variable is Real)") : fmi2OK;
-}
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
-    (void)vr;
-    (void)value;
-    return nvr ? refuse(c, "fmi2SetString (every variable is Real)") : fmi2OK;
-}
+/* every variable is Real: the Integer, Boolean and String accessors refuse any variable */
+#define NOT_REAL(name, type, qualifier)                                                      \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,               \
+                    qualifier type value[]) {                                                 \
+        (void)vr;                                                                            \
+        (void)value;                                                                         \
+        return nvr ? refuse(c, #name " (every variable is Real)") : fmi2OK;                  \
+    }
+NOT_REAL(fmi2GetInteger, fmi2Integer, )
+NOT_REAL(fmi2GetBoolean, fmi2Boolean, )
+NOT_REAL(fmi2GetString, fmi2String, )
+NOT_REAL(fmi2SetInteger, fmi2Integer, const)
+NOT_REAL(fmi2SetBoolean, fmi2Boolean, const)
+NOT_REAL(fmi2SetString, fmi2String, const)
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* state) {
     (void)state;
     return refuse(c, "fmi2GetFMUstate");
@@ -349,30 +327,21 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     (void)value;
     return refuse(c, "fmi2GetRealOutputDerivatives");
 }
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* value) {
-    (void)s;
-    (void)value;
-    return refuse(c, "fmi2GetStatus (the FMU steps synchronously)");
-}
+/* the FMU steps synchronously: no status to ask of it but the last successful time */
+#define NO_STATUS(name, type)                                                                \
+    fmi2Status name(fmi2Component c, const fmi2StatusKind s, type* value) {                  \
+        (void)s;                                                                             \
+        (void)value;                                                                         \
+        return refuse(c, #name);                                                             \
+    }
+NO_STATUS(fmi2GetStatus, fmi2Status)
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+NO_STATUS(fmi2GetBooleanStatus, fmi2Boolean)
+NO_STATUS(fmi2GetStringStatus, fmi2String)
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* value) {
     if (s == fmi2LastSuccessfulTime) {
         *value = ((Instance*)c)->time;
         return fmi2OK;
     }
     return refuse(c, "fmi2GetRealStatus of anything but fmi2LastSuccessfulTime");
-}
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value) {
-    (void)s;
-    (void)value;
-    return refuse(c, "fmi2GetIntegerStatus");
-}
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value) {
-    (void)s;
-    (void)value;
-    return refuse(c, "fmi2GetBooleanStatus");
-}
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* value) {
-    (void)s;
-    (void)value;
-    return refuse(c, "fmi2GetStringStatus");
 }
