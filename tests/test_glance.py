@@ -1,5 +1,6 @@
 """The comparison at a glance: the verdict is computed from the table's own numbers, and the C
-step times come from a bench file given with --bench (a bad one is the one-paragraph error)."""
+step times come from the study's own runs replayed through the C packages, or from a bench file
+given with --bench (a bad one is the one-paragraph error)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pandas as pd
 from typer.testing import CliRunner
 
 from workbench.cli import app
-from workbench.studies.glance import C_TIMES_FILE, glance_lines
+from workbench.studies.glance import C_REPLAY_FILE, C_TIMES_FILE, glance_lines
 
 runner = CliRunner()
 
@@ -71,7 +72,7 @@ def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_p
     study.write_text(STUDY)
     result = runner.invoke(app, ["run", str(study), "--out", str(out), "--jobs", "1"])
     assert result.exit_code == 0, result.output
-    assert "C: run `workbench bench`" in (out / "report.md").read_text()
+    assert "or give a `workbench bench` `bench.json`" in (out / "report.md").read_text()
     bench = _bench(tmp_path / "bench.json", [("friction_only_py", "friction_only", None),
                                              ("phased", "phased_regen", (7.25, 31.0))])  # fmt: skip
     result = runner.invoke(app, ["report", str(out), "--bench", str(bench)])
@@ -80,7 +81,7 @@ def test_the_c_column_comes_from_the_bench_file_and_stays_with_the_results(tmp_p
     assert runner.invoke(app, ["report", str(out)]).exit_code == 0
     lines = (out / "report.md").read_text().splitlines()
     phased = next(line for line in lines if line.startswith("| phased_regen"))
-    assert phased.endswith("| 7.2 / 31 (phased) |")  # no C for friction_only: a dash
+    assert phased.endswith("| 7.2 / 31 (bench: phased) |")  # none for friction_only: a dash
     assert next(line for line in lines if line.startswith("| friction_only")).endswith("| – |")
 
 
@@ -98,7 +99,7 @@ def test_the_c_column_comes_from_results_bench_without_naming_it(tmp_path, monke
     text = (tmp_path / "out" / "report.md").read_text()
     assert "from `results/bench/bench.json`" in text
     phased = next(line for line in text.splitlines() if line.startswith("| phased_regen"))
-    assert phased.endswith("| 7.2 / 31 (phased) |")
+    assert phased.endswith("| 7.2 / 31 (bench: phased) |")
 
 
 def test_a_bad_bench_file_is_one_paragraph_and_nothing_is_written(tmp_path):
@@ -140,3 +141,54 @@ def test_over_seeds_one_row_per_controller_and_condition_and_the_worst_seed_deci
             "3 seeds |") in text  # fmt: skip
     assert "- `s1`: most energy within 1 m: **nmpc / t [estimated]** (80.0 kJ, 0.90 m)." in text
     assert "the verdict takes the mean energy" in text
+
+
+def test_the_c_column_is_the_study_s_own_run_replayed_through_the_c_package(tmp_path, monkeypatch):
+    """The SDRE's C package replays the study's run with the largest deceleration (scenario
+    a); the harness sees exactly the samples the run's Python step made through its step
+    Function (every sample but the cold starts) and reproduces its results; the cell says so,
+    and a bench file's figure is not used for a row the study measured itself."""
+    monkeypatch.chdir(tmp_path)
+    _bench(tmp_path / "bench.json", [("sdre_bench", "sdre", (1.0, 2.0)),
+                                     ("phased", "phased_regen", (7.25, 31.0))])  # fmt: skip
+    (tmp_path / "glance.yaml").write_text(
+        STUDY + "  - name: sdre\n    tunings: {Q2: {preset: Q2}}\n"
+    )
+    args = ["run", "glance.yaml", "--out", "out", "--jobs", "1", "--bench", "bench.json"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    replayed = json.loads((tmp_path / "out" / C_REPLAY_FILE).read_text())["replayed"]
+    assert [(r["controller"], r["tuning"], r["scenario"]) for r in replayed] == [
+        ("sdre", "Q2", "a")
+    ]
+    own = replayed[0]
+    assert own["within"] and own["max_rel_error"] < 1e-9 and 0 < own["median_us"] <= own["max_us"]
+    trace = pd.read_parquet(tmp_path / "out" / "runs" / f"{own['run_id']}.parquet")
+    stepped = trace["controller_status"].isin(["ok", "clipped"]).sum()  # not "restart"
+    assert own["samples"] == stepped
+    text = (tmp_path / "out" / "report.md").read_text()
+    sdre = next(line for line in text.splitlines() if line.startswith("| sdre / Q2"))
+    assert sdre.endswith(f"| {own['median_us']:.1f} / {own['max_us']:.0f} (replay: `a`) |")
+    phased = next(line for line in text.splitlines() if line.startswith("| phased_regen"))
+    assert phased.endswith("| 7.2 / 31 (bench: phased) |")
+    assert "C (replay)" in text and "C (bench)" in text
+
+
+def test_the_replayed_run_is_the_truth_condition_s_largest_deceleration_first_seed():
+    from types import SimpleNamespace
+
+    from workbench.deploy.replay import replayed_runs
+
+    def spec(i, controller, info, seed):
+        return SimpleNamespace(run_id=str(i), controller=controller, tuning_name="t",
+                               information_name=info, seed=seed)  # fmt: skip
+
+    runs = [(0, "sdre", "estimated", 1, 1.72, "ok"), (1, "sdre", "truth", 1, 1.18, "ok"),
+            (2, "sdre", "truth", 2, 1.72, "ok"), (3, "sdre", "truth", 1, 1.72, "ok"),
+            (4, "sdre", "truth", 1, 2.0, "failed"), (5, "phased_regen", "truth", 1, 1.72, "ok"),
+            (6, "nmpc", "estimated", 1, 1.0, "ok")]  # fmt: skip
+    loaded = SimpleNamespace(runs=[spec(i, c, info, seed) for i, c, info, seed, _, _ in runs])
+    summary = pd.DataFrame([{"run_id": str(i), "decel_cmd": d, "status": st}
+                            for i, *_, d, st in runs])  # fmt: skip
+    chosen = replayed_runs(loaded, summary)  # type: ignore[arg-type]
+    assert [s.run_id for s in chosen] == ["3", "6"]  # no C for phased_regen

@@ -109,6 +109,11 @@ BENCH_OPTION = typer.Option(
     "`workbench bench` has written one."
 )
 DEFAULT_BENCH = Path("results/bench/bench.json")  # where `workbench bench` writes by default
+C_REPLAY_OPTION = typer.Option(
+    "--c-replay/--no-c-replay",
+    help="After the runs, build each deployable controller's C package (once per machine) and "
+    "time its step on one of the study's own runs: the at-a-glance table's C column.",
+)
 
 
 @app.command()
@@ -122,6 +127,7 @@ def run(
     executor: Annotated[str, EXECUTOR_OPTION] = "local",
     scheduler: Annotated[str | None, SCHEDULER_OPTION] = None,
     bench: Annotated[Path | None, BENCH_OPTION] = None,
+    c_replay: Annotated[bool, C_REPLAY_OPTION] = True,
 ) -> None:
     """Run a study: summary.csv, runs/<run_id>.parquet and report.md with its plots. Runs that
     already have a result in the output folder are not run again."""
@@ -171,6 +177,8 @@ def run(
             _fail(f"--scheduler {scheduler}: {exc}")
         except OSError as exc:  # the output folder: permissions, a full disk
             _fail(f"cannot write the results to {out_dir}: {exc}")
+        if c_replay:
+            _replay_c(loaded, summary, out_dir, jobs, progress)
     write_paper_values(loaded.study.paper_values, out_dir)
     write_estimator(loaded, out_dir)
     if bench is not None and c_times is not None:
@@ -187,6 +195,18 @@ def run(
                 highlight=False,
             )
         raise typer.Exit(code=1)
+
+
+def _replay_c(loaded, summary, out_dir: Path, jobs: int, progress) -> None:
+    """The C column: each deployable controller and tuning's C step on one of the study's
+    runs (:mod:`workbench.deploy.replay`), with a progress line per phase."""
+    from workbench.deploy.replay import replay_study, replayed_runs
+
+    specs = replayed_runs(loaded, summary)
+    if specs:
+        tasks = {"recorded": progress.add_task("C packages, runs recorded", total=len(specs)),
+                 "replayed": progress.add_task("C steps replayed", total=len(specs))}  # fmt: skip
+        replay_study(specs, out_dir, jobs, lambda phase: progress.advance(tasks[phase]))
 
 
 @app.command()

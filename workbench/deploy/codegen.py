@@ -307,15 +307,20 @@ def write_package(
     for name, text in files.items():
         with atomic_path(out / name) as tmp:
             tmp.write_text(text)
-    head = np.array([len(trace.args), trace.args.shape[1], trace.results.shape[1]], dtype=float)
-    with atomic_path(out / "trace.bin") as tmp:
-        np.concatenate([head, np.hstack([trace.args, trace.results]).ravel()]).astype("<f8").tofile(
-            tmp
-        )
+    write_trace(trace, out / "trace.bin")
     listed = {name: _sha(out / name) for name in [*files, "trace.bin"]}
     manifest = {"fingerprint": fingerprint(config), "config": config, "meta": meta, "files": listed}
     with atomic_path(out / "manifest.json") as tmp:
         tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def write_trace(trace: Trace, path: Path) -> None:
+    """``trace`` as the harness reads it (atomically): the samples, the argument and the
+    result sizes, then each sample's arguments and results, little-endian doubles."""
+    head = np.array([len(trace.args), trace.args.shape[1], trace.results.shape[1]], dtype=float)
+    rows = np.hstack([trace.args, trace.results]).ravel()
+    with atomic_path(path) as tmp:
+        np.concatenate([head, rows]).astype("<f8").tofile(tmp)
 
 
 def _dense(f: ca.Function) -> ca.Function:
@@ -346,10 +351,11 @@ def build(out: Path) -> None:
     subprocess.run(["make", "-s", "-C", str(out)], check=True, capture_output=True, text=True)
 
 
-def check(out: Path, repeats: int = 1) -> dict:
-    """Run the harness on the package's trace; its JSON line, plus ``ok`` (within tolerance)."""
+def check(out: Path, repeats: int = 1, trace: Path | None = None) -> dict:
+    """Run the harness on the package's trace (or on ``trace``, another of its step's, written
+    by :func:`write_trace`); its JSON line, plus ``ok`` (within tolerance)."""
     proc = subprocess.run(
-        [str(out / "harness"), str(out / "trace.bin"), str(repeats)],
+        [str(out / "harness"), str(trace or out / "trace.bin"), str(repeats)],
         capture_output=True,
         text=True,
     )

@@ -16,6 +16,7 @@ from workbench.files import atomic_path
 # deviation stays within 1.0 m keeps (about) its lane. The verdict's limit, stated in the report.
 LANE_DEVIATION_M = 1.0
 C_TIMES_FILE = "c_step_times.json"  # in a study's output folder, from `--bench FILE`
+C_REPLAY_FILE = "c_replay.json"  # in a study's output folder, from workbench.deploy.replay
 
 
 def c_step_times(bench: dict) -> dict[str, dict]:
@@ -62,6 +63,43 @@ def _c_times(out_dir: Path) -> tuple[dict[str, dict], str] | None:
     return stored["families"], stored["source"]
 
 
+def _replayed(out_dir: Path) -> dict[tuple[str, str], dict]:
+    """The study's C steps replayed on its own runs (``c_replay.json``), by controller and
+    tuning."""
+    path = out_dir / C_REPLAY_FILE
+    if not path.is_file():
+        return {}
+    rows = json.loads(path.read_text())["replayed"]
+    return {(row["controller"], row["tuning"]): row for row in rows}
+
+
+def _c_cell(controller: str, tuning: str, replayed: dict, bench: dict) -> str:
+    """The C step's median / max [µs] and where it comes from: the study's own run replayed,
+    else the family's bench entry, else none."""
+    own = replayed.get((controller, tuning))
+    if own is not None and not own["reason"]:
+        off = own.get("max_torque_error_Nm", math.nan)
+        differs = "" if own["within"] else f"; C ≠ Python: torques up to {off:.2g} N m apart"
+        run = own["scenario"] + ("" if own["information"] == "truth" else f", {own['information']}")
+        return f"{own['median_us']:.1f} / {own['max_us']:.0f} (replay: `{run}`{differs})"
+    c = bench.get(controller)
+    return f"{c['median']:.1f} / {c['max']:.0f} (bench: {c['entry']})" if c else "–"
+
+
+PYTHON_STEP = (
+    "Python step: the controller's `step` as the study's closed loop calls it, in a worker "
+    "process: its compiled CasADi step plus the Python around it (the arguments converted for "
+    "each CasADi call, the checks, the bookkeeping; for a two-stage on OSQP or Clarabel the "
+    "solver's Python interface), median / max over the scenarios' samples (a worker's first "
+    "call loads the compiled code: the max)."
+)
+C_REPLAYED = (
+    "C (replay): the controller's generated C package, its step alone in the package's "
+    "harness, replayed on the study's run named (the truth condition's, largest deceleration, "
+    "first seed; `workbench.deploy.replay`), per sample the fastest of the replays; it "
+    "reproduces the Python step's results there within the package's tolerance unless the "
+    "cell says otherwise."
+)
 SEED_RULE = (
     "Where a condition runs several noise seeds, its row is their distribution: mean energy "
     "(min–max) · the worst seed's deviation (mean) · the worst side slip; the verdict takes "
@@ -142,8 +180,9 @@ def glance_lines(
 ) -> list[str]:
     """The section: one row per controller and tuning, one column per scenario (recuperated
     energy, max deviation, max side slip, and the share of the bound where computed), the
-    Python step's median / max solve time and the generated C step's (where the study was
-    given a bench file, :func:`write_c_times`), then the verdict of each scenario."""
+    Python step's median / max solve time and the generated C step's (replayed on the study's
+    own run, ``c_replay.json``, else from a bench file, :func:`write_c_times`), then the
+    verdict of each scenario and the C steps that could not be measured."""
     runs = summary[summary["manoeuvre"].isna()] if "manoeuvre" in summary.columns else summary
     if runs.empty or runs["scenario"].nunique() * runs.apply(label, axis=1).nunique() < 2:
         return []
@@ -152,27 +191,32 @@ def glance_lines(
     scenarios = list(dict.fromkeys(runs["scenario"]))
     stored = _c_times(out_dir)
     c_times, source = stored if stored else ({}, "")
+    replayed = _replayed(out_dir)
     header = ["controller", *(f"`{s}`" for s in scenarios), "Python step median / max [µs]",
               "C step median / max [µs]"]  # fmt: skip
+    about_c = [PYTHON_STEP]
+    if replayed:
+        about_c.append(C_REPLAYED)
     if stored:
-        about_c = (f"C: the family's generated step replayed by `workbench bench` on the "
-                   f"paper's scenario 2 (its bench entry in brackets; from `{source}`)."
-                   )  # fmt: skip
-    else:
-        about_c = ("C: run `workbench bench`, then give its `bench.json` to `workbench run` or "
-                   "`workbench report` with `--bench`.")  # fmt: skip
+        about_c.append(f"C (bench): the family's generated step replayed by `workbench "
+                       f"bench` on the paper's scenario 2, its bench entry named (from "
+                       f"`{source}`).")  # fmt: skip
+    if not replayed and not stored:
+        about_c.append("C: `workbench run` replays the study's own runs through each "
+                       "family's C package (skipped here), or give a `workbench bench` "
+                       "`bench.json` with `--bench`.")  # fmt: skip
     lines = ["## At a glance", "",
              "Per scenario: recuperated energy · max path deviation · max side slip (and the "
-             "share of the clairvoyant bound where computed). Python step: median / max over "
-             f"the scenarios' samples. {about_c}" + (f" {SEED_RULE}." if seeded else ""), "",
+             "share of the clairvoyant bound where computed). " + " ".join(about_c)
+             + (f" {SEED_RULE}." if seeded else ""), "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]  # fmt: skip
     labels = runs.apply(label, axis=1)
     for name, group in runs.groupby(labels, sort=False):
         cells = {row.scenario: _cell(row) for _, row in group.iterrows()}
         timing = (f"{group['solve_time_median_us'].median():.0f} / "
                   f"{group['solve_time_max_us'].max():.0f}")  # fmt: skip
-        c = c_times.get(str(group["controller"].iloc[0]))
-        c_timing = f"{c['median']:.1f} / {c['max']:.0f} ({c['entry']})" if c else "–"
+        first = group.iloc[0]
+        c_timing = _c_cell(str(first.controller), str(first.tuning), replayed, c_times)
         row = [str(name), *(cells.get(s, "") for s in scenarios), timing, c_timing]
         lines.append("| " + " | ".join(row) + " |")
     lines += [
@@ -183,4 +227,8 @@ def glance_lines(
     ]
     for scenario, group in runs.groupby("scenario", sort=False):
         lines.append(f"- `{scenario}`: {verdict(group, label)}.")
+    unmeasured = [r for r in replayed.values() if r["reason"]]
+    if unmeasured:
+        lines += ["", "C steps not measured:", ""]
+        lines += [f"- {r['controller']} / {r['tuning']}: {r['reason']}" for r in unmeasured]
     return [*lines, ""]

@@ -49,7 +49,7 @@ from workbench.sim.metrics import (
     with_deviation,
 )
 from workbench.sim.scenarios import resolve_driver
-from workbench.sim.simulator import Simulator
+from workbench.sim.simulator import RunResult, Simulator
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import RunSpec
 from workbench.studies.record import run_record
@@ -99,7 +99,7 @@ def _simulator(spec: RunSpec) -> tuple[CarModel, Simulator]:
     return _cached(_WORKER_CACHE, key, build)
 
 
-def _ecu(spec: RunSpec) -> CarModel:
+def ecu_model(spec: RunSpec) -> CarModel:
     """The ECU's own model: the plant's unless the condition names controller_params."""
     if spec.controller_params is not None and spec.controller_params_sha256 is not None:
         return _car(spec.controller_params, spec.controller_params_sha256)
@@ -113,11 +113,11 @@ def _chain(spec: RunSpec) -> InformationChain:
     ecu = spec.controller_params_sha256 or spec.params_sha256
     key = "|".join([ecu, *(part.model_dump_json() for part in parts)])
     return _cached(_CHAINS, key, lambda: InformationChain(
-        spec.information, _ecu(spec), sensors, spec.estimator, spec.simulation.sample_time
+        spec.information, ecu_model(spec), sensors, spec.estimator, spec.simulation.sample_time
     ))  # fmt: skip
 
 
-def _controller(spec: RunSpec) -> Controller:
+def study_controller(spec: RunSpec) -> Controller:
     """The run's controller, built once per worker, family, tuning and ECU model (an NMPC's
     solver takes ~1.5 s to build, a two-stage's gain schedule ~0.1 s); the simulator resets
     it at the start of every run, which makes it a new one's equal (tested)."""
@@ -125,7 +125,17 @@ def _controller(spec: RunSpec) -> Controller:
     tuning = family.tuning.model_validate(spec.tuning)
     ecu = spec.controller_params_sha256 or spec.params_sha256
     key = "|".join([spec.controller, ecu, tuning.model_dump_json()])
-    return _cached(_CONTROLLERS, key, lambda: family.build(_ecu(spec), tuning))
+    return _cached(_CONTROLLERS, key, lambda: family.build(ecu_model(spec), tuning))
+
+
+def simulate(spec: RunSpec, controller: Controller) -> RunResult:
+    """``spec``'s run with ``controller`` (the run's, or one standing in for it: a recorder),
+    on the worker's car, closed loop and information chain; the solvers' own printing
+    silenced."""
+    car, simulator = _simulator(spec)
+    with native_stdout_silenced():
+        return simulator.run(resolve_driver(car, spec.scenario), controller,
+                             information=_chain(spec), seed=spec.seed)  # fmt: skip
 
 
 def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
@@ -267,15 +277,14 @@ def outcome(spec: RunSpec) -> Outcome:
     record: dict[str, object] = {"run_id": spec.run_id}
     trace = None
     try:
-        car, simulator = _simulator(spec)
+        car = _simulator(spec)[0]
         record = run_record(spec, car.params, spec.controller_params)
         driver = resolve_driver(car, spec.scenario)
         started = time.perf_counter()
-        controller = _controller(spec)
+        controller = study_controller(spec)
         # what building it cost this worker (0 where it had it): the estimate's calibration
         record["controller_build_s"] = time.perf_counter() - started
-        with native_stdout_silenced():
-            result = simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
+        result = simulate(spec, controller)
         simulated = True
         trace = _time_series(spec, result)
         return Outcome(_evaluated(spec, car, driver, result, trace), record, trace)
