@@ -23,9 +23,9 @@ from models.smooth import Expr
 
 
 class Tuning(BaseModel):
-    """Base of every controller's tuning: frozen, unknown keys rejected."""
+    """Base of every controller's tuning: frozen, unknown keys rejected, every number finite."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 @dataclass(frozen=True)

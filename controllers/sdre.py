@@ -45,7 +45,7 @@ wheel, which then locks (the plant has no ABS) and stays locked.
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
@@ -72,15 +72,19 @@ class Penalty(Tuning):
     sigma: float = Field(gt=0.0, description="width of the penalty, in the units of h [h]")
 
 
+Weight = Annotated[float, Field(ge=0.0)]  # a state weight: 0 leaves the state free
+Positive = Annotated[float, Field(gt=0.0)]  # an input weight: R must be positive definite
+
+
 class SDRETuning(Tuning):
     """Weights, scaling, iteration limit and the constraint penalties of the SDRE controller."""
 
-    Q: tuple[float, float, float, float, float] = Field(
+    Q: tuple[Weight, Weight, Weight, Weight, Weight] = Field(
         default=(1.0, 0.01, 0.01, 0.001, 0.0),
         description="state weights on the errors of u_f, v, r, phi, dphi (the paper's Q) "
         "[per squared SI unit of each state; r, phi, dphi in angle_unit]",
     )
-    R: tuple[float, float, float, float, float] = Field(
+    R: tuple[Positive, Positive, Positive, Positive, Positive] = Field(
         default=(1.0, 1.0, 1.0, 1.0, 0.05),
         description="input weights on M_fr1r, M_fr1l, M_fr2r, M_fr2l, M_rb (the paper's R) "
         "[1/torque_unit^2]",

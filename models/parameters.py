@@ -27,7 +27,10 @@ class ParameterError(ValueError):
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+    # every number finite: a NaN or an infinity in a parameter file is reported, never run
+    model_config = ConfigDict(
+        frozen=True, extra="forbid", arbitrary_types_allowed=True, allow_inf_nan=False
+    )
 
 
 def _range(lo: float, hi: float, *, strict_lo: bool = True) -> Any:

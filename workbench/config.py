@@ -6,9 +6,10 @@ from pydantic import BaseModel, ConfigDict, Discriminator
 
 
 class Strict(BaseModel):
-    """Frozen, unknown keys forbidden."""
+    """Frozen, unknown keys forbidden, every number finite (a NaN or an infinity in a study,
+    fit or tune file is a mistake, reported with its field, never a run)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 def by_kind(default: str = "") -> Discriminator:

@@ -153,6 +153,17 @@ class Patch(Strict):
     s_min: float | None = Field(default=None, ge=0.0)
     s_max: float | None = Field(default=None, ge=0.0)
 
+    @model_validator(mode="after")
+    def _holds_a_point(self) -> Patch:
+        for axis in "xys":
+            lo, hi = getattr(self, f"{axis}_min"), getattr(self, f"{axis}_max")
+            if lo is not None and hi is not None and not lo < hi:
+                raise ValueError(
+                    f"{axis}_min {lo:g} must be below {axis}_max {hi:g}: the patch would "
+                    "hold no point"
+                )
+        return self
+
 
 class Road(Strict):
     """Friction patches on top of the scenario's uniform ``mu``."""
@@ -221,6 +232,18 @@ class Scenario(Strict):
             raise ValueError("start: steady needs an open-loop steering profile, not a driver")
         if self.deviation_reference == "driver_path" and self.driver is None:
             raise ValueError("deviation_reference: driver_path needs a driver")
+        if self.braking.decel > 0.0 and self.braking.t_start >= self.duration:
+            raise ValueError(
+                f"braking.t_start {self.braking.t_start:g} s is not before the end of the run "
+                f"(duration {self.duration:g} s): the car would never brake (a run without "
+                "braking has decel 0)"
+            )
+        steering = self.steering
+        if isinstance(steering, SteeringProfile) and steering.t_start >= self.duration:
+            raise ValueError(
+                f"steering.t_start {steering.t_start:g} s is not before the end of the run "
+                f"(duration {self.duration:g} s): the steering would never start"
+            )
         return self
 
     @property

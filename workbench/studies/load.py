@@ -124,6 +124,17 @@ class Sweep(Strict):
                     f"axis '{path}' must be 'seed' or start with 'scenario.' or 'tuning.' and "
                     "name a field"
                 )
+        seeds = axes.get("seed")
+        if seeds is not None:
+            bad = (
+                [v for v in seeds if type(v) is not int or v < 0]
+                if isinstance(seeds, list)
+                else [seeds]
+            )
+            if bad:
+                raise ValueError(
+                    f"axis 'seed' takes whole numbers >= 0 (the sensor noise's seeds), got {bad}"
+                )
         return axes
 
     def points(self) -> list[dict[str, Any]]:
