@@ -196,9 +196,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             {"Q1": {"Q": [1.0, 0.0, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}, "Q2": Q2},
             step_us=constant_cost(170.0),
             space=SDRE_SPACE,
-            # its point, law and step compile for every new tuning (weights are constants of
-            # the generated code): 21 s measured with the other core busy
-            build_s=constant_cost(15.0),
+            # its point, law and step compile for every new tuning or car (weights and car are
+            # constants of the generated code): 7.6 s measured with an empty compile cache and
+            # nothing else running, 6.8 s per configuration and candidate in the paper fit (2
+            # workers; an earlier host: 21 s with the other core busy)
+            build_s=constant_cost(7.0),
             bench=(
                 BenchEntry("sdre", Q2, note="tuning Q2, Kleinman"),
                 BenchEntry(

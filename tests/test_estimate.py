@@ -8,20 +8,26 @@ from __future__ import annotations
 import json
 import os
 import textwrap
+from pathlib import Path
 
 import pytest
+import yaml
 
 from controllers.registry import CONTROLLERS
 from workbench.studies.load import load_study
 from workbench.studies.runner import (
+    CAR_SETUP_S,
     CLIENT_START_S,
     FIGURE_S,
     WORKER_START_S,
+    Measured,
     estimated_wall_s,
     measured_costs,
+    run_kind,
     run_s,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
 STUDY = """\
 name: estimate
 scenarios:
@@ -62,9 +68,9 @@ def measured(tmp_path):
 
 
 def test_the_calibration_is_the_median_cost_per_sample_of_the_ok_runs_by_kind(measured):
-    assert measured.sample_us == {("friction_only", False): pytest.approx(100.0),
-                                  ("sdre", False): pytest.approx(1000.0),
-                                  ("sdre", True): pytest.approx(3000.0)}  # fmt: skip
+    assert measured.sample_us == {("friction_only", False, "open loop"): pytest.approx(100.0),
+                                  ("sdre", False, "open loop"): pytest.approx(1000.0),
+                                  ("sdre", True, "open loop"): pytest.approx(3000.0)}  # fmt: skip
 
 
 def test_the_estimate_adds_the_measured_runs_the_builds_the_starts_and_the_figures(
@@ -79,7 +85,7 @@ def test_the_estimate_adds_the_measured_runs_the_builds_the_starts_and_the_figur
     cost = {("friction_only", False): 100e-6, ("sdre", False): 1000e-6,
             ("sdre", True): 3000e-6, ("friction_only", True): None}  # fmt: skip
     for spec in specs:
-        kind = (spec.controller, spec.information.uses_estimator)
+        kind = (spec.controller, spec.information.uses_estimator)  # no driver steers
         if cost[kind] is not None:
             assert run_s(spec, measured) == pytest.approx(samples[spec.scenario.name] * cost[kind])
     runs = sum(run_s(spec, measured) for spec in specs)
@@ -88,7 +94,9 @@ def test_the_estimate_adds_the_measured_runs_the_builds_the_starts_and_the_figur
     build += CONTROLLERS["friction_only"].build_s(CONTROLLERS["friction_only"].tuning())
     # each configuration runs 4 times (2 scenarios x 2 conditions): each of 2 workers builds it
     figures = 6 * 2 + 2  # per scenario, and one estimation figure per scenario and condition
-    want = (runs + 2 * build) / 2 + CLIENT_START_S + WORKER_START_S + FIGURE_S * figures
+    # one car: each of the 2 workers builds its closed loop once
+    want = (runs + 2 * build + 2 * CAR_SETUP_S) / 2 + CLIENT_START_S + WORKER_START_S
+    want += FIGURE_S * figures
     assert estimated_wall_s(specs, 2, measured) == pytest.approx(want)
     # the calibration moves the estimate: without it the model's costs hold
     assert estimated_wall_s(specs, 2) != pytest.approx(want)
@@ -119,3 +127,115 @@ def test_a_configuration_built_here_before_costs_its_latest_measured_build(tmp_p
     sdre = CONTROLLERS["sdre"]
     saved = sdre.build_s(sdre.tuning.model_validate(q1.tuning)) - 0.7
     assert cold - warm == pytest.approx(saved + run_s(q1) - run_s(q1, measured))
+
+
+def test_a_run_timed_whole_costs_its_whole_time_without_its_builds(tmp_path):
+    """The driver's steady solves, the metrics and the bound count; the car's and the
+    controller's builds do not (they are estimated per worker), and their median is the
+    measured car build; a driver's runs are a kind of their own."""
+    folder = tmp_path / "earlier" / "runs"
+    folder.mkdir(parents=True)
+    for name, (whole, setup, build) in {"a": (3.0, 1.0, 0.5), "b": (2.5, 0.3, 0.2),
+                                        "c": (2.0, 0.01, 0.0)}.items():  # fmt: skip
+        row = {"controller": "sdre", "status": "ok", "wall_time_s": 1.0,
+               "record": {"scenario": {"duration": 10.0}, "tuning": {},
+                          "simulation": {"controller_rate_hz": 100.0}, "run_s": whole,
+                          "setup_s": setup, "controller_build_s": build}}  # fmt: skip
+        (folder / f"{name}.json").write_text(json.dumps(row))
+    # a run stored before runs were timed whole (its simulation alone) is left out of its kind
+    _stored(tmp_path / "earlier", "older", "sdre", "truth", 9.0, 10.0)
+    measured = measured_costs([tmp_path / "earlier"])
+    # per sample: (3 - 1.5), (2.5 - 0.5), (2 - 0.01) s over 1000 samples; the median 1.99 ms
+    assert measured.sample_us[("sdre", False, "open loop")] == pytest.approx(1990.0)
+    assert measured.setup_s == pytest.approx(0.65)  # 1.0 and 0.3; 0.01 s found it built
+    assert measured.build_per_run_s == pytest.approx((1.5 + 0.5 + 0.01) / 3)
+    driven = load_study(ROOT / "studies" / "standard.yaml").runs
+    assert {run_kind(s)[2] for s in driven} == {"iso7975", "sine_with_dwell", "split_mu",
+                                                 "friction_drop"}  # fmt: skip
+
+
+def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp_path):
+    """The paper fit's free gear ratio makes every candidate a new car: each batch's
+    candidates compile their car and controllers (the models' cold builds, or what this fit
+    measured per run before), shared out over the workers; with the steering level alone free
+    the car is the study's, built once per worker and batch."""
+    from workbench.search.fit_file import load_fit
+    from workbench.search.fitting import NEW_CAR_S, _batches, estimated_fit_s
+
+    open_loop = {"sdre": 500.0, "friction_only": 100.0, "phased_regen": 150.0}
+    measured = Measured({(f, False, "open loop"): us for f, us in open_loop.items()}, {}, 0.2)
+    own = Measured({}, {}, 3.0, 2.0)  # this fit before: 2 s of builds per run
+    loaded = load_fit(ROOT / "studies" / "fits" / "paper.yaml")
+    batches = _batches(loaded)
+    n = len(loaded.names)
+    generations = -(-loaded.fit.optimiser.evaluations // loaded.fit.optimiser.population)
+    # the start, its sensitivity (n candidates), the generations, the best, its sensitivity,
+    # the whole study at both: each one batch
+    assert len(batches) == 1 + 1 + generations + 1 + 1 + 2
+    assert sum(k for k, _ in batches) == 1 + n + loaded.fit.optimiser.evaluations + 1 + n + 2
+    want = again = CLIENT_START_S
+    for candidates, specs in batches:
+        configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)): s for s in specs}
+        cold = NEW_CAR_S + sum(
+            CONTROLLERS[s.controller].build_s(CONTROLLERS[s.controller].tuning(**s.tuning))
+            for s in configs.values()
+        )
+        runs = sum(run_s(s, measured) for s in specs)
+        want += candidates * (runs + cold) / 2 + WORKER_START_S
+        again += candidates * (runs + 2.0 * len(specs)) / 2 + WORKER_START_S
+    assert estimated_fit_s(loaded, 2, measured) == pytest.approx(want)
+    assert estimated_fit_s(loaded, 2, measured, own) == pytest.approx(again)
+    data = yaml.safe_load((ROOT / "studies" / "fits" / "paper.yaml").read_text())
+    data["study"] = str(ROOT / "studies" / "paper.yaml")
+    data["parameters"] = {"steering": data["parameters"]["steering"]}  # the scenario's only
+    (tmp_path / "steering.yaml").write_text(yaml.safe_dump(data))
+    steering = load_fit(tmp_path / "steering.yaml")
+    new_cars = sum(k for k, _ in _batches(steering)) * NEW_CAR_S / 2
+    assert estimated_fit_s(steering, 2, measured) < want - new_cars
+
+
+def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypatch):
+    """A family's replays cost their measured build (where the cache has not got its
+    package) and replay cost per sample, read from an earlier study's c_replay.json."""
+    from workbench.deploy import replay
+
+    monkeypatch.setenv("REGEN_WORKBENCH_CACHE", str(tmp_path / "cache"))  # no package built
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    rows = [{"controller": "sdre", "samples": 1000, "build_s": 12.0, "replay_s": 0.03},
+            {"controller": "sdre", "samples": 1000, "build_s": 0.2, "replay_s": 0.06}]  # fmt: skip
+    (earlier / "c_replay.json").write_text(json.dumps({"repeats": 3, "replayed": rows}))
+    c = replay.measured_replays([earlier])
+    assert c == {"sdre": {"build_s": 12.0, "sample_us": pytest.approx(15.0)}}  # 10 and 20 µs
+    path = tmp_path / "study.yaml"
+    path.write_text(textwrap.dedent(STUDY))
+    specs = load_study(path).runs
+    measured = Measured({("sdre", False, "open loop"): 500.0}, {}, None)
+    chosen = replay.replayed_runs(specs)
+    assert [(s.tuning_name, s.scenario.name, s.information_name) for s in chosen] == [
+        ("Q1", "a", "truth"),
+        ("Q2", "a", "truth"),
+    ]  # a and b brake alike: the first
+    sdre = CONTROLLERS["sdre"]
+    prepare = sum(
+        12.0
+        + run_s(s, measured)
+        + 2 * sdre.build_s(sdre.tuning.model_validate(s.tuning))
+        + CAR_SETUP_S
+        for s in chosen
+    )
+    replays = 2 * replay.REPEATS * 400 * 15.0e-6
+    want = prepare / 2 + WORKER_START_S + replays
+    assert replay.estimated_replay_s(specs, 2, measured, [earlier]) == pytest.approx(want)
+
+
+def test_a_run_driven_in_a_way_not_yet_measured_costs_its_family_s_dearest_measured_kind():
+    """An NMPC costs ~10x more per sample in a sine with dwell than in the paper's turn
+    (measured); a split-mu run, never measured, is estimated at the dearer of the two."""
+    specs = load_study(ROOT / "studies" / "standard.yaml").runs
+    split = next(s for s in specs if s.controller == "nmpc" and run_kind(s)[2] == "split_mu")
+    measured = Measured({("nmpc", False, "open loop"): 2500.0,
+                         ("nmpc", False, "sine_with_dwell"): 21000.0}, {})  # fmt: skip
+    steps = split.scenario.duration * split.simulation.controller_rate_hz
+    assert run_s(split, measured) == pytest.approx(steps * 21000e-6)
+    assert run_s(split, Measured({}, {})) == pytest.approx(run_s(split))  # the model's

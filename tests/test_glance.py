@@ -179,16 +179,17 @@ def test_the_replayed_run_is_the_truth_condition_s_largest_deceleration_first_se
 
     from workbench.deploy.replay import replayed_runs
 
-    def spec(i, controller, info, seed):
+    def spec(i, controller, info, seed, decel, manoeuvre=None):
+        scenario = SimpleNamespace(braking=SimpleNamespace(decel=decel), manoeuvre=manoeuvre)
         return SimpleNamespace(run_id=str(i), controller=controller, tuning_name="t",
-                               information_name=info, seed=seed)  # fmt: skip
+                               information_name=info, seed=seed, scenario=scenario)  # fmt: skip
 
-    runs = [(0, "sdre", "estimated", 1, 1.72, "ok"), (1, "sdre", "truth", 1, 1.18, "ok"),
-            (2, "sdre", "truth", 2, 1.72, "ok"), (3, "sdre", "truth", 1, 1.72, "ok"),
-            (4, "sdre", "truth", 1, 2.0, "failed"), (5, "phased_regen", "truth", 1, 1.72, "ok"),
-            (6, "nmpc", "estimated", 1, 1.0, "ok")]  # fmt: skip
-    loaded = SimpleNamespace(runs=[spec(i, c, info, seed) for i, c, info, seed, _, _ in runs])
-    summary = pd.DataFrame([{"run_id": str(i), "decel_cmd": d, "status": st}
-                            for i, *_, d, st in runs])  # fmt: skip
-    chosen = replayed_runs(loaded, summary)  # type: ignore[arg-type]
-    assert [s.run_id for s in chosen] == ["3", "6"]  # no C for phased_regen
+    specs = [spec(0, "sdre", "estimated", 1, 1.72), spec(1, "sdre", "truth", 1, 1.18),
+             spec(2, "sdre", "truth", 2, 1.72), spec(3, "sdre", "truth", 1, 1.72),
+             spec(4, "sdre", "truth", 1, 2.0), spec(5, "phased_regen", "truth", 1, 1.72),
+             spec(6, "nmpc", "estimated", 1, 1.0),
+             spec(7, "nmpc", "truth", 1, 3.0, "iso7975")]  # fmt: skip
+    ok = {"0", "1", "2", "3", "5", "6", "7"}  # 4 failed
+    chosen = replayed_runs(specs, ok)  # type: ignore[arg-type]
+    assert [s.run_id for s in chosen] == ["3", "6"]  # no C for phased_regen, no manoeuvre
+    assert [s.run_id for s in replayed_runs(specs)] == ["4", "6"]  # type: ignore[arg-type]

@@ -155,6 +155,11 @@ def run(
     todo = pending(loaded.runs, out_dir / "runs")
     measured = machine_costs(out_dir)
     estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs, measured)
+    if c_replay:
+        from workbench.deploy.replay import estimated_replay_s
+
+        folders = [out_dir, *sorted(Path("results").glob("*"))]
+        estimate += estimated_replay_s(loaded.runs, jobs, measured, folders)
     console.print(
         f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}; "
         f"{len(loaded.runs) - len(todo)} done already, {len(todo)} to run "
@@ -202,7 +207,7 @@ def _replay_c(loaded, summary, out_dir: Path, jobs: int, progress) -> None:
     runs (:mod:`workbench.deploy.replay`), with a progress line per phase."""
     from workbench.deploy.replay import replay_study, replayed_runs
 
-    specs = replayed_runs(loaded, summary)
+    specs = replayed_runs(loaded.runs, set(summary.loc[summary["status"] == "ok", "run_id"]))
     if specs:
         tasks = {"recorded": progress.add_task("C packages, runs recorded", total=len(specs)),
                  "replayed": progress.add_task("C steps replayed", total=len(specs))}  # fmt: skip
@@ -227,8 +232,8 @@ def fit(
 
     from workbench.search.fit_file import FitError, load_fit
     from workbench.search.fit_report import write_fit
-    from workbench.search.fitting import Evaluator, planned_runs, run_fit
-    from workbench.studies.runner import SchedulerError, machine_costs, run_s
+    from workbench.search.fitting import Evaluator, estimated_fit_s, planned_runs, run_fit
+    from workbench.studies.runner import SchedulerError, machine_costs, measured_costs
 
     mode = _executor(executor, scheduler)
     try:
@@ -237,9 +242,8 @@ def fit(
         _fail(str(exc))
     out_dir = out or loaded.output
     runs = planned_runs(loaded)
-    specs = loaded.specs(loaded.start())
-    measured = machine_costs(out_dir)
-    estimate = sum(run_s(spec, measured) for spec in specs) * runs / len(specs) / jobs
+    own = measured_costs([out_dir / "evaluations"])  # this fit's new cars, where it ran before
+    estimate = estimated_fit_s(loaded, jobs, machine_costs(out_dir), own)
     console = Console(stderr=True)
     console.print(
         f"fit [bold]{loaded.fit.name}[/]: {len(loaded.names)} parameters, {len(loaded.rows)} "

@@ -27,12 +27,13 @@ import json
 import multiprocessing
 import subprocess
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-import pandas as pd
+import numpy as np
 
 from controllers.registry import CONTROLLERS
 from models.compiled import cache_dir
@@ -41,10 +42,15 @@ from workbench.deploy import codegen
 from workbench.deploy.targets import DeployError, deployable, generate
 from workbench.files import atomic_path, digest
 from workbench.studies.glance import C_REPLAY_FILE
-from workbench.studies.load import LoadedStudy, RunSpec
+from workbench.studies.load import RunSpec
 from workbench.studies.runner import (
+    CAR_SETUP_S,
+    WORKER_START_S,
+    Measured,
+    build_s,
     ecu_model,
     native_stdout_silenced,
+    run_s,
     simulate,
     study_controller,
 )
@@ -71,23 +77,27 @@ class Replayed:
     max_torque_error_Nm: float = float("nan")
     within: bool = False
     reason: str = ""
+    # what it took [s]: the package's generation and build (~0 where the cache had it), the
+    # run recorded again, the replays: the estimate's calibration
+    build_s: float = float("nan")
+    record_s: float = float("nan")
+    replay_s: float = float("nan")
 
 
-def replayed_runs(loaded: LoadedStudy, summary: pd.DataFrame) -> list[RunSpec]:
+def replayed_runs(specs: list[RunSpec], ok: set[str] | None = None) -> list[RunSpec]:
     """Per controller and tuning whose family generates C, the run its step is replayed on:
-    among its ``ok`` runs without a manoeuvre, the truth condition's where there is one, then
-    the largest deceleration demand, then the first seed (the study's order)."""
-    by_id = {spec.run_id: spec for spec in loaded.runs}
-    ok = summary[summary["status"] == "ok"]
-    if "manoeuvre" in ok.columns:
-        ok = ok[ok["manoeuvre"].isna()]
+    among its runs without a manoeuvre (those whose ids are in ``ok``, if given: the runs that
+    ended ok), the truth condition's where there is one, then the largest deceleration
+    demand, then the first seed (the study's order)."""
     families = set(deployable())
     chosen: dict[tuple[str, str], tuple[tuple, RunSpec]] = {}
-    for order, row in enumerate(ok.to_dict("records")):
-        spec = by_id.get(str(row["run_id"]))
-        if spec is None or spec.controller not in families:
+    for order, spec in enumerate(specs):
+        if spec.controller not in families or spec.scenario.manoeuvre is not None:
             continue
-        rank = (spec.information_name != "truth", -float(row["decel_cmd"]), spec.seed, order)
+        if ok is not None and spec.run_id not in ok:
+            continue
+        decel = spec.scenario.braking.decel
+        rank = (spec.information_name != "truth", -decel, spec.seed, order)
         key = (spec.controller, spec.tuning_name)
         if key not in chosen or rank < chosen[key][0]:
             chosen[key] = (rank, spec)
@@ -118,29 +128,32 @@ def package_folder(spec: RunSpec) -> Path:
     return cache_dir() / "packages" / f"{spec.controller}-{digest(key)[:16]}"
 
 
-def _prepared(spec: RunSpec, trace_path: Path) -> str:
+def _prepared(spec: RunSpec, trace_path: Path) -> Replayed:
     """Build ``spec``'s package (if the cache has not got it) and record the study's run at
-    ``trace_path``: "" when done, else why not (an error is a reason, never an exception: the
-    study's results stand without it)."""
+    ``trace_path``; a :class:`Replayed` with what that took, or why it failed (an error is a
+    reason, never an exception: the study's results stand without it)."""
+    made = Replayed(spec.controller, spec.tuning_name, spec.run_id, spec.scenario.name,
+                    spec.information_name)  # fmt: skip
+    began = time.perf_counter()
     try:
         folder = package_folder(spec)
         tuning = CONTROLLERS[spec.controller].tuning.model_validate(spec.tuning)
         with _locked(folder), native_stdout_silenced():
             generate(ecu_model(spec), spec.controller, tuning, folder, spec.simulation)
             codegen.build(folder)
+        built = time.perf_counter()
         trace = codegen.record(study_controller(spec), lambda recorder: simulate(spec, recorder))
         codegen.write_trace(trace, trace_path)
     except (DeployError, ValueError, RuntimeError, OSError, subprocess.CalledProcessError) as exc:
-        return f"{type(exc).__name__}: {exc}"
-    return ""
+        return replace(made, reason=f"{type(exc).__name__}: {exc}")
+    return replace(made, build_s=built - began, record_s=time.perf_counter() - built)
 
 
-def _replayed(spec: RunSpec, trace_path: Path, reason: str, repeats: int) -> Replayed:
-    """The package's harness on the recorded run (or the reason it was not recorded)."""
-    made = Replayed(spec.controller, spec.tuning_name, spec.run_id, spec.scenario.name,
-                    spec.information_name, reason=reason)  # fmt: skip
-    if reason:
+def _replayed(made: Replayed, spec: RunSpec, trace_path: Path, repeats: int) -> Replayed:
+    """``made`` with the package's harness run on the recorded run (unless it failed)."""
+    if made.reason:
         return made
+    began = time.perf_counter()
     try:
         report = codegen.check(package_folder(spec), repeats, trace_path)
     except (RuntimeError, OSError, ValueError) as exc:
@@ -154,6 +167,7 @@ def _replayed(spec: RunSpec, trace_path: Path, reason: str, repeats: int) -> Rep
         max_rel_error=float(report["max_rel_error"]),
         max_torque_error_Nm=float(max(errors[: Input.size()])),  # every step's first result
         within=bool(report["ok"]),
+        replay_s=time.perf_counter() - began,
     )
 
 
@@ -170,10 +184,10 @@ def replay_study(
     table. ``progress`` is told each finished step ("recorded", "replayed")."""
     with tempfile.TemporaryDirectory() as tmp:
         paths = [Path(tmp) / f"{i}.bin" for i in range(len(specs))]
-        reasons = [""] * len(specs)
+        prepared: list[Replayed | None] = [None] * len(specs)
         if jobs <= 1:
             for i, (spec, path) in enumerate(zip(specs, paths, strict=True)):
-                reasons[i] = _prepared(spec, path)
+                prepared[i] = _prepared(spec, path)
                 if progress is not None:
                     progress("recorded")
         else:
@@ -182,18 +196,78 @@ def replay_study(
                 jobs_of = enumerate(zip(specs, paths, strict=True))
                 futures = {pool.submit(_prepared, spec, path): i for i, (spec, path) in jobs_of}
                 for future in as_completed(futures):
+                    i = futures[future]
                     try:
-                        reasons[futures[future]] = future.result()
+                        prepared[i] = future.result()
                     except Exception as exc:  # the worker process itself died
-                        reasons[futures[future]] = f"worker failed: {type(exc).__name__}: {exc}"
+                        spec = specs[i]
+                        prepared[i] = Replayed(
+                            spec.controller, spec.tuning_name, spec.run_id, spec.scenario.name,
+                            spec.information_name, reason=f"worker failed: {exc!r}",
+                        )  # fmt: skip
                     if progress is not None:
                         progress("recorded")
         done = []
-        for spec, path, reason in zip(specs, paths, reasons, strict=True):
-            done.append(_replayed(spec, path, reason, repeats))
+        for spec, path, made in zip(specs, paths, prepared, strict=True):
+            assert made is not None  # every spec was prepared above
+            done.append(_replayed(made, spec, path, repeats))
             if progress is not None:
                 progress("replayed")
     with atomic_path(out_dir / C_REPLAY_FILE) as tmp_file:
         rows = [asdict(r) for r in done]
         tmp_file.write_text(json.dumps({"repeats": repeats, "replayed": rows}, indent=2) + "\n")
     return done
+
+
+# a package's first build on a machine (its generation, with the 5-s trace recorded, and gcc
+# -O2) and its C step's mean cost per replayed sample, measured here (compare study, nothing
+# else running): the estimate's model where this machine has measured none
+PACKAGE_BUILD_S = {"sdre": 10.0, "two_stage": 6.0, "nmpc": 45.0, "vse": 90.0, "plant": 10.0}
+C_SAMPLE_US = {"sdre": 10.0, "two_stage": 25.0, "nmpc": 2500.0, "vse": 30.0, "plant": 20.0}
+MADE_S = 0.5  # `make` of a package that is up to date, and its generation's check
+
+
+def measured_replays(folders: list[Path]) -> dict[str, dict[str, float]]:
+    """Per family, what its replays cost on this machine (the ``c_replay.json`` in
+    ``folders``): the latest real package build [s] and the median replay cost per sample and
+    repeat [µs]."""
+    found: dict[str, dict[str, list[float]]] = {}
+    files = sorted((f for folder in folders if (f := folder / C_REPLAY_FILE).is_file()),
+                   key=lambda f: f.stat().st_mtime)  # fmt: skip
+    for path in files:
+        stored = json.loads(path.read_text())
+        for row in stored.get("replayed", []):
+            kind = found.setdefault(row["controller"], {"build_s": [], "sample_us": []})
+            if row.get("build_s", 0.0) > 2 * MADE_S:  # a build, not a package found made
+                kind["build_s"].append(row["build_s"])
+            if row.get("samples") and row.get("replay_s", 0.0) > 0.0:
+                per = row["replay_s"] / (row["samples"] * stored.get("repeats", REPEATS))
+                kind["sample_us"].append(1e6 * per)
+    return {family: {k: (v[-1] if k == "build_s" else float(np.median(v)))
+                     for k, v in kinds.items() if v}
+            for family, kinds in found.items()}  # fmt: skip
+
+
+def estimated_replay_s(
+    specs: list[RunSpec], jobs: int, measured: Measured | None, folders: list[Path]
+) -> float:
+    """The C column's wall time [s] (:func:`replay_study` of :func:`replayed_runs`, every run
+    assumed ok): on ``jobs`` workers each package's build (where the compile cache has not
+    got it) and its run recorded again with the controller built (twice: the package's and
+    the run's), then the replays one after another; at this machine's measured costs where
+    it has them (:func:`measured_replays`, ``measured``), else the models above."""
+    chosen = replayed_runs(specs)
+    if not chosen:
+        return 0.0
+    c = measured_replays(folders)
+    prepare = replays = 0.0
+    for spec in chosen:
+        family = c.get(spec.controller, {})
+        made = (package_folder(spec) / "harness").is_file()
+        build = MADE_S if made else family.get("build_s", PACKAGE_BUILD_S[spec.controller])
+        prepare += build + run_s(spec, measured) + 2 * build_s(spec, measured) + CAR_SETUP_S
+        steps = spec.scenario.duration * spec.simulation.controller_rate_hz
+        per = family.get("sample_us", C_SAMPLE_US[spec.controller])
+        replays += REPEATS * steps * per * 1e-6
+    workers = max(1, min(jobs, len(chosen)))
+    return prepare / workers + WORKER_START_S * (workers > 1) + replays

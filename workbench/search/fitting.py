@@ -11,6 +11,7 @@ residuals over the rows not held out. A candidate with a failed run scores
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -21,7 +22,16 @@ import pandas as pd
 
 from workbench.search.candidates import BatchRunner
 from workbench.search.fit_file import LoadedFit, TargetRow
-from workbench.studies.runner import Executor
+from workbench.studies.load import RunSpec
+from workbench.studies.runner import (
+    CLIENT_START_S,
+    WORKER_START_S,
+    Executor,
+    Measured,
+    batch_s,
+    build_s,
+    run_s,
+)
 
 FAILED_OBJECTIVE = 1e6  # above any objective of finite residuals the fits here meet
 SENSITIVITY_STEP = 0.05  # the finite-difference step, as a fraction of each parameter's range
@@ -283,3 +293,51 @@ def evaluations_frame(loaded: LoadedFit, evaluations: list[Evaluation]) -> pd.Da
                 record[f"{key} / {m}"] = math.nan if metrics is None else metrics[m]
         records.append(record)
     return pd.DataFrame(records)
+
+
+# a candidate's new car: its closed loop compiled, by the first worker that runs it (the
+# others load it), measured over the paper fit's 60 candidates: 3.2 s each (190 s in all)
+NEW_CAR_S = 3.2
+
+
+def _batches(loaded: LoadedFit) -> list[tuple[int, list[RunSpec]]]:
+    """The batches :func:`run_fit` makes, each as (candidates, one candidate's runs): every
+    row at the start and its sensitivity, CMA-ES's generations of the fitted rows, every row
+    at the best and its sensitivity, the whole study at both."""
+    start = loaded.start()
+    every = loaded.specs(start)
+    fitted = loaded.specs(start, [loaded.rows.index(row) for row in fitted_rows(loaded)])
+    spec, n = loaded.fit.optimiser, len(loaded.names)
+    population = spec.population or 4 + int(3 * math.log(n))  # CMA-ES's default
+    generations = [min(population, spec.evaluations - k)
+                   for k in range(0, spec.evaluations, population)]  # fmt: skip
+    study = loaded.study_specs(start)
+    return [(1, every), (n, every), *((k, fitted) for k in generations), (1, every), (n, every),
+            (1, study), (1, study)]  # fmt: skip
+
+
+def estimated_fit_s(
+    loaded: LoadedFit, jobs: int, measured: Measured | None = None, own: Measured | None = None
+) -> float:
+    """The wall time of the whole fit on ``jobs`` workers [s]: per batch (:func:`_batches`,
+    each a fresh set of workers) its runs at the measured cost of their kind
+    (:func:`~workbench.studies.runner.run_s`) and, where a free parameter changes the car or
+    its closed loop, every candidate's car and controllers built anew (a new car compiles
+    them: at the builds per run that ``own``, this fit's earlier evaluations, measured, else
+    :data:`NEW_CAR_S` and the families' cold builds), shared out over the workers."""
+    workers = max(1, jobs)
+    new_car = any(p.path.split(".")[0] in ("params", "simulation")
+                  for p in loaded.fit.parameters.values())  # fmt: skip
+    per_run = None if own is None else own.build_per_run_s
+    total = CLIENT_START_S
+    for candidates, specs in _batches(loaded):
+        if not new_car:
+            total += batch_s(specs * candidates, min(workers, candidates * len(specs)), measured)
+            continue
+        configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)): s for s in specs}
+        builds = NEW_CAR_S + sum(build_s(s, None) for s in configs.values())
+        if per_run is not None:
+            builds = per_run * len(specs)
+        runs = sum(run_s(s, measured) for s in specs)
+        total += candidates * (runs + builds) / workers + WORKER_START_S * (workers > 1)
+    return total

@@ -277,17 +277,23 @@ def outcome(spec: RunSpec) -> Outcome:
     record: dict[str, object] = {"run_id": spec.run_id}
     trace = None
     try:
+        began = time.perf_counter()
         car = _simulator(spec)[0]
+        setup = time.perf_counter() - began
         record = run_record(spec, car.params, spec.controller_params)
         driver = resolve_driver(car, spec.scenario)
         started = time.perf_counter()
         controller = study_controller(spec)
-        # what building it cost this worker (0 where it had it): the estimate's calibration
+        # what building the car, its closed loop and the controller cost this worker (0 where
+        # it had them), and the whole run: the estimate's calibration (measured_costs)
+        record["setup_s"] = setup
         record["controller_build_s"] = time.perf_counter() - started
         result = simulate(spec, controller)
         simulated = True
         trace = _time_series(spec, result)
-        return Outcome(_evaluated(spec, car, driver, result, trace), record, trace)
+        row = _evaluated(spec, car, driver, result, trace)
+        record["run_s"] = time.perf_counter() - began
+        return Outcome(row, record, trace)
     except Exception as exc:  # a broken run is a failed row, not a broken study
         reason = f"after the simulation: {_reason(exc)}" if simulated else _reason(exc)
         return Outcome(_failed_row(spec, reason), record, trace)
@@ -414,12 +420,14 @@ def _results(
                 yield i, _failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
 
 
-# µs of the closed loop's own cost per 10 ms sample, of sensors + the VSE from Python, and of a
-# worker's start (spawn, imports, model build), measured by `workbench bench` (issue 7's note):
-# the estimate's model where no run of the kind has been measured on this machine
+# µs of the closed loop's own cost per 10 ms sample, of sensors + the VSE from Python, measured
+# by `workbench bench` (issue 7's note), a worker's start (spawn, imports: 2.0 s measured) and
+# its build of a car and closed loop from the compile cache (0.14 s measured; a car the cache
+# has not got compiles in ~2.5 s): the estimate's model where this machine has measured none
 SAMPLE_US = 130.0
 VSE_STEP_US = 350.0
-WORKER_START_S = 3.0
+WORKER_START_S = 2.0
+CAR_SETUP_S = 0.3
 # the client's own start (imports, the study's load) and one report figure's rendering (measured:
 # 60 figures of the standard study in 26 s, the other core busy)
 CLIENT_START_S = 2.0
@@ -435,13 +443,31 @@ def _config(controller: str, tuning: dict) -> str:
 
 @dataclass(frozen=True)
 class Measured:
-    """What runs have cost on this machine (:func:`measured_costs`): per controller family and
-    whether a state estimator ran, the median wall time per sample [µs]; per configuration
+    """What runs have cost on this machine (:func:`measured_costs`): per controller family,
+    whether a state estimator ran and whether a driver steered (:func:`run_kind`), the median
+    cost per sample [µs] of a whole run in its
+    worker (the driver's steady solves, the simulation, the metrics and the bound; the
+    simulation alone for runs stored before the whole run was timed); per configuration
     (family and tuning), its latest build in a worker that did not have it [s] (a compile, or
-    a load from the compile cache)."""
+    a load from the compile cache); the median build of a car and its closed loop that a
+    worker did not have [s] (None: none measured); and the builds of cars and controllers
+    per stored run [s] (a search whose every candidate is a new car pays them run by run)."""
 
-    sample_us: dict[tuple[str, bool], float]
+    sample_us: dict[tuple[str, bool, str], float]
     build_s: dict[str, float]
+    setup_s: float | None = None
+    build_per_run_s: float | None = None  # the car's and controller's builds, a run's share
+
+
+def _per_sample_s(row: dict, record: dict) -> float:
+    """A stored run's cost without its builds [s]: the whole run where it was timed, else
+    its simulation."""
+    whole = record.get("run_s")
+    if isinstance(whole, float):
+        return (
+            whole - float(record.get("setup_s", 0.0)) - float(record.get("controller_build_s", 0.0))
+        )
+    return float(row["wall_time_s"])
 
 
 def measured_costs(folders: Iterable[Path]) -> Measured:
@@ -449,33 +475,69 @@ def measured_costs(folders: Iterable[Path]) -> Measured:
     :data:`MEASURED_FILES`; samples of runs that ended ``ok``)."""
     files = [f for folder in folders for f in (folder / "runs").glob("*.json")]
     files = sorted(files, key=lambda f: f.stat().st_mtime)[-MEASURED_FILES:]
-    costs: dict[tuple[str, bool], list[float]] = {}
+    costs: dict[tuple[str, bool, str], list[float]] = {}
+    whole: dict[tuple[str, bool, str], list[float]] = {}  # runs timed whole
     builds: dict[str, float] = {}
+    setups: list[float] = []
+    shares: list[float] = []
     for path in files:
         try:
             row = json.loads(path.read_text())
             record = row.get("record") or {}
             samples = record["scenario"]["duration"] * record["simulation"]["controller_rate_hz"]
-            wall = float(row["wall_time_s"])
+            wall = _per_sample_s(row, record)
         except (OSError, ValueError, KeyError, TypeError):  # not a run row of this version
             continue
         build = record.get("controller_build_s")
         if isinstance(build, float) and build > BUILT_S and "tuning" in record:
             builds[_config(str(row["controller"]), record["tuning"])] = build
+        setup = record.get("setup_s")
+        if isinstance(setup, float):
+            shares.append(setup + float(record.get("controller_build_s", 0.0)))
+            if setup > BUILT_S:
+                setups.append(setup)
         if row.get("status") != "ok" or not samples or not math.isfinite(wall):
             continue
         estimator = "estimated" in (row.get("info_state"), row.get("info_mu"))
-        costs.setdefault((str(row["controller"]), estimator), []).append(1e6 * wall / samples)
-    return Measured({kind: float(np.median(v)) for kind, v in costs.items()}, builds)
+        kind = (str(row["controller"]), estimator, _driving(record["scenario"]))
+        timed = whole if isinstance(record.get("run_s"), float) else costs
+        timed.setdefault(kind, []).append(1e6 * wall / samples)
+    # a kind's runs timed whole where it has any: the older ones timed the simulation alone
+    sample_us = {kind: float(np.median(v)) for kind, v in (costs | whole).items()}
+    return Measured(sample_us, builds, float(np.median(setups)) if setups else None,
+                    float(np.mean(shares)) if shares else None)  # fmt: skip
+
+
+def _driving(scenario: dict) -> str:
+    """A scenario's (as dumped) manoeuvre kind, else "driver" where a driver steers, else
+    "open loop"."""
+    manoeuvre = scenario.get("manoeuvre")
+    if isinstance(manoeuvre, dict) and "kind" in manoeuvre:
+        return str(manoeuvre["kind"])
+    return "driver" if scenario.get("driver") is not None else "open loop"
+
+
+def run_kind(spec: RunSpec) -> tuple[str, bool, str]:
+    """What a run's cost per sample depends on: its family, whether the state estimator runs
+    (its Python step is ~0.35 ms a sample) and how it is driven (:func:`_driving`: a
+    manoeuvre's demands move an NMPC's cost per sample by 10x, measured in the standard
+    study; a preview driver adds its Python step and its path's steady solves)."""
+    driving = _driving(spec.scenario.model_dump(mode="json", include={"manoeuvre", "driver"}))
+    return spec.controller, spec.information.uses_estimator, driving
 
 
 def run_s(spec: RunSpec, measured: Measured | None = None) -> float:
-    """One run's simulation [s]: its samples at the measured cost of its kind
-    (:func:`measured_costs`), else at the model's (the loop, the family's step, the VSE)."""
+    """One run in its worker, without its builds [s]: its samples at the measured cost of
+    its kind (:func:`run_kind`, :func:`measured_costs`), else at the largest of its family's
+    measured otherwise driven, else at the model's (the loop, the family's step, the VSE)."""
     steps = spec.scenario.duration * spec.simulation.controller_rate_hz
-    kind = (spec.controller, spec.information.uses_estimator)
+    kind = run_kind(spec)
     if measured and kind in measured.sample_us:
         return steps * measured.sample_us[kind] * 1e-6
+    # driven otherwise: the family's runs driven in any way measured, the largest
+    alike = [us for k, us in (measured.sample_us.items() if measured else []) if k[:2] == kind[:2]]
+    if alike:
+        return steps * max(alike) * 1e-6
     plant = SAMPLE_US * spec.simulation.sample_time / 0.01
     family = CONTROLLERS[spec.controller]
     step = family.step_us(family.tuning.model_validate(spec.tuning))
@@ -484,12 +546,13 @@ def run_s(spec: RunSpec, measured: Measured | None = None) -> float:
 
 
 def machine_costs(out_dir: Path) -> Measured:
-    """:func:`measured_costs` of the runs this machine has stored: in ``out_dir`` and in the
-    folders of ``results/``."""
-    return measured_costs([out_dir, *sorted(Path("results").glob("*"))])
+    """:func:`measured_costs` of the runs this machine has stored: in ``out_dir`` (and its
+    search's ``evaluations``) and in every folder of ``results/`` that holds runs."""
+    stored = {path.parent for path in Path("results").glob("**/runs")}
+    return measured_costs([out_dir, out_dir / "evaluations", *sorted(stored)])
 
 
-def _build_s(spec: RunSpec, measured: Measured | None) -> float:
+def build_s(spec: RunSpec, measured: Measured | None) -> float:
     """The configuration's latest measured build, else its family's cold compile
     (:attr:`controllers.registry.ControllerSpec.build_s`)."""
     known = measured.build_s.get(_config(spec.controller, spec.tuning)) if measured else None
@@ -501,23 +564,42 @@ def _build_s(spec: RunSpec, measured: Measured | None) -> float:
 
 def estimated_wall_s(specs: list[RunSpec], jobs: int, measured: Measured | None = None) -> float:
     """The wall time of running ``specs`` on ``jobs`` workers and writing the report [s]: the
-    runs (:func:`run_s`) and every worker's builds of the configurations it meets
-    (:func:`_build_s`) shared out over the workers, the workers' and the client's start, and
+    runs (:func:`run_s`) and every worker's builds of the cars and configurations it meets
+    (:func:`build_s`) shared out over the workers, the workers' and the client's start, and
     the report's figures."""
     if not specs:
         return 0.0
     workers = max(1, min(jobs, len(specs)))
+    return (batch_s(specs, workers, measured) + CLIENT_START_S
+            + FIGURE_S * planned_figures(specs))  # fmt: skip
+
+
+def _car_key(spec: RunSpec) -> str:
+    """A worker's closed-loop cache key (:func:`_simulator`): the car, the settings, the plant."""
+    plant = spec.plant.sha256 if spec.plant else ""
+    return spec.params_sha256 + spec.simulation.model_dump_json() + plant
+
+
+def batch_s(specs: list[RunSpec], workers: int, measured: Measured | None = None) -> float:
+    """One :func:`run_all` of ``specs`` on ``workers`` fresh workers [s]: the runs and every
+    worker's builds of the cars and configurations it meets, shared out, and the workers'
+    start. A worker builds each car and configuration it runs once: min(workers, its runs)
+    builds of each."""
     runs = sum(run_s(spec, measured) for spec in specs)
     configs = Counter(_config(spec.controller, spec.tuning) for spec in specs)
     one = {_config(spec.controller, spec.tuning): spec for spec in specs}  # one tuning each
-    # a worker builds each configuration it runs once: min(workers, its runs) builds of each
-    builds = sum(_build_s(one[key], measured) * min(workers, n) for key, n in configs.items())
-    # six figures per scenario, and an estimation figure per scenario and estimating condition
+    builds = sum(build_s(one[key], measured) * min(workers, n) for key, n in configs.items())
+    setup = measured.setup_s if measured and measured.setup_s is not None else CAR_SETUP_S
+    builds += sum(setup * min(workers, n) for n in Counter(map(_car_key, specs)).values())
+    return (runs + builds) / workers + WORKER_START_S * (workers > 1)
+
+
+def planned_figures(specs: list[RunSpec]) -> int:
+    """The figures the report of ``specs`` draws: six per scenario, and an estimation figure
+    per scenario and estimating condition."""
     conditions = {(spec.scenario.name, spec.information_name): spec for spec in specs}
     figures = 6 * len({name for name, _ in conditions})
-    figures += sum(spec.information.uses_estimator for spec in conditions.values())
-    start = CLIENT_START_S + WORKER_START_S * (workers > 1)
-    return (runs + builds) / workers + start + FIGURE_S * figures
+    return figures + sum(spec.information.uses_estimator for spec in conditions.values())
 
 
 def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
