@@ -220,10 +220,12 @@ def replay_study(
 
 
 # a package's first build on a machine (its generation, with the 5-s trace recorded, and gcc
-# -O2) and its C step's mean cost per replayed sample, measured here (compare study, nothing
-# else running): the estimate's model where this machine has measured none
-PACKAGE_BUILD_S = {"sdre": 10.0, "two_stage": 6.0, "nmpc": 45.0, "vse": 90.0, "plant": 10.0}
-C_SAMPLE_US = {"sdre": 10.0, "two_stage": 25.0, "nmpc": 2500.0, "vse": 30.0, "plant": 20.0}
+# -O2, two at a time) and its C step's mean cost per replayed sample, measured in the compare
+# study from a fresh clone with an empty compile cache (sdre 8.8-9.9 s, two-stage 2.7-3.1 s,
+# nmpc 26-33 s; 17, 17 and 1150-1530 µs): the estimate's model where this machine has
+# measured none (the vse's and the plant's from their `workbench codegen`)
+PACKAGE_BUILD_S = {"sdre": 10.0, "two_stage": 3.0, "nmpc": 30.0, "vse": 90.0, "plant": 10.0}
+C_SAMPLE_US = {"sdre": 17.0, "two_stage": 17.0, "nmpc": 1500.0, "vse": 30.0, "plant": 20.0}
 MADE_S = 0.5  # `make` of a package that is up to date, and its generation's check
 
 
