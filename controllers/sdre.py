@@ -29,17 +29,19 @@ braking takes away, which grows as the front tyres near saturation.
 
 Penalties (eqs 36-37), each w = rho / (h^2 + sigma^2) with h the distance to the boundary:
 motor torque limit (speed-dependent map and the battery's charge-power limit the reference
-carries) on M_rb; each tyre's friction limit (the torque the friction ellipse leaves beside the
-current lateral force) on the torques of that wheel; yaw-rate error and side-slip bounds on the
-r and v weights. The lower bound u >= 0 is not a penalty: a larger weight only shrinks an input
+carries; with ``motor_boundary: front_friction`` also the front axle's friction) on M_rb;
+each tyre's friction limit (the torque the friction ellipse leaves beside the current lateral
+force) on the torques of that wheel; yaw-rate error and side-slip bounds on the r and v
+weights. The lower bound u >= 0 is not a penalty: a larger weight only shrinks an input
 towards zero and cannot stop it changing sign, so it is enforced by the final clipping to the
 hard bounds (0 <= u, M_rb <= motor limit, friction torques <= the vehicle's
 ``max_friction_torque``), which the statistics count.
 
 The defaults rho = 1e-5, sigma = 0.01 kN m for the torque penalties make them negligible away
 from a bound (2 % of R_motor 0.1 kN m from it) and about 2 R_motor at it, the barrier the
-paper describes; without the tyre penalty the Q2 target's yaw moment overloads the inner front
-wheel, which then locks (the plant has no ABS) and stays locked.
+paper describes (its own form, w = 1 / (h^2 + sigma^2), is rho = 1: a weight of 1e4 at the
+bound and ~100 at 0.1 kN m from it); without the tyre penalty the Q2 target's yaw moment
+overloads the inner front wheel, which then locks (the plant has no ABS) and stays locked.
 """
 
 from __future__ import annotations
@@ -130,7 +132,16 @@ class SDRETuning(Tuning):
     motor_penalty: Penalty = Field(
         default=Penalty(rho=1e-5, sigma=0.01),
         description="adds rho / (h^2 + sigma^2) to R of M_rb, h the motor torque's margin to "
-        "its limit [h in torque_unit]",
+        "its limit; the paper's own form (eqs 36-37) has rho = 1 [h in torque_unit]",
+    )
+    motor_boundary: Literal["map", "front_friction"] | None = Field(
+        default=None,
+        description="the motor torque's limit (its penalty's boundary and its hard bound): the "
+        "motor map within the battery's charge power (map, or left out), or (front_friction) "
+        "also the front "
+        "axle's friction: twice the smaller front wheel's friction-ellipse capacity, each "
+        "carrying half the motor's torque (the paper: 'dependent on the available tire road "
+        "friction coefficient at the front wheels') [-]",
     )
     tyre_penalty: Penalty = Field(
         default=Penalty(rho=1e-5, sigma=0.01),

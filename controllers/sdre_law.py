@@ -57,6 +57,14 @@ def base_weights(tuning) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(tuning.Q) / scale**2, np.asarray(tuning.R, dtype=float)
 
 
+def front_friction_limit(motor_limit, capacity):
+    """The motor's torque limit [N m] within the front axle's friction as well: each front
+    wheel carries half the motor's torque (:data:`models.layout.WHEEL_TORQUES`), so the axle
+    takes twice the smaller of the two front wheels' friction-ellipse capacities
+    (``capacity`` in Wheel order, [N m])."""
+    return ca.fmin(motor_limit, 2.0 * ca.fmin(capacity[0], capacity[1]))
+
+
 def _point_expressions(
     car: CarModel, tuning, z, u_prev, kappa_prev, delta, mu, r_des, charge_limit
 ):
@@ -65,11 +73,13 @@ def _point_expressions(
     A, B, w, Fz, Fy, kappa = sdc(z, u_prev, delta, mu, kappa_prev)
     omega = z[Reduced.u_f] / car.params.vehicle.R
     limit = motor_torque_limit(omega, car.powertrain.regen_limit(omega), charge_limit)
+    capacity = friction_torque_capacity(car.params.vehicle.R, mu, Fz, Fy)
+    if tuning.motor_boundary == "front_friction":
+        limit = front_friction_limit(limit, capacity)
     q_base, r_base = base_weights(tuning)
     r = ca.SX(r_base)
     mp, tp = tuning.motor_penalty, tuning.tyre_penalty
     r[Input.M_rb] += _penalty(mp.rho, mp.sigma, (limit - u_prev[Input.M_rb]) / unit)
-    capacity = friction_torque_capacity(car.params.vehicle.R, mu, Fz, Fy)
     margin = (capacity - ca.mtimes(ca.DM(WHEEL_TORQUES), u_prev)) / unit
     for i in range(4):
         r[i] += _penalty(tp.rho, tp.sigma, margin[i])

@@ -57,6 +57,18 @@ class FitError(ValueError):
     """A fit file cannot be read or does not describe a valid fit."""
 
 
+def _checked_path(path: str) -> str:
+    """``path`` if it names a field of a scenario, tuning, the simulation or the car."""
+    if path.split(".", 1)[0] not in ("scenario", "tuning", "simulation", "params") or (
+        "." not in path
+    ):
+        raise ValueError(
+            f"path {path!r} must start with 'scenario.', 'tuning.', 'simulation.' or "
+            "'params.' and name a field"
+        )
+    return path
+
+
 class FreeParameter(Strict):
     """One unknown: where it lives, its plausible range and how the optimiser sees it."""
 
@@ -76,13 +88,7 @@ class FreeParameter(Strict):
     @field_validator("path")
     @classmethod
     def _head(cls, path: str) -> str:
-        head = path.split(".", 1)[0]
-        if head not in ("scenario", "tuning", "simulation", "params") or "." not in path:
-            raise ValueError(
-                "must start with 'scenario.', 'tuning.', 'simulation.' or 'params.' and name a "
-                "field"
-            )
-        return path
+        return _checked_path(path)
 
     @model_validator(mode="after")
     def _ordered(self) -> FreeParameter:
@@ -160,8 +166,24 @@ class Fit(Strict):
     output: str | None = None
     study: str
     parameters: dict[str, FreeParameter] = Field(min_length=1)
+    # a reading held for the whole fit: path -> value, set like a free parameter's path
+    fixed: dict[str, float | str | bool] = Field(default_factory=dict)
     targets: Targets
     optimiser: Optimiser = Field(default_factory=Optimiser)
+
+    @field_validator("fixed")
+    @classmethod
+    def _fixed_paths(cls, fixed: dict[str, Any]) -> dict[str, Any]:
+        for path in fixed:
+            _checked_path(path)
+        return fixed
+
+    @model_validator(mode="after")
+    def _fixed_or_free(self) -> Fit:
+        both = sorted(set(self.fixed) & {p.path for p in self.parameters.values()})
+        if both:
+            raise ValueError(f"{both} are both fixed and free: give each path once")
+        return self
 
 
 @dataclass(frozen=True)
@@ -238,12 +260,17 @@ class LoadedFit:
         car = self._car(values)
         return [self._applied(run, values, car) for run in self.study.runs]
 
+    def _settings(self, values: Mapping[str, float]) -> list[tuple[str, Any]]:
+        """(path, value) of the fixed readings, then of the free parameters at ``values``."""
+        free = [(self.fit.parameters[name].path, value) for name, value in values.items()]
+        return [*self.fit.fixed.items(), *free]
+
     def _car(self, values: Mapping[str, float]) -> dict[str, Any]:
         """The run fields of the candidate's car: {} where no ``params.`` value changes the
         study's own car."""
         params = dict(self.params_override)
-        for name, value in values.items():
-            head, *rest = self.fit.parameters[name].path.split(".")
+        for path, value in self._settings(values):
+            head, *rest = path.split(".")
             if head == "params":
                 params = set_path(params, rest, value)
         if params == self.params_override:
@@ -257,8 +284,8 @@ class LoadedFit:
         scenario = run.scenario.source()
         tuning = dict(run.tuning)
         simulation = run.simulation.model_dump(mode="json")
-        for name, value in values.items():
-            head, *rest = self.fit.parameters[name].path.split(".")
+        for path, value in self._settings(values):
+            head, *rest = path.split(".")
             if head == "scenario":
                 scenario = set_path(scenario, rest, value)
             elif head == "tuning" and rest[0] in tuning:
@@ -300,7 +327,11 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     # the study is named relative to the file that names it
     if "study" in under and "study" not in data:
         under["study"] = str((base_path.parent / under["study"]).resolve())
-    return merged(under, data)
+    out = merged(under, data)
+    # a parameter the extended fit frees, set to null here, is held at the study's value
+    if isinstance(out.get("parameters"), dict):
+        out["parameters"] = {k: v for k, v in out["parameters"].items() if v is not None}
+    return out
 
 
 def _target_frame(fit: Fit, loaded: LoadedStudy, path: Path, label: str) -> pd.DataFrame:

@@ -321,21 +321,23 @@ def estimated_fit_s(
 ) -> float:
     """The wall time of the whole fit on ``jobs`` workers [s]: per batch (:func:`_batches`,
     each a fresh set of workers) its runs at the measured cost of their kind
-    (:func:`~workbench.studies.runner.run_s`) and, where a free parameter changes the car or
-    its closed loop, every candidate's car and controllers built anew (a new car compiles
-    them: at the builds per run that ``own``, this fit's earlier evaluations, measured, else
-    :data:`NEW_CAR_S` and the families' cold builds), shared out over the workers."""
+    (:func:`~workbench.studies.runner.run_s`) and, where a free parameter changes the car, its
+    closed loop or a tuning, every candidate's car and controllers built anew (a new car or
+    tuning compiles them: at the builds per run that ``own``, this fit's earlier evaluations,
+    measured, else :data:`NEW_CAR_S` and the families' cold builds), shared out over the
+    workers."""
     workers = max(1, jobs)
-    new_car = any(p.path.split(".")[0] in ("params", "simulation")
-                  for p in loaded.fit.parameters.values())  # fmt: skip
+    heads = {p.path.split(".")[0] for p in loaded.fit.parameters.values()}
+    new_car = bool(heads & {"params", "simulation"})
     per_run = None if own is None else own.build_per_run_s
     total = CLIENT_START_S
     for candidates, specs in _batches(loaded):
-        if not new_car:
+        if not new_car and "tuning" not in heads:
             total += batch_s(specs * candidates, min(workers, candidates * len(specs)), measured)
             continue
+        # a new car compiles its closed loop and every controller; a new tuning its controller
         configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)): s for s in specs}
-        builds = NEW_CAR_S + sum(build_s(s, None) for s in configs.values())
+        builds = NEW_CAR_S * new_car + sum(build_s(s, None) for s in configs.values())
         if per_run is not None:
             builds = per_run * len(specs)
         runs = sum(run_s(s, measured) for s in specs)

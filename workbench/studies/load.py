@@ -52,7 +52,7 @@ from workbench.sim.simulator import SimulationSettings
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
 # tuning fields added after runs were stored, hashed only when set: the stored runs keep their ids
-LATER_FIELDS = frozenset({"move_blocks", "slack_blocks"})
+LATER_FIELDS = frozenset({"move_blocks", "slack_blocks", "motor_boundary"})
 
 
 class StudyError(ValueError):
