@@ -116,6 +116,7 @@ AFTER_END = "a start after the run's end"
 @example(case=_case("robustness.yaml", ("sweep", "axes", "seed", 1), "a word"))
 @example(case=_case("tuning.yaml", ("controllers", 1, "tunings", "Q_r_1", "Q", 0), "NaN"))
 @example(case=_case("tune/paper.yaml", ("budgets", 0), "infinity"))
+@example(case=_case("fits/paper_penalties.yaml", ("fixed", "tuning.motor_penalty.rho"), "a word"))
 @example(
     case=_case("fits/paper.yaml", ("targets", "metrics", "regen_efficiency", "normalise"), "NaN")
 )

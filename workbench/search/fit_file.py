@@ -28,6 +28,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.base import unit_of, value_at
+from controllers.registry import CONTROLLERS
 from models.parameters import (
     ParameterError,
     load_params,
@@ -452,13 +453,21 @@ def load_fit(path: Path | str) -> LoadedFit:
                 f"runs {what}; a path names a numeric field of the scenario, the "
                 "tuning, the simulation or the parameter files."
             )
+    for path in fit.fixed:
+        if not any(_current(run, result.params_override, path)[0] for run in base):
+            raise FitError(
+                f"{label}: 'fixed.{path}': the target rows' runs have no such field; a path "
+                "names a field of the scenario, the tuning, the simulation or the parameter "
+                "files."
+            )
     try:  # the candidates at the bounds must be valid runs (a bound outside a field's range)
         for corner in (0.0, 1.0):
-            result.specs({n: p.from_unit(corner) for n, p in fit.parameters.items()})
+            for spec in result.specs({n: p.from_unit(corner) for n, p in fit.parameters.items()}):
+                CONTROLLERS[spec.controller].tuning.model_validate(spec.tuning)
     except (ValidationError, ParameterError, ValueError) as exc:
         detail = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
         raise FitError(
-            f"{label}: 'parameters': a candidate at the bounds is not a valid run "
-            f"({detail}); narrow the bounds to the field's allowed range."
+            f"{label}: 'parameters' and 'fixed': a candidate at the bounds is not a valid run "
+            f"({detail}); narrow the bounds, or fix a value, to the field's allowed range."
         ) from None
     return result
