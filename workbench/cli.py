@@ -139,6 +139,7 @@ def run(
         SchedulerError,
         estimated_wall_s,
         machine_costs,
+        machine_folders,
         pending,
         run_all,
     )
@@ -158,8 +159,7 @@ def run(
     if c_replay:
         from workbench.deploy.replay import estimated_replay_s
 
-        folders = [out_dir, *sorted(Path("results").glob("*"))]
-        estimate += estimated_replay_s(loaded.runs, jobs, measured, folders)
+        estimate += estimated_replay_s(loaded.runs, jobs, measured, machine_folders(out_dir))
     console.print(
         f"study [bold]{loaded.study.name}[/]: {len(loaded.runs)} runs -> {out_dir}; "
         f"{len(loaded.runs) - len(todo)} done already, {len(todo)} to run "

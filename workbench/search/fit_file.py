@@ -232,7 +232,10 @@ class LoadedFit:
 
     def current(self, name: str) -> tuple[bool, Any]:
         """(found, value) of a free parameter in the first target row's run that has it."""
-        path = self.fit.parameters[name].path
+        return self.at(self.fit.parameters[name].path)
+
+    def at(self, path: str) -> tuple[bool, Any]:
+        """(found, value) of ``path`` in the first target row's run that has it."""
         for run in self.base_runs:
             found, value = _current(run, self.params_override, path)
             if found:
@@ -454,7 +457,7 @@ def load_fit(path: Path | str) -> LoadedFit:
                 "tuning, the simulation or the parameter files."
             )
     for path in fit.fixed:
-        if not any(_current(run, result.params_override, path)[0] for run in base):
+        if not result.at(path)[0]:
             raise FitError(
                 f"{label}: 'fixed.{path}': the target rows' runs have no such field; a path "
                 "names a field of the scenario, the tuning, the simulation or the parameter "

@@ -11,7 +11,6 @@ residuals over the rows not held out. A candidate with a failed run scores
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -30,6 +29,7 @@ from workbench.studies.runner import (
     Measured,
     batch_s,
     build_s,
+    config_key,
     run_s,
 )
 
@@ -336,10 +336,11 @@ def estimated_fit_s(
             total += batch_s(specs * candidates, min(workers, candidates * len(specs)), measured)
             continue
         # a new car compiles its closed loop and every controller; a new tuning its controller
-        configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)): s for s in specs}
-        builds = NEW_CAR_S * new_car + sum(build_s(s, None) for s in configs.values())
         if per_run is not None:
             builds = per_run * len(specs)
+        else:
+            configs = {config_key(s.controller, s.tuning): s for s in specs}
+            builds = NEW_CAR_S * new_car + sum(build_s(s, None) for s in configs.values())
         runs = sum(run_s(s, measured) for s in specs)
         total += candidates * (runs + builds) / workers + WORKER_START_S * (workers > 1)
     return total

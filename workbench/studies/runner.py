@@ -48,7 +48,7 @@ from workbench.sim.metrics import (
     run_metrics,
     with_deviation,
 )
-from workbench.sim.scenarios import resolve_driver
+from workbench.sim.scenarios import Driver, resolve_driver
 from workbench.sim.simulator import RunResult, Simulator
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import RunSpec
@@ -89,14 +89,19 @@ def _car(params: ModelParams, sha256: str) -> CarModel:
     return _cached(_CARS, sha256, lambda: build_model(params))
 
 
+def car_key(spec: RunSpec) -> str:
+    """A worker's closed-loop cache key (:func:`_simulator`): the car, the settings, the plant
+    FMU and its map."""
+    plant = f"{spec.plant.sha256}{spec.plant.map.model_dump_json()}" if spec.plant else ""
+    return spec.params_sha256 + spec.simulation.model_dump_json() + plant
+
+
 def _simulator(spec: RunSpec) -> tuple[CarModel, Simulator]:
     def build() -> tuple[CarModel, Simulator]:
         car = _car(spec.params, spec.params_sha256)
         return car, Simulator(car, spec.simulation, spec.plant)
 
-    plant = f"{spec.plant.sha256}{spec.plant.map.model_dump_json()}" if spec.plant else ""
-    key = (spec.params_sha256, spec.simulation.model_dump_json() + plant)
-    return _cached(_WORKER_CACHE, key, build)
+    return _cached(_WORKER_CACHE, car_key(spec), build)
 
 
 def ecu_model(spec: RunSpec) -> CarModel:
@@ -128,14 +133,15 @@ def study_controller(spec: RunSpec) -> Controller:
     return _cached(_CONTROLLERS, key, lambda: family.build(ecu_model(spec), tuning))
 
 
-def simulate(spec: RunSpec, controller: Controller) -> RunResult:
+def simulate(spec: RunSpec, controller: Controller, driver: Driver | None = None) -> RunResult:
     """``spec``'s run with ``controller`` (the run's, or one standing in for it: a recorder),
-    on the worker's car, closed loop and information chain; the solvers' own printing
+    on the worker's car, closed loop and information chain, driven by ``driver`` (default:
+    the scenario's, resolved here: a manoeuvre's steady solves); the solvers' own printing
     silenced."""
     car, simulator = _simulator(spec)
+    driver = driver if driver is not None else resolve_driver(car, spec.scenario)
     with native_stdout_silenced():
-        return simulator.run(resolve_driver(car, spec.scenario), controller,
-                             information=_chain(spec), seed=spec.seed)  # fmt: skip
+        return simulator.run(driver, controller, information=_chain(spec), seed=spec.seed)
 
 
 def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
@@ -288,7 +294,7 @@ def outcome(spec: RunSpec) -> Outcome:
         # it had them), and the whole run: the estimate's calibration (measured_costs)
         record["setup_s"] = setup
         record["controller_build_s"] = time.perf_counter() - started
-        result = simulate(spec, controller)
+        result = simulate(spec, controller, driver)
         simulated = True
         trace = _time_series(spec, result)
         row = _evaluated(spec, car, driver, result, trace)
@@ -436,7 +442,7 @@ MEASURED_FILES = 4000  # the most recent stored runs the calibration reads
 BUILT_S = 0.05  # a controller "built" faster than this was the worker's already
 
 
-def _config(controller: str, tuning: dict) -> str:
+def config_key(controller: str, tuning: dict) -> str:
     """A controller configuration's key: its family and tuning."""
     return controller + json.dumps(tuning, sort_keys=True, default=str)
 
@@ -444,10 +450,10 @@ def _config(controller: str, tuning: dict) -> str:
 @dataclass(frozen=True)
 class Measured:
     """What runs have cost on this machine (:func:`measured_costs`): per controller family,
-    whether a state estimator ran and whether a driver steered (:func:`run_kind`), the median
-    cost per sample [µs] of a whole run in its
-    worker (the driver's steady solves, the simulation, the metrics and the bound; the
-    simulation alone for runs stored before the whole run was timed); per configuration
+    whether a state estimator ran and how the run was driven (:func:`run_kind`), the median
+    cost per sample [µs] of a whole run in its worker (the driver's steady solves, the
+    simulation, the metrics and the bound; the simulation alone for runs stored before the
+    whole run was timed); per configuration
     (family and tuning), its latest build in a worker that did not have it [s] (a compile, or
     a load from the compile cache); the median build of a car and its closed loop that a
     worker did not have [s] (None: none measured); and the builds of cars and controllers
@@ -490,7 +496,7 @@ def measured_costs(folders: Iterable[Path]) -> Measured:
             continue
         build = record.get("controller_build_s")
         if isinstance(build, float) and build > BUILT_S and "tuning" in record:
-            builds[_config(str(row["controller"]), record["tuning"])] = build
+            builds[config_key(str(row["controller"]), record["tuning"])] = build
         setup = record.get("setup_s")
         if isinstance(setup, float):
             shares.append(setup + float(record.get("controller_build_s", 0.0)))
@@ -545,17 +551,22 @@ def run_s(spec: RunSpec, measured: Measured | None = None) -> float:
     return steps * (plant + step) * 1e-6
 
 
-def machine_costs(out_dir: Path) -> Measured:
-    """:func:`measured_costs` of the runs this machine has stored: in ``out_dir`` (and its
-    search's ``evaluations``) and in every folder of ``results/`` that holds runs."""
+def machine_folders(out_dir: Path) -> list[Path]:
+    """The folders whose stored results calibrate the estimates: ``out_dir`` (and its
+    search's ``evaluations``) and every folder of ``results/`` that holds runs."""
     stored = {path.parent for path in Path("results").glob("**/runs")}
-    return measured_costs([out_dir, out_dir / "evaluations", *sorted(stored)])
+    return [out_dir, out_dir / "evaluations", *sorted(stored)]
+
+
+def machine_costs(out_dir: Path) -> Measured:
+    """:func:`measured_costs` of the runs this machine has stored (:func:`machine_folders`)."""
+    return measured_costs(machine_folders(out_dir))
 
 
 def build_s(spec: RunSpec, measured: Measured | None) -> float:
     """The configuration's latest measured build, else its family's cold compile
     (:attr:`controllers.registry.ControllerSpec.build_s`)."""
-    known = measured.build_s.get(_config(spec.controller, spec.tuning)) if measured else None
+    known = measured.build_s.get(config_key(spec.controller, spec.tuning)) if measured else None
     if known is not None:
         return known
     family = CONTROLLERS[spec.controller]
@@ -574,23 +585,17 @@ def estimated_wall_s(specs: list[RunSpec], jobs: int, measured: Measured | None 
             + FIGURE_S * planned_figures(specs))  # fmt: skip
 
 
-def _car_key(spec: RunSpec) -> str:
-    """A worker's closed-loop cache key (:func:`_simulator`): the car, the settings, the plant."""
-    plant = spec.plant.sha256 if spec.plant else ""
-    return spec.params_sha256 + spec.simulation.model_dump_json() + plant
-
-
 def batch_s(specs: list[RunSpec], workers: int, measured: Measured | None = None) -> float:
     """One :func:`run_all` of ``specs`` on ``workers`` fresh workers [s]: the runs and every
     worker's builds of the cars and configurations it meets, shared out, and the workers'
     start. A worker builds each car and configuration it runs once: min(workers, its runs)
     builds of each."""
     runs = sum(run_s(spec, measured) for spec in specs)
-    configs = Counter(_config(spec.controller, spec.tuning) for spec in specs)
-    one = {_config(spec.controller, spec.tuning): spec for spec in specs}  # one tuning each
+    configs = Counter(config_key(spec.controller, spec.tuning) for spec in specs)
+    one = {config_key(spec.controller, spec.tuning): spec for spec in specs}  # one tuning each
     builds = sum(build_s(one[key], measured) * min(workers, n) for key, n in configs.items())
     setup = measured.setup_s if measured and measured.setup_s is not None else CAR_SETUP_S
-    builds += sum(setup * min(workers, n) for n in Counter(map(_car_key, specs)).values())
+    builds += sum(setup * min(workers, n) for n in Counter(map(car_key, specs)).values())
     return (runs + builds) / workers + WORKER_START_S * (workers > 1)
 
 
