@@ -86,3 +86,22 @@ def test_the_penalty_fits_extend_the_paper_fit_and_hold_out_what_their_names_say
         assert fit.names == base.names
         assert {r.tuning for r in fit.rows if r.held_out} == {held}
         assert {r.tuning for r in fit.rows if not r.held_out} == {"Q1", "Q2"} - {held}
+
+
+@pytest.mark.parametrize(
+    ("name", "boundary", "held"),
+    [("rho", "map", None), ("rho_front", "front_friction", None), ("rho_holdout_q2", "map", "Q2")],
+)
+def test_the_rho_fits_free_the_torque_penalties_scale_their_base_fixes(name, boundary, held):
+    fit = load_fit(ROOT / "studies" / "fits" / f"paper_penalties_{name}.yaml")
+    assert fit.names[-2:] == ["motor_rho", "tyre_rho"]
+    assert {r.tuning for r in fit.rows if r.held_out} == ({held} if held else set())
+    assert "tuning.motor_penalty.rho" not in fit.fit.fixed
+    assert fit.fit.fixed["tuning.yaw_penalty.rho"] == 1.0
+    values = {**fit.start(), "motor_rho": 3e-4, "tyre_rho": 2e-3}
+    for spec in fit.specs(values):
+        if spec.controller == "sdre":
+            assert spec.tuning["motor_penalty"]["rho"] == 3e-4
+            assert spec.tuning["tyre_penalty"]["rho"] == 2e-3
+            assert spec.tuning["yaw_penalty"]["rho"] == spec.tuning["sideslip_penalty"]["rho"] == 1
+            assert spec.tuning["motor_boundary"] == boundary

@@ -332,9 +332,11 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if "study" in under and "study" not in data:
         under["study"] = str((base_path.parent / under["study"]).resolve())
     out = merged(under, data)
-    # a parameter the extended fit frees, set to null here, is held at the study's value
-    if isinstance(out.get("parameters"), dict):
-        out["parameters"] = {k: v for k, v in out["parameters"].items() if v is not None}
+    # a parameter the extended fit frees, set to null here, is held at the study's value; a
+    # reading it fixes, set to null here, is no longer fixed (and may be freed)
+    for key in ("parameters", "fixed"):
+        if isinstance(out.get(key), dict):
+            out[key] = {k: v for k, v in out[key].items() if v is not None}
     return out
 
 
