@@ -138,10 +138,9 @@ class SDRETuning(Tuning):
         default=None,
         description="the motor torque's limit (its penalty's boundary and its hard bound): the "
         "motor map within the battery's charge power (map, or left out), or (front_friction) "
-        "also the front "
-        "axle's friction: twice the smaller front wheel's friction-ellipse capacity, each "
-        "carrying half the motor's torque (the paper: 'dependent on the available tire road "
-        "friction coefficient at the front wheels') [-]",
+        "also the front axle's friction: twice the smaller front wheel's friction-ellipse "
+        "capacity, each carrying half the motor's torque (the paper: 'dependent on the "
+        "available tire road friction coefficient at the front wheels') [-]",
     )
     tyre_penalty: Penalty = Field(
         default=Penalty(rho=1e-5, sigma=0.01),
