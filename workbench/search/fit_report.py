@@ -32,6 +32,7 @@ from workbench.search.fitting import (
 from workbench.studies.glance import verdict
 from workbench.studies.load import set_path
 from workbench.studies.paper import paper_trends, q2_behaviour
+from workbench.studies.style import legend_outside
 
 REPORT_FILE = "fit.md"
 
@@ -218,14 +219,14 @@ def _sensitivity_lines(loaded: LoadedFit, s: Sensitivity, title: str) -> list[st
 def _convergence_plot(evaluations: list[Evaluation], default: float, path: Path) -> None:
     objectives = [e.objective for e in evaluations]
     best = [min(objectives[: i + 1]) for i in range(len(objectives))]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig, ax = plt.subplots(figsize=(7.5, 3.5))
     shown = [o if o < FAILED_OBJECTIVE else math.nan for o in objectives]
     ax.semilogy(range(len(shown)), shown, ".", color="0.6", label="candidate")
     ax.semilogy(range(len(best)), best, "-", color="C0", label="best so far")
     ax.axhline(default, color="C3", ls="--", lw=1, label="at the study's values")
     ax.set_xlabel("evaluation")
     ax.set_ylabel("objective (sum of squared residuals)")
-    ax.legend()
+    legend_outside(ax)  # a legend inside covered candidates (paper_penalties_q2's 13th)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
