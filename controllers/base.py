@@ -54,6 +54,10 @@ class Reference:
     abs_active: tuple[bool, bool, bool, bool] = field(
         default=(False, False, False, False), kw_only=True
     )
+    # the wheel speeds the car knows [rad/s] (Wheel order): measured by the wheel-speed sensors,
+    # or the truth where the state is; None where no one gave them (a controller that needs them
+    # then assumes free rolling)
+    wheel_speeds: tuple[float, float, float, float] | None = field(default=None, kw_only=True)
 
 
 @dataclass(frozen=True)

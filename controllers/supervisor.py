@@ -44,10 +44,12 @@ class Supervisor:
         mu: float,
         soc: float,
         abs_active: tuple[bool, bool, bool, bool] = (False, False, False, False),
+        wheel_speeds: tuple[float, float, float, float] | None = None,
     ) -> Reference:
         """The controller's :class:`Reference` at time ``t`` [s] from the known forward speed
         ``u_f`` [m/s], steer ``delta`` [rad], friction ``mu`` and SoC, for the driver's
-        deceleration demand ``decel_cmd`` [m/s^2], with the brake ECU's ABS flags."""
+        deceleration demand ``decel_cmd`` [m/s^2], with the brake ECU's ABS flags and the wheel
+        speeds the car knows [rad/s], passed on."""
         r_des, beta_ref, limit = self._signals(u_f, delta, mu, soc)[0]
         return Reference(t, delta, decel_cmd, float(r_des), float(beta_ref), float(limit), mu=mu,
-                         abs_active=abs_active)  # fmt: skip
+                         abs_active=abs_active, wheel_speeds=wheel_speeds)  # fmt: skip

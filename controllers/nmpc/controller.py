@@ -6,7 +6,8 @@ quasi-static wheels as equality rows, each slip bounded by the pure-slip peak sl
 yaw-rate and side-slip tracking minus the electrical power recovered plus a price on friction
 torque and input-rate regularisation, the soft envelopes priced by an exact (L1) penalty; the
 plan's layout in :mod:`controllers.nmpc.layout`, one sample's bounds and guess in
-:mod:`controllers.nmpc.prepare`.
+:mod:`controllers.nmpc.prepare`. With ``prediction: wheels`` the wheel speeds are states with
+their dynamics instead (docs/nmpc.md; ipopt only), from the wheel speeds the car measures.
 
 Solvers (``solver`` in the tuning): ``ipopt`` to convergence every sample (exact Hessian,
 adaptive barrier), or ``rti``: the real-time iteration, one full SQP step per sample from the
@@ -132,6 +133,19 @@ class NMPC(Deployable):
         self.u_prev = np.zeros(Input.size())
         self.failures = 0
         self.diverged = False  # the last RTI found the plan outside the model's domain
+
+    def _wheel_speeds(self, z: np.ndarray, reference: Reference) -> np.ndarray:
+        """The wheel speeds the car knows [rad/s]; where none are given, each wheel free
+        rolling at its centre's speed."""
+        if reference.wheel_speeds is not None:
+            return np.asarray(reference.wheel_speeds, dtype=float)
+        return np.asarray(self._free_rolling(z, reference.delta)).ravel()
+
+    @functools.cached_property
+    def _free_rolling(self) -> ca.Function:
+        z, delta = ca.SX.sym("z", 5), ca.SX.sym("delta")
+        speeds = self.car.vehicle.wheel_centre_speeds(z, delta) / self.car.params.vehicle.R
+        return ca.Function("free_rolling", [z, delta], [speeds])
 
     def _one_function(self, args: list, initialised: bool) -> tuple[StepResult, int]:
         """One real-time iteration through :attr:`rti_step` (the generated C's code; the
@@ -304,6 +318,8 @@ class NMPC(Deployable):
         ref = reference
         args = [z, ref.delta, ref.decel_cmd, ref.r_des, ref.beta_des, ref.charge_power_limit,
                 ref.mu, self.u_prev, memory[0], float(initialised)]  # fmt: skip
+        if self.plan.wheels:
+            args.insert(1, self._wheel_speeds(z, reference))
         if self.runs_c or (self.tuning.solver == "rti" and self.tuning.qp_max_iter is not None):
             result, iterations = self._one_function(args + memory[1:], initialised)
             info = {"fallback": float(result.fallback[0]),
@@ -319,4 +335,6 @@ class NMPC(Deployable):
         self.u_prev = result.torques
         info = {"failures": float(self.failures), "slack_yaw": float(result.slack[0]),
                 "slack_sideslip": float(result.slack[1])} | info  # fmt: skip
+        if self.plan.wheels:
+            info["slack_slip"] = float(result.slack[2])
         return Command(result.torques, time.perf_counter_ns() - start, iterations, status, info)

@@ -3,7 +3,10 @@
 The plan is x_0, then per shooting interval k = 0 ... N-1 the torques u_k [kN m], the slips
 kappa_k (scaled by :data:`KAPPA_SCALE`), the soft envelopes' slacks s_k and the next state
 x_{k+1}; a state is z (scaled by :data:`Z_SCALE`) and, in the lifted form that HPIPM's stage
-structure needs, the previous interval's torques as well. Every solver, the shift, the warm start
+structure needs, the previous interval's torques as well. With the wheels in the prediction
+(``prediction: wheels``) a state is z and the four wheel speeds (scaled by
+:data:`OMEGA_SCALE`), the slips are the states' (no slip decisions), and a third slack softens
+the wheels' slip envelope. Every solver, the shift, the warm start
 and the generated C's ``x_prev`` port use this one layout.
 """
 
@@ -15,19 +18,39 @@ import numpy as np
 
 Z_SCALE = np.array([10.0, 1.0, 0.1, 0.05, 0.2])  # typical magnitudes of z, for conditioning
 KAPPA_SCALE = 0.05
+OMEGA_SCALE = 10.0  # [rad/s]: a wheel speed's change over a plan, about 4 % slip at 80 rad/s
 
 
 @dataclass(frozen=True)
 class PlanLayout:
     """Offsets of the plan of ``horizon`` intervals; ``lifted``: each state carries the previous
-    torques (the input-rate term stage-wise, for HPIPM)."""
+    torques (the input-rate term stage-wise, for HPIPM); ``wheels``: the state carries the wheel
+    speeds, the slips are not decisions."""
 
     horizon: int
     lifted: bool = False
-    nz: int = 5  # z = [u_f, v, r, phi, dphi]
+    wheels: bool = False
     nu: int = 5  # the four friction torques and the motor's
-    nk: int = 4  # the wheels' slips
-    ns: int = 2  # the yaw-rate and side-slip envelopes' slacks
+
+    @property
+    def nz(self) -> int:
+        """The model's state: z = [u_f, v, r, phi, dphi] (and the four wheel speeds)."""
+        return 9 if self.wheels else 5
+
+    @property
+    def nk(self) -> int:
+        """The wheels' slips as decisions (the quasi-static wheels' only)."""
+        return 0 if self.wheels else 4
+
+    @property
+    def ns(self) -> int:
+        """The soft envelopes' slacks: yaw rate, side slip (and the wheels' slip)."""
+        return 3 if self.wheels else 2
+
+    @property
+    def z_scale(self) -> np.ndarray:
+        """The typical magnitudes the model's state is scaled by."""
+        return np.r_[Z_SCALE, np.full(4, OMEGA_SCALE)] if self.wheels else Z_SCALE
 
     @property
     def nx(self) -> int:

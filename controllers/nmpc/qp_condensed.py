@@ -94,7 +94,7 @@ def stage_blocks(
     scale = ca.DM(z_scale)
     rows, residuals, rest = terms(z * scale, u, kappa * kappa_scale, s, u_last, par)
     qs, envelope = rows[0], ca.vertcat(*rows[1:])
-    gap = z_next * scale - step(z * scale, kappa * kappa_scale, delta, mu)
+    gap = z_next * scale - step(z * scale, u, kappa * kappa_scale, delta, mu)
     res = ca.vertcat(*residuals)
     # one Jacobian of everything in every local variable (separate ones would each sweep the
     # RK4 and tyre expressions again), sliced into its blocks
@@ -118,7 +118,7 @@ def stage_blocks(
     G_kappa = block(GAP, KAPPA)
     a = -inverse @ (gap + G_kappa @ K_c)
     A = -inverse @ (block(GAP, Z) + G_kappa @ K_z)
-    B = -inverse @ (G_kappa @ K_u)
+    B = -inverse @ (block(GAP, U) + G_kappa @ K_u)  # the first term 0: the slips drive z
     R_kappa = block(RES, KAPPA)
     r = res + R_kappa @ K_c
     R_z = block(RES, Z) + R_kappa @ K_z

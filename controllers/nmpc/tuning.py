@@ -21,6 +21,26 @@ class NMPCTuning(Tuning):
 
     horizon: int = Field(default=20, ge=2, le=100, description="shooting intervals N [-]")
     dt: float = Field(default=0.05, gt=0.0, le=0.5, description="interval length [s]")
+    prediction: Literal["quasi_static", "wheels"] = Field(
+        default="quasi_static",
+        description="the prediction's wheels: quasi_static (each wheel's slip solves its "
+        "torque balance, a decision bounded by the peak slip; the reduced model of Appendix 1) "
+        "or wheels (the wheel speeds are states with their rotational dynamics, eqs 5-8, the "
+        "slips the states', their envelope soft: the prediction sees a wheel lock) [-]",
+    )
+    wheel_substeps: int = Field(
+        default=5,
+        ge=1,
+        le=50,
+        description="semi-implicit Euler steps per interval of the wheels' prediction "
+        "(models.integration.semi_implicit_step; docs/nmpc.md: its error against the plant) [-]",
+    )
+    w_slip: float = Field(
+        default=1e4,
+        gt=0.0,
+        description="exact penalty per unit of the wheels' slip-envelope slack (prediction "
+        "wheels): a slip beyond the peak by 0.01 costs as a 0.1 rad/s yaw-rate slack [-]",
+    )
     solver: Literal["ipopt", "rti"] = Field(
         default="ipopt",
         description="ipopt to convergence, or the real-time iteration (Gauss-Newton SQP "
@@ -106,10 +126,28 @@ class NMPCTuning(Tuning):
     )
 
     @model_validator(mode="after")
+    def _wheels_by_ipopt(self) -> NMPCTuning:
+        """The wheel prediction converged by ipopt only (measured, docs/nmpc.md: one
+        Gauss-Newton step per sample on it drives the wheels past their peak)."""
+        if self.prediction == "wheels" and self.solver != "ipopt":
+            raise ValueError(
+                f"prediction 'wheels' with solver {self.solver!r}: the real-time iteration's "
+                "one Gauss-Newton step per sample does not converge on the wheels' dynamics "
+                "(measured on straight-line braking on mu 0.3: every wheel locks; docs/nmpc.md, "
+                "'The wheels in the prediction'); use solver 'ipopt', or prediction "
+                "'quasi_static'"
+            )
+        return self
+
+    @model_validator(mode="after")
     def _no_option_the_step_ignores(self) -> NMPCTuning:
         """Refuse a value, other than its default, of an option the configured step never
         reads (a study that sets it would believe it had an effect)."""
         ignored: dict[str, str] = {}
+        if self.prediction == "quasi_static":
+            ignored |= dict.fromkeys(("wheel_substeps", "w_slip"), "the quasi-static "
+                                     "prediction has no wheel speeds (set prediction to "
+                                     "'wheels')")  # fmt: skip
         if self.solver == "ipopt":
             ignored |= dict.fromkeys(RTI_OPTIONS, "solver 'ipopt' reads none of the real-time "
                                      "iteration's options (set solver to 'rti')")  # fmt: skip

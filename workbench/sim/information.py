@@ -28,11 +28,17 @@ from controllers.base import Reference
 from controllers.supervisor import Supervisor
 from controllers.vse import ESTIMATED, MEASUREMENTS, VSE, VSETuning
 from models.build import CarModel
-from models.layout import Reduced
+from models.layout import WHEEL_SPEEDS, Reduced
 from models.parameters import SensorSet
 from workbench.sim.closed_loop import APPLIED, Sim
 from workbench.sim.scenarios import Strict
-from workbench.sim.sensors import MEASURED, Sensors, delay_samples, true_signals
+from workbench.sim.sensors import (
+    MEASURED,
+    WHEEL_SPEED_NAMES,
+    Sensors,
+    delay_samples,
+    true_signals,
+)
 
 # the time-series columns the chain adds: measurements, estimates, the filter's diagnostics
 # (NEES of the posterior of the measurement instant, over the estimated states; NIS; rejected
@@ -144,6 +150,7 @@ class InformationChain:
         held = self.sensors.latest(k)
         z_true = s[: Reduced.size()].copy()
         z, delta = z_true, float(s[Sim.delta])
+        omega = s[WHEEL_SPEEDS]
         estimates = np.full(len(ESTIMATED) + 4, np.nan)
         if self.vse is not None:
             u_reported = s[APPLIED] if reported else None
@@ -153,10 +160,11 @@ class InformationChain:
                               estimate.rejected]  # fmt: skip
             if self.information.state == "estimated":
                 z, delta = x[: Reduced.size()].copy(), float(held[MEASURED.index("delta")])
+                omega = held[[MEASURED.index(n) for n in WHEEL_SPEED_NAMES]]
         mu = self.mu_known if self.mu_known is not None else float(estimates[len(ESTIMATED) - 1])
         reference = self.supervisor.reference(
             k * self.sample_time, delta, decel_cmd, float(z[Reduced.u_f]), mu, float(s[Sim.soc]),
-            abs_active,
+            abs_active, _four(omega),
         )  # fmt: skip
         log = np.concatenate((held, estimates, (mu, reference.r_des)))
         return Knowledge(z, reference, log)
@@ -198,3 +206,12 @@ class InformationChain:
         dims = len(ESTIMATED) if self.mu_known is None else Reduced.size()
         error = (estimate.x_post - truth)[:dims]
         return float(error @ np.linalg.solve(estimate.P_post[:dims, :dims], error))
+
+
+def _four(values: np.ndarray) -> tuple[float, float, float, float] | None:
+    """Four finite values as a tuple (the wheel speeds the car knows), or None where any is
+    missing (no measurement yet)."""
+    if not np.all(np.isfinite(values)):
+        return None
+    a, b, c, d = (float(v) for v in values)
+    return a, b, c, d

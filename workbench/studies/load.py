@@ -51,8 +51,10 @@ from workbench.sim.simulator import SimulationSettings
 
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
-# tuning fields added after runs were stored, hashed only when set: the stored runs keep their ids
-LATER_FIELDS = frozenset({"move_blocks", "slack_blocks", "motor_boundary"})
+# tuning fields added after runs were stored, hashed only away from their family's default: the
+# stored runs keep their ids
+LATER_FIELDS = frozenset({"move_blocks", "slack_blocks", "motor_boundary", "prediction",
+                          "wheel_substeps", "w_slip"})  # fmt: skip
 
 
 class StudyError(ValueError):
@@ -231,13 +233,14 @@ class RunSpec:
         parameters and the package version (the study's name and labels are not in it); of the
         information condition only what differs from the truth (so truth runs keep their ids),
         and the seed, sensors and estimator only where a VSE runs (elsewhere they change
-        nothing, and runs that differ only by them execute once); :data:`LATER_FIELDS` only when
-        set."""
+        nothing, and runs that differ only by them execute once); :data:`LATER_FIELDS` only away
+        from their family's default."""
+        default = CONTROLLERS[self.controller].tuning().model_dump(mode="json")
         config: dict[str, object] = {
             "scenario": self.scenario.model_dump(mode="json"),
             "controller": self.controller,
             "tuning": {
-                k: v for k, v in self.tuning.items() if v is not None or k not in LATER_FIELDS
+                k: v for k, v in self.tuning.items() if k not in LATER_FIELDS or v != default.get(k)
             },
             "simulation": self.simulation.identity(),
             "params": self.params_sha256,
