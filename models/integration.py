@@ -5,6 +5,28 @@ from __future__ import annotations
 import casadi as ca
 
 
+def _held_arguments(dynamics: ca.Function) -> tuple[ca.SX, list[ca.SX]]:
+    """The state and the parameters (held over the interval) of ``dynamics``, as symbols."""
+    x = ca.SX.sym("x", dynamics.size1_in(0))
+    params = [
+        ca.SX.sym(dynamics.name_in(i), dynamics.sparsity_in(i)) for i in range(1, dynamics.n_in())
+    ]
+    return x, params
+
+
+def _interval(
+    dynamics: ca.Function, suffix: str, x: ca.SX, params: list[ca.SX], x_end: ca.SX
+) -> ca.Function:
+    """The interval x -> ``x_end`` as a Function with ``dynamics``' argument names."""
+    return ca.Function(
+        f"{dynamics.name()}_{suffix}",
+        [x, *params],
+        [x_end],
+        [dynamics.name_in(0), *(dynamics.name_in(i) for i in range(1, dynamics.n_in()))],
+        ["x_next"],
+    )
+
+
 def rk4_step(dynamics: ca.Function, h: float, substeps: int = 1) -> ca.Function:
     """x(t + substeps h) from x(t) by ``substeps`` classical RK4 steps of ``h`` seconds.
 
@@ -12,10 +34,7 @@ def rk4_step(dynamics: ca.Function, h: float, substeps: int = 1) -> ca.Function:
     parameters (inputs, steer, friction) held over the interval (zero-order hold). The steps are
     unrolled in SX, so one Python call integrates the whole interval.
     """
-    x = ca.SX.sym("x", dynamics.size1_in(0))
-    params = [
-        ca.SX.sym(dynamics.name_in(i), dynamics.sparsity_in(i)) for i in range(1, dynamics.n_in())
-    ]
+    x, params = _held_arguments(dynamics)
     xk = x
     for _ in range(substeps):
         k1 = dynamics(xk, *params)
@@ -23,13 +42,7 @@ def rk4_step(dynamics: ca.Function, h: float, substeps: int = 1) -> ca.Function:
         k3 = dynamics(xk + 0.5 * h * k2, *params)
         k4 = dynamics(xk + h * k3, *params)
         xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(
-        f"{dynamics.name()}_rk4",
-        [x, *params],
-        [xk],
-        [dynamics.name_in(0), *(dynamics.name_in(i) for i in range(1, dynamics.n_in()))],
-        ["x_next"],
-    )
+    return _interval(dynamics, "rk4", x, params, xk)
 
 
 def semi_implicit_step(
@@ -48,10 +61,7 @@ def semi_implicit_step(
     its quasi-steady value within one step, not amplified. ``dynamics``: (x, *params) -> dx,
     parameters held over the interval as in :func:`rk4_step`.
     """
-    x = ca.SX.sym("x", dynamics.size1_in(0))
-    params = [
-        ca.SX.sym(dynamics.name_in(i), dynamics.sparsity_in(i)) for i in range(1, dynamics.n_in())
-    ]
+    x, params = _held_arguments(dynamics)
     dx = dynamics(x, *params)
     own = ca.diag(ca.jacobian(dx[stiff], x[stiff]))
     rates = ca.Function("rates", [x, *params], [dx, own])
@@ -61,10 +71,4 @@ def semi_implicit_step(
         divisor = ca.SX.ones(x.numel())
         divisor[stiff] = 1.0 - h * ca.fmin(slope, 0.0)
         xk = xk + h * f / divisor
-    return ca.Function(
-        f"{dynamics.name()}_semi_implicit",
-        [x, *params],
-        [xk],
-        [dynamics.name_in(0), *(dynamics.name_in(i) for i in range(1, dynamics.n_in()))],
-        ["x_next"],
-    )
+    return _interval(dynamics, "semi_implicit", x, params, xk)

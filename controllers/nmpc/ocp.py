@@ -96,8 +96,8 @@ def stage_terms(
     wheels, du, power = point(z, u, kappa, delta, mu)
     yaw_err = z[Reduced.r] - r_des
     v_err = z[Reduced.v] - v_des
-    if s.numel() > 2:  # the wheels' slip envelope, softened by the third slack
-        wheels = wheels + s[2]
+    slip_slack = s[2] if s.numel() > 2 else 0.0  # the wheels' slip envelope's, with the wheels
+    wheels = wheels + slip_slack
     rows = [wheels, yaw_err - s[0], -yaw_err - s[0], v_err - s[1], -v_err - s[1]]
     residuals = [
         np.sqrt(tu.dt * tu.w_decel) * (du + decel),
@@ -105,7 +105,7 @@ def stage_terms(
         np.sqrt(tu.dt * tu.w_sideslip) * v_err,
         np.sqrt(tu.w_rate) * (u - u_last),
     ]
-    prices = tu.w_slack * (s[0] + s[1]) + (tu.w_slip * s[2] if s.numel() > 2 else 0.0)
+    prices = tu.w_slack * (s[0] + s[1]) + tu.w_slip * slip_slack
     rest = tu.dt * (-tu.w_energy * power / 1e4 + tu.w_friction * ca.sum1(u[:4]) + prices)
     return rows, residuals, rest
 

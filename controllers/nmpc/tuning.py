@@ -133,8 +133,8 @@ class NMPCTuning(Tuning):
             raise ValueError(
                 f"prediction 'wheels' with solver {self.solver!r}: the real-time iteration's "
                 "one Gauss-Newton step per sample does not converge on the wheels' dynamics "
-                "(measured on straight-line braking on mu 0.3: every wheel locks; docs/nmpc.md, "
-                "'The wheels in the prediction'); use solver 'ipopt', or prediction "
+                "(measured on straight-line braking on mu 0.3: the wheels lock; docs/nmpc.md, "
+                "'Why the real-time iteration refuses it'); use solver 'ipopt', or prediction "
                 "'quasi_static'"
             )
         return self
