@@ -162,12 +162,13 @@ Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
 STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
 ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
-# the RTI's QP condensed onto the torques (six intervals free, then held over 6 and 8) with two
-# slacks for the horizon, by DAQP (README, "C packages"): measured on the compare study's
-# scenarios against the whole QP, within 0.13 % energy and 0.07 m deviation (fewer free
-# intervals, 1-1-2-4-4-8 or 1-1-1-1-2-4-4-6, lose 2.5-8 % of scenario 3's energy); not the
-# named tunings' route: beyond the road's friction (the friction sweep's mu = 0.1 at 1.18 and
-# 1.72 m/s^2) it locks the wheels, its slips' elimination singular at their peak bound
+# the RTI's QP condensed onto the motor torque and slips (six intervals free, then held over 6
+# and 8) with two slacks for the horizon, by DAQP (README, "C packages"); the blocks chosen on
+# the earlier form, which eliminated the slips: on the compare study's scenarios within 0.13 %
+# energy and 0.07 m deviation of the whole QP (1-1-2-4-4-8 or 1-1-1-1-2-4-4-6 lose 2.5-8 % of
+# scenario 3's energy). Not the named tunings' route: at 9 m/s^2 on a straight line it stops
+# 14-24 % longer than the whole QP on mu 0.3 and 0.8, and the stability tuning leaves its lane
+# on ice (docs/nmpc.md, "The condensed QP on the slips")
 CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20]}
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -277,8 +278,9 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                 BenchEntry(
                     "nmpc_rti_daqp",
                     ENERGY_RTI | CONDENSED,
-                    note="energy_rti_condensed: as nmpc_rti, the QP condensed onto the torques "
-                    "(move blocks 1-1-1-1-1-1-6-8, two slacks) by DAQP, warm started",
+                    note="energy_rti_condensed: as nmpc_rti, the QP condensed onto the motor "
+                    "torque and slips (move blocks 1-1-1-1-1-1-6-8, two slacks) by DAQP, warm "
+                    "started",
                 ),
                 BenchEntry(
                     "nmpc_rti_hpipm",

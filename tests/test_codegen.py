@@ -242,8 +242,8 @@ def _external_symbols(out, prefixes, target="nmpc") -> tuple[set[str], set[str]]
 
 
 def test_the_condensed_daqp_route_replays_and_links_the_casadi_wheels_daqp(car, tmp_path):
-    """energy_rti_condensed's package (the QP condensed onto the torques and slacks, move
-    blocked, by DAQP) replays the Python trace (the Python controller runs the same compiled C)
+    """energy_rti_condensed's package (the QP condensed onto the motor torque, slips and slacks,
+    move blocked, by DAQP) replays the Python trace (the Python controller runs the same compiled C)
     to 1e-6, links the casadi wheel's static libdaqpstat, warm starts DAQP from the previous
     multipliers and goes on past a DAQP failure flag (its solver has memory: a checked-out call,
     then the flag); beyond libm its step calls only DAQP."""

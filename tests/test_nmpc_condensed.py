@@ -14,7 +14,9 @@ from scipy import sparse
 
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import KAPPA_SCALE, NMPC, Z_SCALE, NMPCTuning
+from controllers.registry import CONTROLLERS
 from models.generated_c import patched
+from models.layout import WHEEL_TORQUES
 from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
 
@@ -78,11 +80,11 @@ def condensed(car):
 
 def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None):
     """The multiple-shooting QP's step by Clarabel (an interior point, independent of the RTI's
-    solvers), its regularisation on the torques and slacks only (the condensed QP has no slip
-    or state variables to regularise). ``blocks`` and ``slack_blocks``: the move blocks, as
-    equality rows holding each interval's torques (slacks) after the step at its block's first
-    interval's (only whose are regularised: the condensed QP's variables are the first
-    intervals' steps)."""
+    solvers), its regularisation on the motor torque, slips and slacks only (the condensed QP
+    has no friction-torque or state variables to regularise). ``blocks`` and ``slack_blocks``:
+    the move blocks, as equality rows holding each interval's motor torque and slips (slacks)
+    after the step at its block's first interval's (only whose are regularised: the condensed
+    QP's variables are the first intervals' steps)."""
     qp = nmpc.form.at(x, par, lbx, ubx)
     nx, nu, nk, ns, per, N = _sizes(nmpc)
     eliminated = np.ones(x.size, dtype=bool)
@@ -93,7 +95,8 @@ def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blo
 
     first_u, first_s = firsts(blocks), firsts(slack_blocks or blocks)
     for k in range(N):
-        for start, size, first in ((nx + k * per, nu, first_u[k]),
+        # the motor torque and the slips (after the four friction torques), then the slacks
+        for start, size, first in ((nx + k * per + nu - 1, 1 + nk, first_u[k]),
                                    (nx + k * per + nu + nk, ns, first_s[k])):  # fmt: skip
             eliminated[start : start + size] = first != k
             held += [(i, i - (k - first) * per) for i in range(start, start + size)]
@@ -121,10 +124,11 @@ def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blo
     return d
 
 
-def test_the_condensed_qp_has_the_torques_and_slacks_as_variables(condensed):
+def test_the_condensed_qp_has_the_motor_torque_slips_and_slacks_as_variables(condensed):
     qp = condensed[0].form.data
-    assert qp.sparsity_out("H").shape == (7 * HORIZON + 1, 7 * HORIZON + 1)  # + the slip slack
-    # per interval: 4 envelope rows, 4 slip bounds (each side a row), the minimum speed
+    # per interval the motor torque, 4 slips, 2 slacks; + the friction-torque bounds' slack
+    assert qp.sparsity_out("H").shape == (7 * HORIZON + 1, 7 * HORIZON + 1)
+    # per interval: 4 envelope rows, 4 friction-torque bounds (each side a row), the minimum speed
     assert qp.sparsity_out("A").shape == (13 * HORIZON, 7 * HORIZON + 1)
 
 
@@ -188,12 +192,18 @@ def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held
         got = qp.S @ y + qp.c
         scale = np.r_[Z_SCALE, np.tile(np.r_[np.ones(nu), np.full(nk, KAPPA_SCALE),
                                              np.ones(ns), Z_SCALE], N)]  # fmt: skip
-        np.testing.assert_allclose(got * scale, want * scale, atol=1e-6)
+        # to 1e-5 (kN m, scaled slips, SI states): DAQP's primal tolerance (1e-6 on its rows,
+        # each scaled to unit norm) leaves a friction-torque row violated by up to ~1e-6 kN m,
+        # and with it one block's motor torque 4e-6 kN m and the speed 1.4e-6 m/s from
+        # Clarabel's (measured)
+        np.testing.assert_allclose(got * scale, want * scale, atol=1e-5)
         after = (x + got)[nx:].reshape(N, per)
-        np.testing.assert_allclose(after[2, :nu], after[1, :nu], atol=1e-12)  # held in block 2
+        # held in block 2: the motor torque and the slips (the friction torques follow the state)
+        held = slice(nu - 1, nu + nk)
+        np.testing.assert_allclose(after[2, held], after[1, held], atol=1e-12)
         slacks = slice(nu + nk, nu + nk + ns)
         np.testing.assert_allclose(after[7, slacks], after[3, slacks], atol=1e-12)
-        moved += bool(np.abs(x[nx + per : nx + per + nu] - x[nx + 2 * per : nx + 2 * per + nu])
+        moved += bool(np.abs(x[nx + per : nx + 2 * per] - x[nx + 2 * per : nx + 3 * per])[held]
                       .max() > 1e-3)  # fmt: skip
     assert moved >= 1  # a plan whose values inside a block differed before the step
 
@@ -260,12 +270,13 @@ def patched_step_source(nmpc: NMPC) -> str:
     return patched(cg.dump(), judged, limits)
 
 
-def test_slip_bounds_that_cannot_be_met_are_met_to_the_least_violation(condensed):
-    """The condensed QP's slip bounds are soft (an exact penalty on one slack): where they can be
-    met the slack is zero; where they cannot (here interval 0's front-right slip required to be
-    at least half the peak's, with the torques of interval 0 fixed at zero, so the wheel rolls
-    freely), the hard-bounded QP is infeasible (Clarabel says so) and the soft one's slack is the
-    least violation: the slip it plans is the bound less the slack."""
+def test_friction_torque_bounds_that_cannot_be_met_are_met_to_the_least_violation(condensed):
+    """The condensed QP's friction-torque bounds are soft (an exact penalty on one slack): where
+    they can be met the slack is zero; where they cannot (here interval 0's rear-right slip held
+    at zero, so the wheel rolls freely and its equation leaves it almost no torque, while its
+    friction torque is required to be at least 0.5 kN m), the hard-bounded QP is infeasible
+    (Clarabel says so) and the soft one's slack is the least violation: the torque it plans is
+    the bound less the slack, and the slip stays where it is held."""
     nmpc = condensed[0]
     nx, nu, _, _, per, _ = _sizes(nmpc)
     nmpc.reset(ControlContext(0.05))
@@ -284,15 +295,15 @@ def test_slip_bounds_that_cannot_be_met_are_met_to_the_least_violation(condensed
     _, y, _ = solve(lbx, ubx)
     assert y[-1] == pytest.approx(0.0, abs=1e-9)  # met: no slack
     lbx, ubx = lbx.copy(), ubx.copy()
-    torques, slip = slice(nx, nx + nu), nx + nu  # interval 0's, its front-right slip
-    lbx[torques] = ubx[torques] = 0.0
-    lbx[slip] = 0.5 * ubx[slip]
+    torque, slip = nx + 2, nx + nu + 2  # interval 0's rear-right friction torque and slip
+    lbx[slip] = ubx[slip] = 0.0
+    lbx[torque] = 0.5  # [kN m]
     qp, y, plan = solve(lbx, ubx)
     sigma = y[-1]
-    assert sigma > 0.1 * ubx[slip]
-    assert plan[slip] == pytest.approx(lbx[slip] - sigma, abs=1e-6)
-    assert np.abs(plan[torques]).max() < 1e-9
-    # the same QP with hard slip bounds (the slack held at zero) has no solution
+    assert sigma > 0.4
+    assert plan[torque] == pytest.approx(lbx[torque] - sigma, abs=1e-6)
+    assert plan[slip] == pytest.approx(0.0, abs=1e-12)
+    # the same QP with hard friction-torque bounds (the slack held at zero) has no solution
     A = qp.A.full()
     fixed = np.zeros(n_y)
     fixed[-1] = 1.0
@@ -306,3 +317,48 @@ def test_slip_bounds_that_cannot_be_met_are_met_to_the_least_violation(condensed
             solver="clarabel",
         )  # fmt: skip
     assert hard is None
+
+
+def test_beyond_the_roads_friction_each_wheel_is_commanded_what_its_planned_slip_carries(car):
+    """A demand far beyond the road (9 m/s^2 from 100 km/h on mu 0.1, the first sample, every
+    wheel rolling freely): the condensed step's slips stay within the pure-slip peak, and each
+    wheel's command is the torque its wheel equation gives at its planned slip (residual 0), so
+    within what the road carries at that wheel (R mu Fz, plus the wheel's own inertia), the
+    motor's share no more than the front wheels carry (no friction torque below zero). The
+    QP's step alone (its plan before the friction torques are re-evaluated at its slips, the
+    tyre linearised at zero slip) asks some wheel for more than that."""
+    tuning = NMPCTuning(**CONTROLLERS["nmpc"].presets["energy_rti_condensed"])
+    nmpc = NMPC(car, tuning)
+    nmpc.reset(ControlContext(0.05))
+    z, mu = np.array([27.78, 0.0, 0.0, 0.0, 0.0]), 0.1
+    reference = Reference(1.0, 0.0, 9.0, 0.0, mu=mu)
+    command = nmpc.step(reference.t, z, reference)
+    assert command.status == "ok"
+    p = car.params.vehicle
+    peak = float(car.vehicle.tyre.peak_slips(mu)[0])
+
+    def wheel_torques_and_envelope(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        plan = nmpc.plan
+        kappa = x[plan.kappa(0)] * KAPPA_SCALE
+        u = x[plan.u(0)]
+        residual, du, _ = (np.asarray(v).ravel() for v in nmpc.ocp.point(z, u, kappa, 0.0, mu))
+        forces = car.vehicle.tyre_forces(ca.DM(z), ca.DM(kappa), 0.0, mu)
+        Fz = np.asarray(ca.evalf(forces.Fz)).ravel()
+        carried = p.R * mu * Fz + p.I_w * abs(du[0]) / p.R  # [N m]
+        return WHEEL_TORQUES @ (u * 1e3), carried, residual
+
+    x = nmpc.x_prev
+    assert np.all(np.abs(x[nmpc.plan.kappa(0)] * KAPPA_SCALE) <= peak * (1 + 1e-9))
+    torques, carried, residual = wheel_torques_and_envelope(x)
+    np.testing.assert_allclose(residual, 0.0, atol=1e-9)  # [kN m]
+    assert np.all(torques <= carried * (1 + 1e-9)) and torques.sum() > 0.5 * carried.sum()
+    assert np.all(x[nmpc.plan.u(0)] >= 0.0) and x[nmpc.plan.u(0)][4] > 0.0
+    np.testing.assert_allclose(command.torques, x[nmpc.plan.u(0)] * 1e3, atol=1e-6)
+    # the QP's step without the re-evaluation, from the same sample
+    args = [z, 0.0, 9.0, 0.0, 0.0, np.inf, mu, np.zeros(5), np.zeros(x.size), 0.0]
+    _, x0, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    qp = nmpc.form.at(x0, par, lbx, ubx)
+    sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+    linearised = x0 + qp.S @ np.asarray(sol["x"]).ravel() + qp.c
+    np.testing.assert_allclose(linearised[nmpc.plan.kappa(0)], x[nmpc.plan.kappa(0)], atol=1e-9)
+    assert np.any(wheel_torques_and_envelope(linearised)[0] > 1.5 * carried)

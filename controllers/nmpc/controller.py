@@ -15,8 +15,9 @@ shifted previous solution, with the Gauss-Newton Hessian of the least-squares te
 reward and the L1 prices enter through their gradient only) on one of three QP forms
 (``qp_solver``): the whole QP by CasADi's active-set ``qrqp`` (:mod:`controllers.nmpc.qp_whole`,
 the named tunings'), the lifted one by HPIPM (:mod:`controllers.nmpc.qp_lifted`) or the one
-condensed onto the torques and slacks by DAQP (:mod:`controllers.nmpc.qp_condensed`, optionally
-move blocked: the ``*_condensed`` named tunings). Iterated (``rti_iterations``), the SQP
+condensed onto the motor torque, slips and slacks by DAQP (:mod:`controllers.nmpc.qp_condensed`,
+the friction torques the wheel equations' explicit outputs; optionally move blocked: the
+``*_condensed`` named tunings). Iterated (``rti_iterations``), the SQP
 converges to ipopt's KKT point: a fixed point of the step is one whatever the Hessian. Both warm
 start from the shifted primal and dual solution. With an iteration budget (``qp_max_iter``) the
 RTI runs as the one Function of :mod:`controllers.nmpc.step`, whose KKT test of the QP's result
@@ -242,6 +243,8 @@ class NMPC(Deployable):
                 return x, lam_x, lam_g, False, iteration, qp_iterations
             d = np.asarray(sol["x"]).ravel()
             x = x + (d if qp.S is None else qp.S @ d + qp.c)
+            if self.form.project is not None:
+                x = np.asarray(self.form.project(x, par)).ravel()
             lam_x, lam_g = np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_a"]).ravel()
             if np.max(np.abs(d)) < self.tuning.step_tolerance:
                 break
@@ -300,7 +303,7 @@ class NMPC(Deployable):
         solver = {"qrqp": "CasADi's qrqp (active set)", "hpipm": "HPIPM (Riccati interior point)",
                   "daqp": "DAQP (dual active set)"}  # fmt: skip
         budget = f", at most {tu.qp_max_iter} iterations when warm" if tu.qp_max_iter else ""
-        form = ", condensed onto the torques and slacks" if self.condensed else ""
+        form = ", condensed onto the motor torque, slips and slacks" if self.condensed else ""
         summary = (
             f"NMPC real-time iteration, horizon {N} x {tu.dt:g} s: one Gauss-Newton SQP "
             f"step on the shifted plan, its QP{form} by {solver[tu.qp_solver]}{budget}"

@@ -1,38 +1,38 @@
-"""The NMPC's Gauss-Newton QP condensed onto its torques and slacks, for DAQP's dual active set.
+"""The NMPC's Gauss-Newton QP condensed onto its motor torque, slips and slacks, for DAQP's dual
+active set.
 
 The multiple-shooting QP (:mod:`controllers.nmpc.qp_whole`) has, per interval, the step of the
 torques du_k, the slips dkappa_k, the slacks ds_k and the next state dz_{k+1} as variables,
 and two kinds of equality rows: the quasi-static wheel equations (4 per interval) and the
 shooting gaps (5). Both are eliminated exactly here:
 
-- **the slips** by the implicit function theorem: the linearised wheel equations
-  qs + Q_z dz_k + Q_u du_k + Q_kappa dkappa_k = 0 give dkappa_k = K_c + K_z dz_k + K_u du_k, one
-  4 x 4 solve per interval (the wheels couple through the load transfer). The slip stays a
-  function of the torque rather than becoming the decision because the torques carry the
-  simple bounds (motor map, friction brakes) an active-set solver handles cheapest, and the
-  slip bounds are few rows;
-- **the states** by condensing: dz_{k+1} = a_k + A_k dz_k + B_k du_k, so every dz_k is affine
-  in the initial state's step and u_0 ... u_{k-1}.
+- **the friction torques** by the wheel equations, R F_x,i(z_k, kappa_k) + M_br,i + I_w du/R = 0
+  (Appendix 1) with M_br,i wheel i's friction torque plus, at the front, half the motor's (eqs
+  9-12): the equations are linear in the friction torques with the identity as their Jacobian,
+  so the linearised ones give dM_br = U_c + U_z dz_k + U_v dv_k explicitly, v = (M_rb, kappa),
+  regular at every slip. The slips are the decisions, bounded by the pure-slip peak as simple
+  bounds, and each torque is what its wheel's slip needs. The opposite elimination (the slips
+  from the torques, by the implicit function theorem) divides by the tyre's slope, which
+  vanishes at the peak: a plan at its peak slip made the slips' sensitivity to the torques
+  unbounded, the linearised slip bounds impossible to meet and the wheels lock beyond the
+  road's friction (measured with that form: all four locked on mu 0.1 at 1.18 and 1.72 m/s^2);
+- **the states** by condensing: dz_{k+1} = a_k + A_k dz_k + B_k dv_k (the slips drive the
+  body), so every dz_k is affine in the initial state's step and v_0 ... v_{k-1}.
 
-What is left is a dense QP in y = (du_k, ds_k) for k = 0 ... N-1 and one slack sigma of the
-slip bounds (7 N + 1 variables; with move blocking one (du, ds) per block of intervals, the
-torques and slacks held over it): the torque and slack limits are simple bounds; the soft
-envelopes (4 per interval), the slip bounds (each side a row, 8) and the car's minimum speed (1)
+What is left is a dense QP in y = (dv_k, ds_k) for k = 0 ... N-1 and one slack sigma of the
+friction-torque bounds (7 N + 1 variables; with move blocking one (dv, ds) per block of
+intervals, the motor torque, slips and slacks held over it, the friction torques free to follow
+the state): the motor torque, slip and slack limits are simple bounds; the soft envelopes (4
+per interval), the friction torques' bounds (each side a row, 8) and the car's minimum speed (1)
 are general rows.
 
-The slip bounds are soft (kappa_lo - sigma <= kappa <= kappa_hi + sigma, sigma >= 0 priced
-linearly at :data:`SLIP_PENALTY`: an exact penalty, so sigma is zero where the bounds can be
-met). They are the pure-slip peak, where the tyre's slope and so the wheel equations' Jacobian in
-the slips vanish: a plan at its peak slip makes the eliminated slips' sensitivity to the torques
-unbounded, and the linearised bounds can then be impossible to meet (measured in the standard
-study's sine with dwell at 6.5A: Clarabel finds the hard-bounded QP infeasible, as DAQP does, and
-feasible without the slip rows). The multiple-shooting QP, whose slips are variables, has no such
-singularity; making the slips the condensed QP's decisions and the friction torques their
-explicit outputs would remove it here too. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
-Jacobian composed with the elimination (the torque-rate residuals' part is constant: it is
-computed once, as numbers, and is zero inside a move block); the multiple-shooting QP's
-regularisation rho on the eliminated slips and states has no counterpart (they are not
-variables), so the two QPs agree exactly when that QP regularises only the torques and slacks
+The friction-torque bounds are soft (lo - sigma <= M_br <= hi + sigma, sigma >= 0 priced
+linearly at :data:`TORQUE_PENALTY`: an exact penalty, so sigma is zero where the bounds can be
+met): at the peak slip a torque's linearisation is flat in its slip, and a QP whose rows could
+not be met there would have no solution. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
+Jacobian composed with the elimination; the multiple-shooting QP's regularisation rho on the
+eliminated friction torques and states has no counterpart (they are not variables), so the two
+QPs agree exactly when that QP regularises only the motor torque, slips and slacks
 (``tests/test_nmpc_condensed.py``).
 
 All variables are the plan's scaled ones (:data:`controllers.nmpc.layout.Z_SCALE`,
@@ -43,7 +43,7 @@ d = S y + c, so the plan, its shift and the warm start stay the multiple-shootin
 from __future__ import annotations
 
 import functools
-from typing import Any, NamedTuple
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -54,43 +54,35 @@ from controllers.nmpc.qp_form import QPForm
 from controllers.nmpc.step import RtiQP
 from controllers.nmpc.tuning import NMPCTuning
 from models.compiled import compiled
+from models.layout import WHEEL_TORQUES
 
 _PLAN = PlanLayout(1)
 NZ, NU, NK, NS = _PLAN.nz, _PLAN.nu, _PLAN.nk, _PLAN.ns  # state, torques, slips, slacks
-# the price of the slip bounds' slack sigma [per unit of scaled slip]: large against the slip
-# rows' multipliers, so that a QP whose bounds can be met has sigma = 0 (then its step is the
+NB = NU - 1  # the friction torques (eliminated); the motor's torque follows them in u
+NV = NU - NB + NK  # the decisions v = (M_rb, kappa), next to each other in the plan
+# the price of the friction-torque bounds' slack sigma [per kN m]: large against those rows'
+# multipliers, so that a QP whose bounds can be met has sigma = 0 (then its step is the
 # hard-bounded one: tests/test_nmpc_condensed.py, on recorded closed-loop QPs)
-SLIP_PENALTY = 1e3
-
-
-class StageBlocks(NamedTuple):
-    """:func:`stage_blocks`' Function and its residuals' constant part: the residuals (by
-    index) independent of the state whose Jacobians in du and du_last are constants (the
-    torque-rate terms), which the condensing takes as numbers (exact zeros included: inside a
-    move block a held torque's rate is zero), and those Jacobians."""
-
-    function: ca.Function
-    linear: list[int]
-    nonlinear: list[int]  # the others: the Function's R_z, R_u and R_last rows
-    R_u: ca.DM
-    R_last: ca.DM
+TORQUE_PENALTY = 1e3
+STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
+                 "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
 
 def stage_blocks(
     terms: Any, step: ca.Function, z_scale: np.ndarray, kappa_scale: float
-) -> StageBlocks:
+) -> ca.Function:
     """``nmpc_stage_blocks``: one interval's elimination and cost blocks at its linearisation
     point (SX, scaled variables). ``terms(z, u, kappa, s, u_last, par)`` -> (rows, residuals,
     rest) as :func:`controllers.nmpc.ocp.stage_terms` gives them (z [SI], kappa [-]).
 
-    Its Function returns K_c, K_z, K_u (dkappa), a, A, B (dz_next), the residuals r and the
-    Jacobians in dz, du, du_last (the slips eliminated) of those not in
-    :attr:`StageBlocks.linear`, the cost's gradient in dz, du, ds, the envelope rows e and
-    their Jacobians in dz and ds."""
+    It returns (:data:`STAGE_OUTPUTS`) the torques' step du = U_c + U_z dz + U_v dv (the
+    friction torques eliminated, the motor's the decision), a, A, B (dz_next), the residuals r
+    and their Jacobians in dz, dv (through du and dkappa) and in the previous interval's du,
+    the cost's gradient in dz, dv, ds, the envelope rows e and their Jacobians in dz and ds."""
     z, u, kappa = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("kappa", NK)
     s, z_next, u_last = ca.SX.sym("s", NS), ca.SX.sym("z_next", NZ), ca.SX.sym("u_last", NU)
-    par = ca.SX.sym("par", 5)
-    delta, _, _, _, mu = (par[i] for i in range(5))
+    par = ca.SX.sym("par", N_PAR)
+    delta, _, _, _, mu = (par[i] for i in range(N_PAR))
     scale = ca.DM(z_scale)
     rows, residuals, rest = terms(z * scale, u, kappa * kappa_scale, s, u_last, par)
     qs, envelope = rows[0], ca.vertcat(*rows[1:])
@@ -98,61 +90,50 @@ def stage_blocks(
     res = ca.vertcat(*residuals)
     # one Jacobian of everything in every local variable (separate ones would each sweep the
     # RK4 and tyre expressions again), sliced into its blocks
-    v = ca.vertcat(z, u, kappa, s, z_next, u_last)
-    stacked = ca.vertcat(qs, gap, res, envelope, rest)
-    jac = ca.jacobian(stacked, v)
-    rows = np.cumsum([0, NK, NZ, res.numel(), envelope.numel(), 1])
-    cols = np.cumsum([0, NZ, NU, NK, NS, NZ, NU])
+    local = ca.vertcat(z, u, kappa, s, z_next, u_last)
+    jac = ca.jacobian(ca.vertcat(qs, gap, res, envelope, rest), local)
+    rows_at = np.cumsum([0, NK, NZ, res.numel(), envelope.numel(), 1])
+    cols_at = np.cumsum([0, NZ, NU, NK, NS, NZ, NU])
 
     def block(row: int, col: int) -> Any:
-        return jac[rows[row] : rows[row + 1], cols[col] : cols[col + 1]]
+        return jac[rows_at[row] : rows_at[row + 1], cols_at[col] : cols_at[col + 1]]
 
     QS, GAP, RES, ENV, REST = range(5)
     Z, U, KAPPA, S, _, LAST = range(6)
-    # the slips from the linearised wheel equations (their Jacobian in kappa is regular: each
-    # wheel's slope is the tyre's, away from the peak slip the bounds keep it from)
-    K = -ca.solve(block(QS, KAPPA), ca.horzcat(qs, block(QS, Z), block(QS, U)))
-    K_c, K_z, K_u = K[:, 0], K[:, 1 : 1 + NZ], K[:, 1 + NZ :]
+    # the wheel equations' Jacobian in the friction torques: constant (eqs 9-12; evalf
+    # refuses anything else), so the elimination is a product with its inverse, at any slip
+    inverse_b = ca.inv(ca.evalf(block(QS, U)[:, :NB]))
+    Q_v = ca.horzcat(block(QS, U)[:, NB:], block(QS, KAPPA))
+    motor = ca.horzcat(ca.DM.ones(1, 1), ca.DM.zeros(1, NK))
+    U_c = ca.vertcat(-inverse_b @ qs, 0.0)
+    U_z = ca.vertcat(-inverse_b @ block(QS, Z), ca.DM.zeros(1, NZ))
+    U_v = ca.vertcat(-inverse_b @ Q_v, motor)
+    P = ca.horzcat(ca.DM.zeros(NK, 1), ca.DM.eye(NK))  # dkappa from dv
+
+    def in_v(b: int) -> Any:
+        """Row block ``b``'s Jacobian in dv, through du and dkappa."""
+        return block(b, U) @ U_v + block(b, KAPPA) @ P
+
     # the next state from the linearised gap (its Jacobian in z_next is diag(scale))
     inverse = ca.diag(1.0 / scale)
-    G_kappa = block(GAP, KAPPA)
-    a = -inverse @ (gap + G_kappa @ K_c)
-    A = -inverse @ (block(GAP, Z) + G_kappa @ K_z)
-    B = -inverse @ (block(GAP, U) + G_kappa @ K_u)  # the first term 0: the slips drive z
-    R_kappa = block(RES, KAPPA)
-    r = res + R_kappa @ K_c
-    R_z = block(RES, Z) + R_kappa @ K_z
-    R_u = block(RES, U) + R_kappa @ K_u
-    R_last = block(RES, LAST)
-
-    def constant(M: Any, i: int) -> bool:
-        return all(M[i, j].is_constant() for j in range(M.size2()))
-
-    linear = [i for i in range(res.numel()) if R_z[i, :].nnz() == 0
-              and constant(R_u, i) and constant(R_last, i)]  # fmt: skip
-    nonlinear = [i for i in range(res.numel()) if i not in linear]
-    grad_kappa = block(REST, KAPPA).T
-    grad_z = block(REST, Z).T + K_z.T @ grad_kappa
-    grad_u = block(REST, U).T + K_u.T @ grad_kappa
-    grad_s = block(REST, S).T
-    E_z, E_s = block(ENV, Z), block(ENV, S)
+    G_u = block(GAP, U)
+    a = -inverse @ (gap + G_u @ U_c)
+    A = -inverse @ (block(GAP, Z) + G_u @ U_z)
+    B = -inverse @ in_v(GAP)
+    r = res + block(RES, U) @ U_c
+    R_z = block(RES, Z) + block(RES, U) @ U_z
+    grad_u = block(REST, U).T
+    grad_z = block(REST, Z).T + U_z.T @ grad_u
+    grad_v = in_v(REST).T
+    outputs = [U_c, U_z, U_v, a, A, B, r, R_z, in_v(RES), block(RES, LAST), grad_z, grad_v,
+               block(REST, S).T, envelope, block(ENV, Z), block(ENV, S)]  # fmt: skip
     names_in = ["z", "u", "kappa", "s", "z_next", "u_last", "par"]
-    names_out = ["K_c", "K_z", "K_u", "a", "A", "B", "r", "R_z", "R_u", "R_last",
-                 "grad_z", "grad_u", "grad_s", "e", "E_z", "E_s"]  # fmt: skip
-    function = ca.Function(
-        "nmpc_stage_blocks",
-        [z, u, kappa, s, z_next, u_last, par],
-        [K_c, K_z, K_u, a, A, B, r, R_z[nonlinear, :], R_u[nonlinear, :], R_last[nonlinear, :],
-         grad_z, grad_u, grad_s, envelope, E_z, E_s],
-        names_in,
-        names_out,
-    )  # fmt: skip
-    return StageBlocks(function, linear, nonlinear, ca.DM(R_u[linear, :]),
-                       ca.DM(R_last[linear, :]))  # fmt: skip
+    return ca.Function("nmpc_stage_blocks", [z, u, kappa, s, z_next, u_last, par], outputs,
+                       names_in, list(STAGE_OUTPUTS))  # fmt: skip
 
 
 def condensed_qp(
-    blocks: StageBlocks,
+    blocks: ca.Function,
     w: Any,
     par: Any,
     lbx: Any,
@@ -164,24 +145,25 @@ def condensed_qp(
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
-    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as MX expressions.
+    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as MX expressions; ``blocks``:
+    :func:`stage_blocks`' Function.
 
     ``move_blocks`` and ``slack_blocks``: the intervals of each block of the horizon (each
-    summing to N) over which the torques, and the slacks, are held after the step; the variables
-    are one du per move block, then one ds per slack block. Held absolutely: every interval of a
-    block takes its first interval's plan plus the step (the shifted plan's values inside a
-    block need not be equal), so an interval's step is E y + c with c the difference to its
-    block's first interval."""
+    summing to N) over which the motor torque and slips, and the slacks, are held after the
+    step; the variables are one dv per move block, then one ds per slack block. Held
+    absolutely: every interval of a block takes its first interval's plan plus the step (the
+    shifted plan's values inside a block need not be equal), so an interval's step is E y + c
+    with c the difference to its block's first interval."""
     plan = PlanLayout(sum(move_blocks))
-    n_u = len(move_blocks) * NU
-    n_s = n_u + len(slack_blocks) * NS
-    n_y = n_s + 1  # the slip bounds' slack last
-    env_lo, env_hi = (ca.DM(b[NK:]) for b in envelope_bounds)
+    n_v = len(move_blocks) * NV
+    n_s = n_v + len(slack_blocks) * NS
+    n_y = n_s + 1  # the friction-torque bounds' slack last
+    env_lo, env_hi = (ca.DM(b[NK:]) for b in envelope_bounds)  # after the wheel rows
 
-    def firsts(blocks: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    def firsts(lengths: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Each interval's block and its block's first interval."""
-        block_of = np.repeat(np.arange(len(blocks)), blocks)
-        return block_of, np.r_[0, np.cumsum(blocks)][block_of]
+        block_of = np.repeat(np.arange(len(lengths)), lengths)
+        return block_of, np.r_[0, np.cumsum(lengths)][block_of]
 
     def pick(start: int, size: int) -> ca.DM:
         rows = np.zeros((size, n_y))
@@ -196,19 +178,17 @@ def condensed_qp(
         here, there = plan.start(k) + offset, plan.start(first) + offset
         return w[there : there + size] - w[here : here + size]
 
-    u_block, u_first = firsts(move_blocks)
+    v_block, v_first = firsts(move_blocks)
     s_block, s_first = firsts(slack_blocks)
-    u_picks = [pick(b * NU, NU) for b in range(len(move_blocks))]
-    s_picks = [pick(n_u + b * NS, NS) for b in range(len(slack_blocks))]
-    slip_slack = pick(n_s, 1)
+    v_picks = [pick(b * NV, NV) for b in range(len(move_blocks))]
+    s_picks = [pick(n_v + b * NS, NS) for b in range(len(slack_blocks))]
+    torque_slack = ca.repmat(pick(n_s, 1), NB, 1)
     S_z, c_z = ca.MX(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
     S_parts: list[Any] = [S_z]
     c_parts: list[Any] = [c_z]
     J_rows: list[Any] = []
     r_rows: list[Any] = []
-    J_lin: list[ca.DM] = []
-    r_lin_rows: list[Any] = []
-    grad = ca.MX(n_y, 1)
+    grad = TORQUE_PENALTY * pick(n_s, 1).T
     A_rows: list[Any] = []
     lo_rows: list[Any] = []
     hi_rows: list[Any] = []
@@ -216,69 +196,59 @@ def condensed_qp(
     lby: list[Any] = [-ca.inf] * n_y
     uby: list[Any] = [ca.inf] * n_y
     # the previous command is fixed: no variable moves it
-    u_last, E_last, c_last = par[5:], ca.DM(NU, n_y), ca.MX(NU, 1)
+    u_last, S_last, c_last = par[N_PAR:], ca.DM(NU, n_y), ca.MX(NU, 1)
     for k in range(plan.horizon):
         base = plan.start(k)
         u_k, kappa_k, s_k = w[plan.u(k)], w[plan.kappa(k)], w[plan.slack(k)]
         z_next = w[plan.z_next(k)]
         z_k = w[plan.z_next(k - 1)] if k else w[:NZ]
-        out = blocks.function(z_k, u_k, kappa_k, s_k, z_next, u_last, par[:5])
-        K_c, K_z, K_u, a, A, B, r_all_k, R_z, R_u, R_last, g_z, g_u, g_s, e, E_z, E_s = out
-        r, r_lin = r_all_k[blocks.nonlinear], r_all_k[blocks.linear]
-        E_u, E_sk = u_picks[u_block[k]], s_picks[s_block[k]]
-        c_u, c_s = held(k, u_first[k], 0, NU), held(k, s_first[k], NU + NK, NS)
-        S_kappa, c_kappa = K_z @ S_z + K_u @ E_u, K_c + K_z @ c_z + K_u @ c_u
-        J_k = R_z @ S_z + R_u @ E_u + R_last @ E_last
-        J_rows.append(J_k)
-        r_rows.append(r + R_z @ c_z + R_u @ c_u + R_last @ c_last)
-        # the linear residuals' Jacobian in y as numbers
-        J_lin.append(ca.sparsify(blocks.R_u @ E_u + blocks.R_last @ E_last))
-        r_lin_rows.append(r_lin + blocks.R_u @ c_u + blocks.R_last @ c_last)
-        grad += S_z.T @ g_z + E_u.T @ g_u + E_sk.T @ g_s
-        # the envelopes, then the slip bounds (each side a row, softened by the slip slack),
-        # on this interval
-        e_lin = e + E_z @ c_z + E_s @ c_s
-        slack_k = ca.repmat(slip_slack, NK, 1)
-        A_rows += [E_z @ S_z + E_s @ E_sk, S_kappa + slack_k, S_kappa - slack_k]
-        lo_rows += [env_lo - e_lin, lbx[plan.kappa(k)] - kappa_k - c_kappa,
-                    -ca.DM.inf(NK)]  # fmt: skip
-        hi_rows += [env_hi - e_lin, ca.DM.inf(NK),
-                    ubx[plan.kappa(k)] - kappa_k - c_kappa]  # fmt: skip
-        for start, at, offset, size in (
-            (u_block[k] * NU, u_k + c_u, 0, NU),
-            (n_u + s_block[k] * NS, s_k + c_s, NU + NK, NS),
-        ):
+        out = dict(zip(STAGE_OUTPUTS, blocks(z_k, u_k, kappa_k, s_k, z_next, u_last,
+                                             par[:N_PAR]), strict=True))  # fmt: skip
+        E_v, E_s = v_picks[v_block[k]], s_picks[s_block[k]]
+        c_v, c_s = held(k, v_first[k], NB, NV), held(k, s_first[k], NU + NK, NS)
+        S_u = out["U_z"] @ S_z + out["U_v"] @ E_v
+        c_u = out["U_c"] + out["U_z"] @ c_z + out["U_v"] @ c_v
+        J_rows.append(out["R_z"] @ S_z + out["R_v"] @ E_v + out["R_last"] @ S_last)
+        r_rows.append(out["r"] + out["R_z"] @ c_z + out["R_v"] @ c_v + out["R_last"] @ c_last)
+        grad += S_z.T @ out["grad_z"] + E_v.T @ out["grad_v"] + E_s.T @ out["grad_s"]
+        # the envelopes, then the friction torques' bounds (each side a row, softened by the
+        # torque slack), on this interval
+        e_lin = out["e"] + out["E_z"] @ c_z + out["E_s"] @ c_s
+        friction, S_friction = u_k[:NB] + c_u[:NB], S_u[:NB, :]
+        A_rows += [out["E_z"] @ S_z + out["E_s"] @ E_s, S_friction + torque_slack,
+                   S_friction - torque_slack]  # fmt: skip
+        lo_rows += [env_lo - e_lin, lbx[base : base + NB] - friction, -ca.DM.inf(NB)]
+        hi_rows += [env_hi - e_lin, ca.DM.inf(NB), ubx[base : base + NB] - friction]
+        for start, offset, size, c in ((v_block[k] * NV, NB, NV, c_v),
+                                       (n_v + s_block[k] * NS, NU + NK, NS, c_s)):  # fmt: skip
+            at = w[base + offset : base + offset + size] + c
             for i in range(size):
                 lby[start + i] = ca.fmax(lby[start + i], lbx[base + offset + i] - at[i])
                 uby[start + i] = ca.fmin(uby[start + i], ubx[base + offset + i] - at[i])
-        S_next, c_next = A @ S_z + B @ E_u, a + A @ c_z + B @ c_u
+        S_next = out["A"] @ S_z + out["B"] @ E_v
+        c_next = out["a"] + out["A"] @ c_z + out["B"] @ c_v
         # the car's minimum speed on the next state (its other bounds are infinite)
         A_rows.append(S_next[0, :])
         lo_rows.append(lbx[plan.z_next(k).start] - z_next[0] - c_next[0])
         hi_rows.append(ca.DM.inf())
-        S_parts += [E_u, S_kappa, E_sk, S_next]
-        c_parts += [c_u, c_kappa, c_s, c_next]
-        S_z, c_z, u_last, E_last, c_last = S_next, c_next, u_k, E_u, c_u
+        # the plan's step: the torques, the slips (v's after the motor torque), slacks, state
+        S_parts += [S_u, E_v[NU - NB :, :], E_s, S_next]
+        c_parts += [c_u, c_v[NU - NB :], c_s, c_next]
+        S_z, c_z, u_last, S_last, c_last = S_next, c_next, u_k, S_u, c_u
     lby[n_s], uby[n_s] = 0.0, ca.inf
-    grad += SLIP_PENALTY * slip_slack.T
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
-    L = ca.vertcat(*J_lin)
-    H_lin = ca.sparsify(2 * (L.T @ L) + regularization * ca.DM.eye(n_y))
-    H = 2 * (J.T @ J) + H_lin
-    g = 2 * (J.T @ r_all) + 2 * (L.T @ ca.vertcat(*r_lin_rows)) + grad
-    c_all = ca.vertcat(*c_parts)
-    nans = ca.sum1(g != g) + ca.sum1(c_all != c_all)
-    return RtiQP(
-        H, g, ca.vertcat(*A_rows), ca.vertcat(*lo_rows), ca.vertcat(*hi_rows),
-        ca.vertcat(*lby), ca.vertcat(*uby), ca.vertcat(*S_parts), c_all, nans,
-    )  # fmt: skip
+    H = 2 * (J.T @ J) + regularization * ca.DM.eye(n_y)
+    g = 2 * (J.T @ r_all) + grad
+    c_all, lo, hi = ca.vertcat(*c_parts), ca.vertcat(*lo_rows), ca.vertcat(*hi_rows)
+    # NaN anywhere in the data (a plan outside the model's domain) fails the step before DAQP
+    nans = sum(ca.sum1(v != v) for v in (g, c_all, lo, hi))
+    return RtiQP(H, g, ca.vertcat(*A_rows), lo, hi, ca.vertcat(*lby), ca.vertcat(*uby),
+                 ca.vertcat(*S_parts), c_all, nans)  # fmt: skip
 
 
 def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
     """The condensed QP of ``ocp`` with ``tu``'s move and slack blocks, by DAQP
-    (``qp_max_iter``: its iteration limit); a fallback restarts the plan cold (the shifted plan
-    keeps the slips at the peak where the elimination is singular:
-    :func:`controllers.nmpc.step.rti_step_function`)."""
+    (``qp_max_iter``: its iteration limit)."""
     w, par = ocp.w, ocp.par
     blocks = stage_blocks(
         lambda z, u, kappa, s, u_last, p: stage_terms(tu, ocp.point, z, u, kappa, s, u_last,
@@ -311,4 +281,34 @@ def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
         return {"daqp": {"iter_limit": limit}} if limit else {}
 
     sparsity = {"h": data.sparsity_out(0), "a": data.sparsity_out(2)}
-    return QPForm("condensed", "daqp", data, sparsity, of, at, options, restart=True)
+    return QPForm("condensed", "daqp", data, sparsity, of, at, options, restart=True,
+                  project=exact_friction_torques(ocp))  # fmt: skip
+
+
+def exact_friction_torques(ocp: OCP) -> ca.Function:
+    """``nmpc_exact_friction_torques``: (plan, par) -> the plan with each interval's wheel
+    torques those its wheel equations give at its state and slips, where the QP's step gave
+    their linearisation (the equations are linear in the friction torques with the identity as
+    Jacobian: one correction by the residual is exact), the motor's share cut where a front
+    wheel's torque is less than half the motor's (its friction torque would be negative).
+
+    The linearisation is the tangent of the tyre's force at the previous plan's slip: from a
+    wheel rolling freely to its peak slip it overstates the torque threefold and more
+    (measured on mu 0.3 at 9 m/s^2: 1142 N m planned for a rear wheel whose peak carries about
+    440), which the wheel then locks on; the re-evaluated plan asks each wheel for what its
+    planned slip carries, so the torques stay inside the friction envelope the slip bounds
+    give."""
+    plan = ocp.layout
+    w, par = ca.MX.sym("w", plan.size), ca.MX.sym("p", ocp.par.sparsity())
+    scale = ca.DM(plan.z_scale)
+    parts = [w[: plan.nx]]
+    for k in range(plan.horizon):
+        z_k = (w[plan.z_next(k - 1)] if k else w[: plan.nz]) * scale
+        u_k, kappa_k = w[plan.u(k)], w[plan.kappa(k)] * KAPPA_SCALE
+        residual = ocp.point(z_k, u_k, kappa_k, par[0], par[4])[0]
+        wheel = ca.mtimes(ca.DM(WHEEL_TORQUES), u_k) - residual  # each wheel's torque [kN m]
+        motor = ca.fmax(ca.fmin(u_k[NB], 2 * ca.fmin(wheel[0], wheel[1])), 0.0)
+        friction = wheel - ca.mtimes(ca.DM(WHEEL_TORQUES[:, NB]), motor)
+        parts += [friction, motor, w[plan.kappa(k).start : plan.start(k) + plan.per]]
+    return ca.Function("nmpc_exact_friction_torques", [w, par], [ca.vertcat(*parts)],
+                       ["w", "p"], ["w_exact"])  # fmt: skip

@@ -21,7 +21,8 @@ class QPForm(NamedTuple):
     numbers, for the Python SQP; ``sparsity``: H's and A's, for the conics; ``plugin`` and
     ``options(limit)``: the conic and its options with an iteration limit (None: the
     solver's own); ``restart``: a fallback holds the previous command and restarts cold
-    (:func:`controllers.nmpc.step.fallback_rule`)."""
+    (:func:`controllers.nmpc.step.fallback_rule`); ``project``: (plan, par) -> the plan after
+    a step with what the form eliminated re-evaluated exactly (None: the step's plan as it is)."""
 
     name: str
     plugin: str
@@ -31,6 +32,7 @@ class QPForm(NamedTuple):
     at: Callable[..., RtiQP]
     options: Callable[[int | None], dict[str, Any]]
     restart: bool = False
+    project: ca.Function | None = None
 
     def conic(self, name: str, limit: int | None) -> ca.Function:
         """The form's QP solver ``name`` with the iteration ``limit``; a failure is a flag,

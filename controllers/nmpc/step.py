@@ -138,12 +138,13 @@ def rti_step_function(
     sample.
 
     A form that restarts (the condensed QP's) holds the previous command on a fallback and
-    starts the next sample cold, instead of applying and keeping the shifted plan: its failures
-    come from a plan whose slips sit at the tyre's peak, where the slips' elimination is
-    singular (:mod:`controllers.nmpc.qp_condensed`); the shifted plan keeps those slips, so its
-    QPs kept failing and its torques were stale for seconds (measured in the standard study's
-    sine with dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8, the slip bounds soft: 21 fallbacks in
-    493 samples, 276 with the slacks blocked as the moves; restarted, 2 in the first case)."""
+    starts the next sample cold, instead of applying and keeping the shifted plan. Measured on
+    the condensed QP's earlier form, which eliminated the slips (singular at the tyre's peak):
+    the shifted plan kept slips at the peak, so its QPs kept failing and its torques were stale
+    for seconds (the standard study's sine with dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8, the
+    slip bounds soft: 21 fallbacks in 493 samples, 276 with the slacks blocked as the moves;
+    restarted, 2 in the first case); kept for today's form, whose slips are the decisions, not
+    measured again."""
     args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
     named = dict(zip(prepare.name_in(), args, strict=True))
     lam_x0 = ca.MX.sym("lam_x_prev", qp.sparsity_in("lam_x0"))
@@ -162,6 +163,8 @@ def rti_step_function(
     residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
     ok = residual <= tolerance
     x = x0_rti + (d if S is None else ca.mtimes(S, d) + c)
+    if form.project is not None:
+        x = form.project(x, par)
     upper = ca.vertcat(ca.DM.ones(4) * max_friction_torque, limit)
     planned = x[plan.u(0)] * KN
     apply, kept = fallback_rule(initialised, nans == 0, form.restart)

@@ -50,13 +50,14 @@ class NMPCTuning(Tuning):
         default="qrqp",
         description="the RTI's QP solver: qrqp (CasADi's active set on the whole QP), hpipm "
         "(a Riccati interior point on the stage structure; the previous torques become states) "
-        "or daqp (a dual active set on the QP condensed onto the torques and slacks, "
-        "controllers.nmpc_condensed) [-]",
+        "or daqp (a dual active set on the QP condensed onto the motor torque, slips and "
+        "slacks, controllers.nmpc.qp_condensed) [-]",
     )
     move_blocks: tuple[PositiveInt, ...] | None = Field(
         default=None,
         description="move blocking of the RTI's condensed QP (qp_solver daqp; ipopt ignores "
-        "it): the intervals of each block over which the torques are held, from the start of "
+        "it): the intervals of each block over which the motor torque and the slips are held "
+        "(the friction torques follow the state), from the start of "
         "the horizon, the last block lengthened or cut to end at the horizon, e.g. "
         "[1, 1, 1, 1, 1, 1, 6, 8]; none: every interval free [-]",
     )
