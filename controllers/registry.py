@@ -163,13 +163,16 @@ STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
 ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
 # the RTI's QP condensed onto the motor torque and slips (six intervals free, then held over 6
-# and 8) with two slacks for the horizon, by DAQP (README, "C packages"); the blocks chosen on
-# the earlier form, which eliminated the slips: on the compare study's scenarios within 0.13 %
-# energy and 0.07 m deviation of the whole QP (1-1-2-4-4-8 or 1-1-1-1-2-4-4-6 lose 2.5-8 % of
-# scenario 3's energy). Not the named tunings' route: at 9 m/s^2 on a straight line it stops
-# 14-24 % longer than the whole QP on mu 0.3 and 0.8, and the stability tuning leaves its lane
-# on ice (docs/nmpc.md, "The condensed QP on the slips")
-CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20]}
+# and 8) with two slacks for the horizon and a trust region of 0.01 on each slip's step per
+# sample, by DAQP (README, "C packages"). The blocks were chosen on the earlier form, which
+# eliminated the slips (on the compare study within 0.13 % energy and 0.07 m of the whole QP).
+# The trust region, against none: stops at 9 m/s^2 on mu 0.1 / 0.3 / 0.8 at stop ratio 1.33 /
+# 1.13 / 1.17 against 1.38 / 1.44 / 1.39 (energy), the stability tuning on its lane on ice
+# (1.0 m against 23.3 m); 0.02 recovers a third less on ice. Not the named tunings' route: in
+# the friction sweep's turn on mu 0.3 it deviates 0.4 m more than the whole QP (docs/nmpc.md,
+# "The condensed QP on the slips")
+CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20],
+             "slip_step_limit": 0.01}  # fmt: skip
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec

@@ -14,8 +14,9 @@ from scipy import sparse
 
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import KAPPA_SCALE, NMPC, Z_SCALE, NMPCTuning
+from controllers.nmpc.step import cold_retry
 from controllers.registry import CONTROLLERS
-from models.generated_c import patched
+from models.generated_c import compiled_step, patched
 from models.layout import WHEEL_TORQUES
 from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
@@ -362,3 +363,51 @@ def test_beyond_the_roads_friction_each_wheel_is_commanded_what_its_planned_slip
     linearised = x0 + qp.S @ np.asarray(sol["x"]).ravel() + qp.c
     np.testing.assert_allclose(linearised[nmpc.plan.kappa(0)], x[nmpc.plan.kappa(0)], atol=1e-9)
     assert np.any(wheel_torques_and_envelope(linearised)[0] > 1.5 * carried)
+
+
+def test_a_slip_step_limit_bounds_every_planned_slips_step(car):
+    """``slip_step_limit`` is the condensed QP's trust region: from a wheel rolling freely, with a
+    demand beyond the road (9 m/s^2 on mu 0.3), every block's slip moves by at most the limit in
+    one sample, where without it the first block's slips step to the peak at once."""
+    presets = CONTROLLERS["nmpc"].presets["energy_rti_condensed"]
+    z, mu = np.array([27.78, 0.0, 0.0, 0.0, 0.0]), 0.3
+    args = [z, 0.0, 9.0, 0.0, 0.0, np.inf, mu, np.zeros(5), None, 0.0]
+    steps = {}
+    for limit in (None, 0.01):
+        nmpc = NMPC(car, NMPCTuning(**presets | {"slip_step_limit": limit}))
+        args[8] = np.zeros(nmpc.plan.size)
+        _, x0, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+        qp = nmpc.form.at(x0, par, lbx, ubx)
+        sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+        assert nmpc.qp.stats()["success"]
+        step = qp.S @ np.asarray(sol["x"]).ravel() + qp.c  # the whole plan's
+        kappa = np.array([step[nmpc.plan.kappa(k)] for k in range(nmpc.plan.horizon)])
+        steps[limit] = np.abs(kappa * KAPPA_SCALE).max(axis=1)  # per interval [-]
+    peak = float(car.vehicle.tyre.peak_slips(mu)[0])
+    assert np.all(steps[0.01] <= 0.01 + 1e-9) and steps[0.01].max() > 0.009
+    assert steps[None][0] > 0.9 * peak > 0.01
+
+
+def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(condensed):
+    """A warm-started QP whose result fails the KKT test is solved again in the same sample from
+    no initial multipliers (DAQP from an empty working set), in the C the package compiles:
+    given a failure and misleading multipliers (every constraint marked active), the compiled
+    retry returns the cold solve; not failed, it returns the first result untouched."""
+    nmpc = condensed[0]
+    nx, nu, _, _, per, _ = _sizes(nmpc)
+    args = [Z, REF.delta, REF.decel_cmd, REF.r_des, REF.beta_des, REF.charge_power_limit, REF.mu,
+            np.zeros(nu), np.zeros(nx + HORIZON * per), 0.0]  # fmt: skip
+    _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    qp = nmpc.form.at(x, par, lbx, ubx)
+    data = [qp.H, qp.g, qp.A, qp.lba, qp.uba, qp.lbd, qp.ubd]
+    cold = nmpc.qp(*data, ca.DM(), ca.DM(), ca.DM(), ca.DM(), ca.DM())
+    n, m = qp.lbd.size, qp.lba.size
+    misleading = [ca.DM.ones(n), -ca.DM.ones(m)]  # lam_x0, lam_a0
+    judged, limits, libraries = nmpc._c_fixes()
+    retry = compiled_step(cold_retry(nmpc.qp), judged, limits, libraries, optimisation="-O1")
+    first = [np.full(n, 7.0), np.full(m, 7.0), np.full(n, 7.0)]  # x, lam_a, lam_x
+    again = retry(1, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
+    np.testing.assert_allclose(np.asarray(again[0]).ravel(), np.asarray(cold[0]).ravel(),
+                               atol=1e-9)  # fmt: skip
+    kept = retry(0, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
+    assert all(np.all(np.asarray(k).ravel() == f) for k, f in zip(kept, first, strict=True))

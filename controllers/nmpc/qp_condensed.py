@@ -20,16 +20,19 @@ shooting gaps (5). Both are eliminated exactly here:
   body), so every dz_k is affine in the initial state's step and v_0 ... v_{k-1}.
 
 What is left is a dense QP in y = (dv_k, ds_k) for k = 0 ... N-1 and one slack sigma of the
-friction-torque bounds (7 N + 1 variables; with move blocking one (dv, ds) per block of
+friction-torque and speed bounds (7 N + 1 variables; with move blocking one (dv, ds) per block of
 intervals, the motor torque, slips and slacks held over it, the friction torques free to follow
 the state): the motor torque, slip and slack limits are simple bounds; the soft envelopes (4
 per interval), the friction torques' bounds (each side a row, 8) and the car's minimum speed (1)
 are general rows.
 
-The friction-torque bounds are soft (lo - sigma <= M_br <= hi + sigma, sigma >= 0 priced
-linearly at :data:`TORQUE_PENALTY`: an exact penalty, so sigma is zero where the bounds can be
-met): at the peak slip a torque's linearisation is flat in its slip, and a QP whose rows could
-not be met there would have no solution. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
+The friction-torque bounds and the minimum speed are soft (lo - sigma <= M_br <= hi + sigma,
+u_f + sigma >= u_min, sigma >= 0 priced linearly at :data:`TORQUE_PENALTY`: an exact penalty,
+so sigma is zero where the bounds can be met): at the peak slip a torque's linearisation is flat
+in its slip, and in the last second of a stop the shifted plan predicts the car at rest within
+the horizon, where the slips' trust region (``slip_step_limit``) cannot release the brakes fast
+enough to keep the speed's bound (measured: Clarabel finds that QP infeasible); a QP whose rows
+could not be met would have no solution. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
 Jacobian composed with the elimination; the multiple-shooting QP's regularisation rho on the
 eliminated friction torques and states has no counterpart (they are not variables), so the two
 QPs agree exactly when that QP regularises only the motor torque, slips and slacks
@@ -142,6 +145,7 @@ def condensed_qp(
     slack_blocks: tuple[int, ...],
     envelope_bounds: tuple[list[float], list[float]],
     regularization: float,
+    slip_step_limit: float | None = None,
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
@@ -153,7 +157,8 @@ def condensed_qp(
     step; the variables are one dv per move block, then one ds per slack block. Held
     absolutely: every interval of a block takes its first interval's plan plus the step (the
     shifted plan's values inside a block need not be equal), so an interval's step is E y + c
-    with c the difference to its block's first interval."""
+    with c the difference to its block's first interval. ``slip_step_limit``: the trust region
+    of every slip's step [-] (none: the slip bounds only)."""
     plan = PlanLayout(sum(move_blocks))
     n_v = len(move_blocks) * NV
     n_s = n_v + len(slack_blocks) * NS
@@ -227,8 +232,9 @@ def condensed_qp(
                 uby[start + i] = ca.fmin(uby[start + i], ubx[base + offset + i] - at[i])
         S_next = out["A"] @ S_z + out["B"] @ E_v
         c_next = out["a"] + out["A"] @ c_z + out["B"] @ c_v
-        # the car's minimum speed on the next state (its other bounds are infinite)
-        A_rows.append(S_next[0, :])
+        # the car's minimum speed on the next state (its other bounds are infinite), softened
+        # by sigma too
+        A_rows.append(S_next[0, :] + torque_slack[0, :])
         lo_rows.append(lbx[plan.z_next(k).start] - z_next[0] - c_next[0])
         hi_rows.append(ca.DM.inf())
         # the plan's step: the torques, the slips (v's after the motor torque), slacks, state
@@ -236,6 +242,10 @@ def condensed_qp(
         c_parts += [c_u, c_v[NU - NB :], c_s, c_next]
         S_z, c_z, u_last, S_last, c_last = S_next, c_next, u_k, S_u, c_u
     lby[n_s], uby[n_s] = 0.0, ca.inf
+    if slip_step_limit is not None:  # the slips follow the motor torque in each block's dv
+        radius = slip_step_limit / KAPPA_SCALE
+        for i in (b * NV + j for b in range(len(move_blocks)) for j in range(NU - NB, NV)):
+            lby[i], uby[i] = ca.fmax(lby[i], -radius), ca.fmin(uby[i], radius)
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
     H = 2 * (J.T @ J) + regularization * ca.DM.eye(n_y)
     g = 2 * (J.T @ r_all) + grad
@@ -258,7 +268,7 @@ def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
     lbx, ubx = ca.MX.sym("lbx", w.numel()), ca.MX.sym("ubx", w.numel())
     qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
                       tu.blocks("slack_blocks"), envelope_bounds(tu),
-                      tu.rti_regularization)  # fmt: skip
+                      tu.rti_regularization, tu.slip_step_limit)  # fmt: skip
     data = ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
                        ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
 
@@ -281,8 +291,11 @@ def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
         return {"daqp": {"iter_limit": limit}} if limit else {}
 
     sparsity = {"h": data.sparsity_out(0), "a": data.sparsity_out(2)}
+    # measured: DAQP warm started from the previous multipliers' active set returned results
+    # missing the KKT conditions by 3e3 to 1e34 in the last seconds of straight-line stops
+    # (slip_step_limit 0.02, mu 0.3), where the same QP from an empty working set solves
     return QPForm("condensed", "daqp", data, sparsity, of, at, options, restart=True,
-                  project=exact_friction_torques(ocp))  # fmt: skip
+                  project=exact_friction_torques(ocp), cold_retry=True)  # fmt: skip
 
 
 def exact_friction_torques(ocp: OCP) -> ca.Function:

@@ -22,7 +22,9 @@ class QPForm(NamedTuple):
     ``options(limit)``: the conic and its options with an iteration limit (None: the
     solver's own); ``restart``: a fallback holds the previous command and restarts cold
     (:func:`controllers.nmpc.step.fallback_rule`); ``project``: (plan, par) -> the plan after
-    a step with what the form eliminated re-evaluated exactly (None: the step's plan as it is)."""
+    a step with what the form eliminated re-evaluated exactly (None: the step's plan as it is);
+    ``cold_retry``: a warm-started QP whose result fails the KKT test is solved again from no
+    initial multipliers in the same sample (:func:`controllers.nmpc.step.cold_retry`)."""
 
     name: str
     plugin: str
@@ -33,6 +35,7 @@ class QPForm(NamedTuple):
     options: Callable[[int | None], dict[str, Any]]
     restart: bool = False
     project: ca.Function | None = None
+    cold_retry: bool = False
 
     def conic(self, name: str, limit: int | None) -> ca.Function:
         """The form's QP solver ``name`` with the iteration ``limit``; a failure is a flag,

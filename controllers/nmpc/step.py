@@ -122,6 +122,26 @@ def fallback_rule(initialised: Any, finite: Any, restart: bool) -> tuple[Any, An
     return initialised, ca.logic_and(initialised, finite)
 
 
+def cold_retry(qp: ca.Function) -> ca.Function:
+    """``nmpc_qp_cold_retry``: (failed, ``qp``'s inputs, its first result x, lam_a, lam_x) ->
+    that result or, where ``failed``, ``qp`` solved again with no initial multipliers (DAQP then
+    starts from an empty working set). One branch is evaluated: the second solve costs only in
+    the samples whose first failed."""
+    inputs = [ca.MX.sym(qp.name_in(i), qp.sparsity_in(i)) for i in range(qp.n_in())]
+    first = [ca.MX.sym(name, qp.sparsity_out(name)) for name in RESULT]
+    # none given (not MX(sparsity), which is ones): the C passes no initial multipliers
+    cold = [ca.MX() if name in ("lam_x0", "lam_a0") else v
+            for name, v in zip(qp.name_in(), inputs, strict=True)]  # fmt: skip
+    again = qp(*cold)
+    names = qp.name_out()
+    retry = ca.Function("nmpc_qp_retry", [*inputs, *first], [again[names.index(k)] for k in RESULT])
+    keep = ca.Function("nmpc_qp_keep", [*inputs, *first], first)
+    return ca.Function.if_else("nmpc_qp_cold_retry", retry, keep)
+
+
+RESULT = ("x", "lam_a", "lam_x")  # what the step reads of a QP solver's result
+
+
 def rti_step_function(
     prepare: ca.Function,
     form: QPForm,
@@ -159,8 +179,12 @@ def rti_step_function(
         switch = ca.Function.if_else("nmpc_qp_switch", qp, qp_cold)
         out = switch(initialised, *qp_args)
     names = qp.name_out()
-    d, lam_a, lam_x = (out[names.index(k)] for k in ("x", "lam_a", "lam_x"))
+    d, lam_a, lam_x = (out[names.index(k)] for k in RESULT)
     residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    if form.cold_retry:
+        failed = ca.logic_and(residual > tolerance, initialised)
+        d, lam_a, lam_x = cold_retry(qp)(failed, *qp_args, d, lam_a, lam_x)
+        residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
     ok = residual <= tolerance
     x = x0_rti + (d if S is None else ca.mtimes(S, d) + c)
     if form.project is not None:

@@ -11,7 +11,7 @@ from pydantic import Field, PositiveInt, model_validator
 from controllers.base import Tuning
 
 # the options only the real-time iteration reads, and those only ipopt reads
-RTI_OPTIONS = ("qp_solver", "move_blocks", "slack_blocks", "rti_iterations",
+RTI_OPTIONS = ("qp_solver", "move_blocks", "slack_blocks", "slip_step_limit", "rti_iterations",
                "rti_regularization", "step_tolerance", "qp_max_iter", "kkt_tolerance")  # fmt: skip
 IPOPT_OPTIONS = ("max_iter", "tolerance")
 
@@ -65,6 +65,14 @@ class NMPCTuning(Tuning):
         default=None,
         description="the condensed QP's soft-envelope slacks held likewise, e.g. [20]: one "
         "yaw-rate and one side-slip slack for the whole horizon; none: as move_blocks [-]",
+    )
+    slip_step_limit: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=1.0,
+        description="the condensed QP's trust region (qp_solver daqp): the largest step of "
+        "each planned slip per sample; at the peak the QP's linearised tyre is flat in the slip "
+        "and the step is otherwise free to jump across the slip range; none: no limit [-]",
     )
     max_iter: int = Field(default=100, ge=0, description="ipopt iterations per sample [-]")
     tolerance: float = Field(default=1e-8, gt=0.0, description="ipopt's tol (its default) [-]")
@@ -156,10 +164,10 @@ class NMPCTuning(Tuning):
             ignored |= dict.fromkeys(IPOPT_OPTIONS, "solver 'rti' reads none of ipopt's "
                                      "options (set solver to 'ipopt')")  # fmt: skip
             if self.qp_solver != "daqp":
-                ignored |= dict.fromkeys(("move_blocks", "slack_blocks"), "it blocks the "
-                                         "condensed QP, which qp_solver 'daqp' solves; qp_solver "
-                                         f"'{self.qp_solver}' solves the whole QP (set "
-                                         "qp_solver to 'daqp')")  # fmt: skip
+                ignored |= dict.fromkeys(("move_blocks", "slack_blocks", "slip_step_limit"),
+                                         "it shapes the condensed QP, which qp_solver 'daqp' "
+                                         f"solves; qp_solver '{self.qp_solver}' solves the whole "
+                                         "QP (set qp_solver to 'daqp')")  # fmt: skip
             if self.qp_max_iter is not None:
                 ignored["rti_iterations"] = ("a QP iteration budget runs one real-time "
                                              "iteration per sample (controllers/nmpc/step.py; "

@@ -54,7 +54,7 @@ DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that name
 # tuning fields added after runs were stored, hashed only away from their family's default: the
 # stored runs keep their ids
 LATER_FIELDS = frozenset({"move_blocks", "slack_blocks", "motor_boundary", "prediction",
-                          "wheel_substeps", "w_slip"})  # fmt: skip
+                          "wheel_substeps", "w_slip", "slip_step_limit"})  # fmt: skip
 
 
 class StudyError(ValueError):
