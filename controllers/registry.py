@@ -91,7 +91,8 @@ class ControllerSpec:
 def _nmpc_step_us(tuning: NMPCTuning) -> float:
     # horizon 20: the RTI on the whole QP ~2 ms (its linearisation compiled; ~4 ms through the
     # one-Function step of a QP budget), on the condensed QP ~1.3 ms (its whole step compiled,
-    # move blocks 1-1-1-1-1-1-6-8; measured beside the whole QP's 2.6 ms), ipopt to
+    # move blocks 1-1-1-1-1-1-6-8; measured beside the whole QP's 2.6 ms; 0.7 ms with today's
+    # 4-4-4-4-4 in the compare study's runs), ipopt to
     # convergence ~0.12 s; roughly linear in the horizon
     rti = 4000.0 if tuning.qp_max_iter is not None else 2000.0
     if tuning.qp_solver == "daqp":
@@ -162,16 +163,15 @@ Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
 STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
 ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
-# the RTI's QP condensed onto the motor torque and slips (six intervals free, then held over 6
-# and 8) with two slacks for the horizon and a trust region of 0.01 on each slip's step per
-# sample, by DAQP (README, "C packages"). The blocks were chosen on the earlier form, which
-# eliminated the slips (on the compare study within 0.13 % energy and 0.07 m of the whole QP).
-# The trust region, against none: stops at 9 m/s^2 on mu 0.1 / 0.3 / 0.8 at stop ratio 1.33 /
-# 1.13 / 1.17 against 1.38 / 1.44 / 1.39 (energy), the stability tuning on its lane on ice
-# (1.0 m against 23.3 m); 0.02 recovers a third less on ice. Not the named tunings' route: in
-# the friction sweep's turn on mu 0.3 it deviates 0.4 m more than the whole QP (docs/nmpc.md,
-# "The condensed QP on the slips")
-CONDENSED = {"qp_solver": "daqp", "move_blocks": [1, 1, 1, 1, 1, 1, 6, 8], "slack_blocks": [20],
+# the RTI's QP condensed onto the motor torque and slips, held over five blocks of 4 intervals,
+# with two slacks for the horizon and a trust region of 0.01 on each slip's step per sample, by
+# DAQP (README, "C packages"; docs/nmpc.md, "The condensed QP on the slips"). Measured against
+# the whole QP on the compare study's NMPC runs: energy -1.8 to +6.8 %, deviation within 0.05 m
+# or better but for energy_rti in scenario 2 (+0.35 m); the blocks 1-1-1-1-1-1-6-8 chosen on the
+# earlier form (the slips eliminated) deviated 0.4 m more on mu 0.3. The trust region, against
+# none: shorter stops at 9 m/s^2 on every friction, the stability tuning on its lane on ice (1.0
+# m against 23.3 m). Not the named tunings' route: it falls back in the last seconds of a stop
+CONDENSED = {"qp_solver": "daqp", "move_blocks": [4, 4, 4, 4, 4], "slack_blocks": [20],
              "slip_step_limit": 0.01}  # fmt: skip
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -282,7 +282,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
                     "nmpc_rti_daqp",
                     ENERGY_RTI | CONDENSED,
                     note="energy_rti_condensed: as nmpc_rti, the QP condensed onto the motor "
-                    "torque and slips (move blocks 1-1-1-1-1-1-6-8, two slacks) by DAQP, warm "
+                    "torque and slips (move blocks 4-4-4-4-4, two slacks) by DAQP, warm "
                     "started",
                 ),
                 BenchEntry(
