@@ -79,6 +79,15 @@ def condensed(car):
     return daqp, {"daqp": daqp.qp, "qrqp": qrqp}
 
 
+def _first_sample(nmpc: NMPC) -> tuple[np.ndarray, ...]:
+    """The cold first sample's plan, bounds and parameters at :data:`Z` and :data:`REF`."""
+    nx, nu, _, _, per, _ = _sizes(nmpc)
+    args = [Z, REF.delta, REF.decel_cmd, REF.r_des, REF.beta_des, REF.charge_power_limit, REF.mu,
+            np.zeros(nu), np.zeros(nx + HORIZON * per), 0.0]  # fmt: skip
+    _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    return x, lbx, ubx, par
+
+
 def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None):
     """The multiple-shooting QP's step by Clarabel (an interior point, independent of the RTI's
     solvers), its regularisation on the motor torque, slips and slacks only (the condensed QP
@@ -279,11 +288,9 @@ def test_friction_torque_bounds_that_cannot_be_met_are_met_to_the_least_violatio
     (Clarabel says so) and the soft one's slack is the least violation: the torque it plans is
     the bound less the slack, and the slip stays where it is held."""
     nmpc = condensed[0]
-    nx, nu, _, _, per, _ = _sizes(nmpc)
+    nx, nu, *_ = _sizes(nmpc)
     nmpc.reset(ControlContext(0.05))
-    args = [Z, REF.delta, REF.decel_cmd, REF.r_des, REF.beta_des, REF.charge_power_limit, REF.mu,
-            np.zeros(nu), np.zeros(nx + HORIZON * per), 0.0]  # fmt: skip
-    _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    x, lbx, ubx, par = _first_sample(nmpc)
     n_y = nmpc.form.data.sparsity_out("H").size1()
 
     def solve(lbx, ubx):
@@ -394,10 +401,7 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     given a failure and misleading multipliers (every constraint marked active), the compiled
     retry returns the cold solve; not failed, it returns the first result untouched."""
     nmpc = condensed[0]
-    nx, nu, _, _, per, _ = _sizes(nmpc)
-    args = [Z, REF.delta, REF.decel_cmd, REF.r_des, REF.beta_des, REF.charge_power_limit, REF.mu,
-            np.zeros(nu), np.zeros(nx + HORIZON * per), 0.0]  # fmt: skip
-    _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in nmpc.prepare(*args))
+    x, lbx, ubx, par = _first_sample(nmpc)
     qp = nmpc.form.at(x, par, lbx, ubx)
     data = [qp.H, qp.g, qp.A, qp.lba, qp.uba, qp.lbd, qp.ubd]
     cold = nmpc.qp(*data, ca.DM(), ca.DM(), ca.DM(), ca.DM(), ca.DM())

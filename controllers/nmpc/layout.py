@@ -85,6 +85,11 @@ class PlanLayout:
         begin = self.start(k) + self.nu + self.nk
         return slice(begin, begin + self.ns)
 
+    def z(self, k: int) -> slice:
+        """The state z at the start of interval ``k`` (scaled): x_0's, else interval k-1's
+        next state."""
+        return self.z_next(k - 1) if k else slice(0, self.nz)
+
     def z_next(self, k: int) -> slice:
         """The state z at the end of interval ``k`` (scaled)."""
         begin = self.start(k) + self.nu + self.nk + self.ns

@@ -27,7 +27,7 @@ per interval), the friction torques' bounds (each side a row, 8) and the car's m
 are general rows.
 
 The friction-torque bounds and the minimum speed are soft (lo - sigma <= M_br <= hi + sigma,
-u_f + sigma >= u_min, sigma >= 0 priced linearly at :data:`TORQUE_PENALTY`: an exact penalty,
+u_f + sigma >= u_min, sigma >= 0 priced linearly at :data:`SOFT_ROW_PENALTY`: an exact penalty,
 so sigma is zero where the bounds can be met): at the peak slip a torque's linearisation is flat
 in its slip, and in the last second of a stop the shifted plan predicts the car at rest within
 the horizon, where the slips' trust region (``slip_step_limit``) cannot release the brakes fast
@@ -63,10 +63,11 @@ _PLAN = PlanLayout(1)
 NZ, NU, NK, NS = _PLAN.nz, _PLAN.nu, _PLAN.nk, _PLAN.ns  # state, torques, slips, slacks
 NB = NU - 1  # the friction torques (eliminated); the motor's torque follows them in u
 NV = NU - NB + NK  # the decisions v = (M_rb, kappa), next to each other in the plan
-# the price of the friction-torque bounds' slack sigma [per kN m]: large against those rows'
-# multipliers, so that a QP whose bounds can be met has sigma = 0 (then its step is the
-# hard-bounded one: tests/test_nmpc_condensed.py, on recorded closed-loop QPs)
-TORQUE_PENALTY = 1e3
+SLIPS = slice(NU - NB, NV)  # the slips in v, after the motor torque
+# the price of the soft rows' slack sigma [per kN m of friction torque, per scaled speed]:
+# large against those rows' multipliers, so that a QP whose bounds can be met has sigma = 0
+# (then its step is the hard-bounded one: tests/test_nmpc_condensed.py, on recorded QPs)
+SOFT_ROW_PENALTY = 1e3
 STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
                  "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
@@ -162,7 +163,7 @@ def condensed_qp(
     plan = PlanLayout(sum(move_blocks))
     n_v = len(move_blocks) * NV
     n_s = n_v + len(slack_blocks) * NS
-    n_y = n_s + 1  # the friction-torque bounds' slack last
+    n_y = n_s + 1  # the soft rows' slack sigma last
     env_lo, env_hi = (ca.DM(b[NK:]) for b in envelope_bounds)  # after the wheel rows
 
     def firsts(lengths: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -187,13 +188,14 @@ def condensed_qp(
     s_block, s_first = firsts(slack_blocks)
     v_picks = [pick(b * NV, NV) for b in range(len(move_blocks))]
     s_picks = [pick(n_v + b * NS, NS) for b in range(len(slack_blocks))]
-    torque_slack = ca.repmat(pick(n_s, 1), NB, 1)
+    sigma = pick(n_s, 1)  # the soft rows' slack (friction torques, minimum speed)
+    soft = ca.repmat(sigma, NB, 1)
     S_z, c_z = ca.MX(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
     S_parts: list[Any] = [S_z]
     c_parts: list[Any] = [c_z]
     J_rows: list[Any] = []
     r_rows: list[Any] = []
-    grad = TORQUE_PENALTY * pick(n_s, 1).T
+    grad = SOFT_ROW_PENALTY * sigma.T
     A_rows: list[Any] = []
     lo_rows: list[Any] = []
     hi_rows: list[Any] = []
@@ -206,7 +208,7 @@ def condensed_qp(
         base = plan.start(k)
         u_k, kappa_k, s_k = w[plan.u(k)], w[plan.kappa(k)], w[plan.slack(k)]
         z_next = w[plan.z_next(k)]
-        z_k = w[plan.z_next(k - 1)] if k else w[:NZ]
+        z_k = w[plan.z(k)]
         out = dict(zip(STAGE_OUTPUTS, blocks(z_k, u_k, kappa_k, s_k, z_next, u_last,
                                              par[:N_PAR]), strict=True))  # fmt: skip
         E_v, E_s = v_picks[v_block[k]], s_picks[s_block[k]]
@@ -220,8 +222,8 @@ def condensed_qp(
         # torque slack), on this interval
         e_lin = out["e"] + out["E_z"] @ c_z + out["E_s"] @ c_s
         friction, S_friction = u_k[:NB] + c_u[:NB], S_u[:NB, :]
-        A_rows += [out["E_z"] @ S_z + out["E_s"] @ E_s, S_friction + torque_slack,
-                   S_friction - torque_slack]  # fmt: skip
+        A_rows += [out["E_z"] @ S_z + out["E_s"] @ E_s, S_friction + soft,
+                   S_friction - soft]  # fmt: skip
         lo_rows += [env_lo - e_lin, lbx[base : base + NB] - friction, -ca.DM.inf(NB)]
         hi_rows += [env_hi - e_lin, ca.DM.inf(NB), ubx[base : base + NB] - friction]
         for start, offset, size, c in ((v_block[k] * NV, NB, NV, c_v),
@@ -234,17 +236,17 @@ def condensed_qp(
         c_next = out["a"] + out["A"] @ c_z + out["B"] @ c_v
         # the car's minimum speed on the next state (its other bounds are infinite), softened
         # by sigma too
-        A_rows.append(S_next[0, :] + torque_slack[0, :])
+        A_rows.append(S_next[0, :] + sigma)
         lo_rows.append(lbx[plan.z_next(k).start] - z_next[0] - c_next[0])
         hi_rows.append(ca.DM.inf())
-        # the plan's step: the torques, the slips (v's after the motor torque), slacks, state
-        S_parts += [S_u, E_v[NU - NB :, :], E_s, S_next]
-        c_parts += [c_u, c_v[NU - NB :], c_s, c_next]
+        # the plan's step: the torques, the slips, slacks, state
+        S_parts += [S_u, E_v[SLIPS, :], E_s, S_next]
+        c_parts += [c_u, c_v[SLIPS], c_s, c_next]
         S_z, c_z, u_last, S_last, c_last = S_next, c_next, u_k, S_u, c_u
     lby[n_s], uby[n_s] = 0.0, ca.inf
-    if slip_step_limit is not None:  # the slips follow the motor torque in each block's dv
+    if slip_step_limit is not None:  # each move block's slips
         radius = slip_step_limit / KAPPA_SCALE
-        for i in (b * NV + j for b in range(len(move_blocks)) for j in range(NU - NB, NV)):
+        for i in (b * NV + j for b in range(len(move_blocks)) for j in range(NV)[SLIPS]):
             lby[i], uby[i] = ca.fmax(lby[i], -radius), ca.fmin(uby[i], radius)
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
     H = 2 * (J.T @ J) + regularization * ca.DM.eye(n_y)
@@ -316,7 +318,7 @@ def exact_friction_torques(ocp: OCP) -> ca.Function:
     scale = ca.DM(plan.z_scale)
     parts = [w[: plan.nx]]
     for k in range(plan.horizon):
-        z_k = (w[plan.z_next(k - 1)] if k else w[: plan.nz]) * scale
+        z_k = w[plan.z(k)] * scale
         u_k, kappa_k = w[plan.u(k)], w[plan.kappa(k)] * KAPPA_SCALE
         residual = ocp.point(z_k, u_k, kappa_k, par[0], par[4])[0]
         wheel = ca.mtimes(ca.DM(WHEEL_TORQUES), u_k) - residual  # each wheel's torque [kN m]

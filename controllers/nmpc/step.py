@@ -122,6 +122,9 @@ def fallback_rule(initialised: Any, finite: Any, restart: bool) -> tuple[Any, An
     return initialised, ca.logic_and(initialised, finite)
 
 
+RESULT = ("x", "lam_a", "lam_x")  # what the step reads of a QP solver's result
+
+
 def cold_retry(qp: ca.Function) -> ca.Function:
     """``nmpc_qp_cold_retry``: (failed, ``qp``'s inputs, its first result x, lam_a, lam_x) ->
     that result or, where ``failed``, ``qp`` solved again with no initial multipliers (DAQP then
@@ -137,9 +140,6 @@ def cold_retry(qp: ca.Function) -> ca.Function:
     retry = ca.Function("nmpc_qp_retry", [*inputs, *first], [again[names.index(k)] for k in RESULT])
     keep = ca.Function("nmpc_qp_keep", [*inputs, *first], first)
     return ca.Function.if_else("nmpc_qp_cold_retry", retry, keep)
-
-
-RESULT = ("x", "lam_a", "lam_x")  # what the step reads of a QP solver's result
 
 
 def rti_step_function(
