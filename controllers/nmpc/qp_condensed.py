@@ -132,8 +132,9 @@ def stage_blocks(
     outputs = [U_c, U_z, U_v, a, A, B, r, R_z, in_v(RES), block(RES, LAST), grad_z, grad_v,
                block(REST, S).T, envelope, block(ENV, Z), block(ENV, S)]  # fmt: skip
     names_in = ["z", "u", "kappa", "s", "z_next", "u_last", "par"]
+    # called, not inlined, where an SX expression calls it (the condensing, per interval)
     return ca.Function("nmpc_stage_blocks", [z, u, kappa, s, z_next, u_last, par], outputs,
-                       names_in, list(STAGE_OUTPUTS))  # fmt: skip
+                       names_in, list(STAGE_OUTPUTS), {"never_inline": True})  # fmt: skip
 
 
 def condensed_qp(
@@ -150,8 +151,8 @@ def condensed_qp(
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
-    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as MX expressions; ``blocks``:
-    :func:`stage_blocks`' Function.
+    u_prev [kN m]) and the plan's bounds ``lbx``/``ubx``, as SX or MX expressions alike
+    (:func:`build` condenses in SX); ``blocks``: :func:`stage_blocks`' Function.
 
     ``move_blocks`` and ``slack_blocks``: the intervals of each block of the horizon (each
     summing to N) over which the motor torque and slips, and the slacks, are held after the
@@ -161,6 +162,7 @@ def condensed_qp(
     with c the difference to its block's first interval. ``slip_step_limit``: the trust region
     of every slip's step [-] (none: the slip bounds only)."""
     plan = PlanLayout(sum(move_blocks))
+    symbolic = type(w)  # SX or MX: zeros of either
     n_v = len(move_blocks) * NV
     n_s = n_v + len(slack_blocks) * NS
     n_y = n_s + 1  # the soft rows' slack sigma last
@@ -180,7 +182,7 @@ def condensed_qp(
         """Interval k's step's constant part in its ``size`` entries at ``offset``, held at
         interval ``first``'s."""
         if first == k:
-            return ca.MX(size, 1)
+            return symbolic(size, 1)
         here, there = plan.start(k) + offset, plan.start(first) + offset
         return w[there : there + size] - w[here : here + size]
 
@@ -190,7 +192,7 @@ def condensed_qp(
     s_picks = [pick(n_v + b * NS, NS) for b in range(len(slack_blocks))]
     sigma = pick(n_s, 1)  # the soft rows' slack (friction torques, minimum speed)
     soft = ca.repmat(sigma, NB, 1)
-    S_z, c_z = ca.MX(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
+    S_z, c_z = symbolic(NZ, n_y), lbx[:NZ] - w[:NZ]  # z_0 is pinned to the measurement
     S_parts: list[Any] = [S_z]
     c_parts: list[Any] = [c_z]
     J_rows: list[Any] = []
@@ -203,7 +205,7 @@ def condensed_qp(
     lby: list[Any] = [-ca.inf] * n_y
     uby: list[Any] = [ca.inf] * n_y
     # the previous command is fixed: no variable moves it
-    u_last, S_last, c_last = par[N_PAR:], ca.DM(NU, n_y), ca.MX(NU, 1)
+    u_last, S_last, c_last = par[N_PAR:], ca.DM(NU, n_y), symbolic(NU, 1)
     for k in range(plan.horizon):
         base = plan.start(k)
         u_k, kappa_k, s_k = w[plan.u(k)], w[plan.kappa(k)], w[plan.slack(k)]
@@ -261,13 +263,17 @@ def condensed_qp(
 def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
     """The condensed QP of ``ocp`` with ``tu``'s move and slack blocks, by DAQP
     (``qp_max_iter``: its iteration limit)."""
-    w, par = ocp.w, ocp.par
+    # the condensing in SX, scalar by scalar: each product and sum only over the nonzeros it
+    # has, in straight-line C (as MX, its sparse matrix operations cost ~10 instructions per
+    # multiply-add in CasADi's generic routines, and every sum of two sparsity patterns a
+    # projection); the stage blocks stay one called Function, not inlined 20 times
+    w, par = ca.SX.sym("w", ocp.w.sparsity()), ca.SX.sym("p", ocp.par.sparsity())
     blocks = stage_blocks(
         lambda z, u, kappa, s, u_last, p: stage_terms(tu, ocp.point, z, u, kappa, s, u_last,
                                                       *(p[i] for i in range(N_PAR))),
         ocp.step, Z_SCALE, KAPPA_SCALE,
     )  # fmt: skip
-    lbx, ubx = ca.MX.sym("lbx", w.numel()), ca.MX.sym("ubx", w.numel())
+    lbx, ubx = ca.SX.sym("lbx", w.numel()), ca.SX.sym("ubx", w.numel())
     qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
                       tu.blocks("slack_blocks"), envelope_bounds(tu),
                       tu.rti_regularization, tu.slip_step_limit)  # fmt: skip
