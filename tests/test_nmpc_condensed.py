@@ -14,6 +14,8 @@ from scipy import sparse
 
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import KAPPA_SCALE, NMPC, Z_SCALE, NMPCTuning
+from controllers.nmpc.ocp import build_ocp
+from controllers.nmpc.qp_condensed import SX_CONDENSING_LIMIT, build, condensed_data
 from controllers.nmpc.step import cold_retry
 from controllers.registry import CONTROLLERS
 from models.generated_c import compiled_step, patched
@@ -216,6 +218,37 @@ def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held
         moved += bool(np.abs(x[nx + per : nx + 2 * per] - x[nx + 2 * per : nx + 3 * per])[held]
                       .max() > 1e-3)  # fmt: skip
     assert moved >= 1  # a plan whose values inside a block differed before the step
+
+
+def test_the_condensing_in_sx_is_the_condensing_in_mx_and_mx_beyond_its_limit(car):
+    """The QP's data condensed scalar by scalar (SX, what the C runs) equal the sparse matrix
+    products' (MX) on a plan away from any fixed point, every output, nonzero by nonzero and
+    pattern by pattern; a condensing too large for straight-line C is built in MX."""
+    tu = CONTROLLERS["nmpc"].preset("energy_rti_condensed").model_copy(update={"horizon": 8})
+    ocp = build_ocp(car, tu)
+    sx, mx = condensed_data(ocp, tu, ca.SX), condensed_data(ocp, tu, ca.MX)
+    assert sx.is_a("SXFunction") and mx.is_a("MXFunction")
+    rng = np.random.default_rng(3)
+    # each interval: torques [kN m], slips and slacks (scaled), the next state (scaled)
+    interval = np.r_[0.3, 0.3, 0.2, 0.2, 0.4, 0.2, 0.2, 0.1, 0.1, 0.0, 0.0, Z / Z_SCALE]
+    w = np.r_[Z / Z_SCALE, np.tile(interval, tu.horizon)]
+    w = w + rng.normal(scale=0.05, size=w.size)
+    par = np.r_[REF.delta, REF.decel_cmd, REF.r_des, 0.0, REF.mu, 0.1, 0.1, 0.2, 0.2, 0.3]
+    lbx, ubx = w - 1.0, w + 1.0
+    for name, a, b in zip(sx.name_out(), sx(w, par, lbx, ubx), mx(w, par, lbx, ubx),
+                          strict=True):  # fmt: skip
+        assert a.sparsity() == b.sparsity(), name
+        a, b = np.array(a.nonzeros()), np.array(b.nonzeros())
+        finite = np.isfinite(b)  # the bounds' infinite sides
+        np.testing.assert_array_equal(a[~finite], b[~finite], err_msg=name)
+        scale = max(1.0, float(np.abs(b[finite]).max(initial=0.0)))
+        np.testing.assert_allclose(a[finite], b[finite], rtol=0, atol=1e-12 * scale,
+                                   err_msg=name)  # fmt: skip
+    # every one of 20 intervals free: 103 variables, past the limit
+    free = tu.model_copy(update={"horizon": 20, "move_blocks": None, "slack_blocks": None})
+    assert condensed_data(build_ocp(car, free), free, ca.SX).n_instructions() > SX_CONDENSING_LIMIT
+    assert build(build_ocp(car, free), free).data.is_a("MXFunction")
+    assert build(ocp, tu).data.is_a("SXFunction")
 
 
 def test_move_blocks_end_at_the_horizon_and_need_the_condensed_qp():

@@ -68,6 +68,11 @@ SLIPS = slice(NU - NB, NV)  # the slips in v, after the motor torque
 # large against those rows' multipliers, so that a QP whose bounds can be met has sigma = 0
 # (then its step is the hard-bounded one: tests/test_nmpc_condensed.py, on recorded QPs)
 SOFT_ROW_PENALTY = 1e3
+# the largest condensing written in SX [SX instructions]: five blocks of 4 intervals take 154 k
+# (a 2 MB library, gcc -O2 in about a minute), ten of 2 over 20 intervals 414 k, 1-1-1-1-1-1-6-8
+# 488 k; every interval of 20 free (103 variables) 36 MB of C, on which gcc -O1 had taken 12 GB
+# of memory after 8 minutes (stopped)
+SX_CONDENSING_LIMIT = 250_000
 STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
                  "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
@@ -260,25 +265,35 @@ def condensed_qp(
                  ca.vertcat(*S_parts), c_all, nans)  # fmt: skip
 
 
+def condensed_data(ocp: OCP, tu: NMPCTuning, symbolic: type) -> ca.Function:
+    """``nmpc_condensed_qp``: (plan, par, lbx, ubx) -> the fields of :class:`RtiQP` for
+    ``ocp`` with ``tu``'s move and slack blocks, the condensing ``symbolic`` (ca.SX or ca.MX)
+    around one called stage-blocks Function."""
+    blocks = stage_blocks(
+        lambda z, u, kappa, s, u_last, p: stage_terms(tu, ocp.point, z, u, kappa, s, u_last,
+                                                      *(p[i] for i in range(N_PAR))),
+        ocp.step, Z_SCALE, KAPPA_SCALE,
+    )  # fmt: skip
+    w, par = symbolic.sym("w", ocp.w.sparsity()), symbolic.sym("p", ocp.par.sparsity())
+    lbx, ubx = symbolic.sym("lbx", w.numel()), symbolic.sym("ubx", w.numel())
+    qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
+                      tu.blocks("slack_blocks"), envelope_bounds(tu), tu.rti_regularization,
+                      tu.slip_step_limit)  # fmt: skip
+    return ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
+                       ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
+
+
 def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
     """The condensed QP of ``ocp`` with ``tu``'s move and slack blocks, by DAQP
     (``qp_max_iter``: its iteration limit)."""
     # the condensing in SX, scalar by scalar: each product and sum only over the nonzeros it
     # has, in straight-line C (as MX, its sparse matrix operations cost ~10 instructions per
     # multiply-add in CasADi's generic routines, and every sum of two sparsity patterns a
-    # projection); the stage blocks stay one called Function, not inlined 20 times
-    w, par = ca.SX.sym("w", ocp.w.sparsity()), ca.SX.sym("p", ocp.par.sparsity())
-    blocks = stage_blocks(
-        lambda z, u, kappa, s, u_last, p: stage_terms(tu, ocp.point, z, u, kappa, s, u_last,
-                                                      *(p[i] for i in range(N_PAR))),
-        ocp.step, Z_SCALE, KAPPA_SCALE,
-    )  # fmt: skip
-    lbx, ubx = ca.SX.sym("lbx", w.numel()), ca.SX.sym("ubx", w.numel())
-    qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
-                      tu.blocks("slack_blocks"), envelope_bounds(tu),
-                      tu.rti_regularization, tu.slip_step_limit)  # fmt: skip
-    data = ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
-                       ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
+    # projection); the stage blocks stay one called Function, not inlined per interval. Its
+    # size grows with the square of the variables: beyond SX_CONDENSING_LIMIT, MX
+    data = condensed_data(ocp, tu, ca.SX)
+    if data.n_instructions() > SX_CONDENSING_LIMIT:
+        data = condensed_data(ocp, tu, ca.MX)
 
     # compiled where the Python SQP needs it (rti_iterations > 1, the tests): the real-time
     # iteration runs the compiled step, which has these data inside
