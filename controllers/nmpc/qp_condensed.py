@@ -265,7 +265,7 @@ def condensed_qp(
                  ca.vertcat(*S_parts), c_all, nans)  # fmt: skip
 
 
-def condensed_data(ocp: OCP, tu: NMPCTuning, symbolic: type) -> ca.Function:
+def condensed_data(ocp: OCP, tu: NMPCTuning, symbolic: Any) -> ca.Function:
     """``nmpc_condensed_qp``: (plan, par, lbx, ubx) -> the fields of :class:`RtiQP` for
     ``ocp`` with ``tu``'s move and slack blocks, the condensing ``symbolic`` (ca.SX or ca.MX)
     around one called stage-blocks Function."""
