@@ -68,11 +68,11 @@ SLIPS = slice(NU - NB, NV)  # the slips in v, after the motor torque
 # large against those rows' multipliers, so that a QP whose bounds can be met has sigma = 0
 # (then its step is the hard-bounded one: tests/test_nmpc_condensed.py, on recorded QPs)
 SOFT_ROW_PENALTY = 1e3
-# the largest condensing written in SX [SX instructions]: five blocks of 4 intervals take 154 k
-# (a 2 MB library, gcc -O2 in about a minute), ten of 2 over 20 intervals 414 k, 1-1-1-1-1-1-6-8
-# 488 k; every interval of 20 free (103 variables) 36 MB of C, on which gcc -O1 had taken 12 GB
-# of memory after 8 minutes (stopped)
-SX_CONDENSING_LIMIT = 250_000
+# the largest condensing written in SX [SX instructions]; its C's compile time grows faster than
+# its size (gcc 12, measured): five blocks of 4 intervals take 154 k, a 2 MB library, gcc -O2 in
+# 75 s; ten free intervals 196 k, -O2 in 6 min at 2.5 GB of memory; every interval of 20 free
+# (103 variables) 36 MB of C, on which gcc -O1 had taken 12 GB after 8 minutes (stopped)
+SX_CONDENSING_LIMIT = 160_000
 STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
                  "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
