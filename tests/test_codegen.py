@@ -246,7 +246,8 @@ def test_the_condensed_daqp_route_replays_and_links_the_casadi_wheels_daqp(car, 
     move blocked, by DAQP) replays the Python trace (the Python controller runs the same compiled C)
     to 1e-6, links the casadi wheel's static libdaqpstat, warm starts DAQP from the previous
     multipliers and goes on past a DAQP failure flag (its solver has memory: a checked-out call,
-    then the flag); beyond libm its step calls only DAQP."""
+    then the flag); beyond libm its step calls only DAQP, allocates nothing, and its first sample
+    costs at most three warm ones (counted by callgrind where installed)."""
     out = tmp_path / "daqp"
     report = _nmpc_package(car, out, "energy_rti_condensed")
     assert report["ok"], report
@@ -261,6 +262,10 @@ def test_the_condensed_daqp_route_replays_and_links_the_casadi_wheels_daqp(car, 
     assert not solver & {"setup_daqp", "free_daqp_workspace", "free_daqp_ldp"}, solver
     steps, calls = allocations_inside_steps(out, "nmpc")
     assert steps > 400 and calls == 0
+    if shutil.which("valgrind") is not None:
+        # the cold start within 3 warm samples (the whole QP's by qrqp: 764 M against 12 M)
+        per_step = np.array(codegen.instructions(out)["per_step"])
+        assert per_step[0] <= 3 * np.median(per_step[1:]), (per_step[0], np.median(per_step))
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind counts the instructions")
