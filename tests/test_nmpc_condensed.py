@@ -246,8 +246,9 @@ def test_the_condensing_in_sx_is_the_condensing_in_mx_and_mx_beyond_its_limit(ca
                                    err_msg=name)  # fmt: skip
     # every one of 20 intervals free: 103 variables, past the limit
     free = tu.model_copy(update={"horizon": 20, "move_blocks": None, "slack_blocks": None})
-    assert condensed_data(build_ocp(car, free), free, ca.SX).n_instructions() > SX_CONDENSING_LIMIT
-    assert build(build_ocp(car, free), free).data.is_a("MXFunction")
+    free_ocp = build_ocp(car, free)
+    assert condensed_data(free_ocp, free, ca.SX).n_instructions() > SX_CONDENSING_LIMIT
+    assert build(free_ocp, free).data.is_a("MXFunction")
     assert build(ocp, tu).data.is_a("SXFunction")
 
 
