@@ -110,10 +110,10 @@ class _NaN(_Raises):
         return Command(np.full(5, np.nan))
 
 
-def test_spin_out_ends_the_run_as_failed_keeping_the_log(car, simulator):
+def test_a_spin_out_ends_the_run_as_its_outcome_keeping_the_log(car, simulator):
     driver = resolve_driver(car, short_scenario(decel=0.0, fraction=None, duration=10.0))
     result = simulator.run(driver, _OneSidedBrake())
-    assert result.status == "failed" and "spin-out" in result.reason
+    assert result.status == "spin-out" and "spin-out" in result.reason
     assert 100 < len(result.trace) < 1001
     assert np.isfinite(result.trace.iloc[-1]["psi"])
 

@@ -182,7 +182,7 @@ def test_cli_exits_1_and_lists_failed_runs(tmp_path, monkeypatch):
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "--jobs", "1"])
     assert result.exit_code == 1
     assert "failed" in result.output and "explodes/default: ZeroDivisionError" in result.output
-    assert "Failed runs" in (tmp_path / "o" / "report.md").read_text()
+    assert "Runs that spun out or failed" in (tmp_path / "o" / "report.md").read_text()
 
 
 def test_cli_list_names_studies_controllers_and_tunings(tmp_path):

@@ -134,7 +134,7 @@ def run(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from workbench.studies.glance import write_c_times
-    from workbench.studies.report import write_estimator, write_paper_values, write_report
+    from workbench.studies.report import write_estimator, write_paper_values
     from workbench.studies.runner import (
         SchedulerError,
         estimated_wall_s,
@@ -142,6 +142,7 @@ def run(
         machine_folders,
         pending,
         run_all,
+        set_aside_broken,
     )
 
     bench = _bench_or_default(bench)
@@ -169,6 +170,8 @@ def run(
         typer.echo(json.dumps({"runs": len(loaded.runs), "to_run": len(todo),
                                "estimated_wall_s": round(estimate, 1)}))  # fmt: skip
         return
+    for line in set_aside_broken(loaded.runs, out_dir / "runs"):
+        console.print(f"[yellow]set aside[/] {escape(line)}", highlight=False)
     columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, transient=False) as progress:
         task = progress.add_task("running", total=len(loaded.runs))
@@ -188,18 +191,29 @@ def run(
     write_estimator(loaded, out_dir)
     if bench is not None and c_times is not None:
         write_c_times(c_times, bench, out_dir)
-    report = write_report(out_dir)
+    report = _report(out_dir)
     _print_summary(summary)
     console.print(f"wrote {out_dir / 'summary.csv'}, {out_dir / 'runs'}/, {report}")
-    failed = summary[summary["status"] != "ok"]
-    if len(failed):
-        for _, row in failed.iterrows():
-            console.print(
-                f"[red]failed[/] {escape(f'{row.run_id} {row.scenario} {row.controller}/')}"
-                f"{escape(f'{row.tuning}: {row.reason}')}",
-                highlight=False,
-            )
+    # a spin-out is what the car did under its controller, a result; a failed run is one that
+    # could not be carried out (an error, a non-finite state): only that fails the command
+    for _, row in summary[summary["status"] != "ok"].iterrows():
+        label = escape(f"{row.run_id} {row.scenario} {row.controller}/{row.tuning}: {row.reason}")
+        mark = "[yellow]spin-out[/]" if row.status == "spin-out" else "[red]failed[/]"
+        console.print(f"{mark} {label}", highlight=False)
+    if (summary["status"] == "failed").any():
         raise typer.Exit(code=1)
+
+
+def _report(out_dir: Path) -> Path:
+    """Render the study's report; a stored time series that does not match its row ends the
+    command with one paragraph naming the file."""
+    from workbench.studies.report import write_report
+    from workbench.studies.store import BrokenRunError
+
+    try:
+        return write_report(out_dir)
+    except BrokenRunError as exc:
+        _fail(f"{exc}; `workbench run` on the study sets it aside and runs that run again.")
 
 
 def _replay_c(loaded, summary, out_dir: Path, jobs: int, progress) -> None:
@@ -511,14 +525,13 @@ def report(
 ) -> None:
     """Re-render report.md and its plots from a study's saved results."""
     from workbench.studies.glance import write_c_times
-    from workbench.studies.report import write_report
 
     if not (folder / "summary.csv").is_file():
         _fail(f"{folder}: no summary.csv here; give the output folder of a study run.")
     c_times = _c_times(bench)
     if bench is not None and c_times is not None:
         write_c_times(c_times, bench, folder)
-    typer.echo(str(write_report(folder)))
+    typer.echo(str(_report(folder)))
 
 
 def _bench_or_default(bench: Path | None) -> Path | None:

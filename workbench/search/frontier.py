@@ -24,6 +24,7 @@ from workbench.search.tune_file import FRONTIER_PROFILE, LoadedTune
 from workbench.sim.scenarios import resolve_driver
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import PACKAGE_VERSION
+from workbench.studies.store import read_time_series
 
 FRONTIER_COLUMNS = ["scenario", "budget_m", "energy_bound_J", "status", "profile_run_id"]
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -44,7 +45,7 @@ def frontier(loaded: LoadedTune, runs_dir: Path, out_dir: Path) -> pd.DataFrame:
             else:
                 if car is None:
                     car = build_model(run.params)
-                    trace = pd.read_parquet(runs_dir / f"{run.run_id}.parquet")
+                    trace = read_time_series(runs_dir, run.run_id)
                 braking_start = resolve_driver(car, run.scenario).braking_start
                 bound = energy_bound(car, trace, braking_start, run.scenario.mu, budget)
                 energy = bound.energy_J if bound.status in SOLVED else float("nan")

@@ -17,9 +17,11 @@ references) comes from an :class:`~workbench.sim.information.InformationChain`: 
 truth; with sensors and the Vehicle State Estimator when the run's information condition says
 so. The road (:class:`~workbench.sim.scenarios.Road`) gives each wheel its own friction.
 
-A non-finite state, an exploding state or a spin-out ends the run as ``failed`` with the
-reason; what was logged until then is kept. A controller that raises, or returns non-finite
-torques, fails the run the same way.
+How a run ends is its ``status``: ``"ok"`` (its duration or the stop speed reached),
+``"spin-out"`` (the side slip or the heading error beyond its limit: an outcome of the car
+under its controller, judged like any other result) or ``"failed"`` (the run could not be
+carried out: a non-finite or exploding state, a controller that raises or returns non-finite
+torques); ``reason`` says what and when, and what was logged until then is kept.
 """
 
 from __future__ import annotations
@@ -116,7 +118,7 @@ LATER_SETTINGS = ("anti_lock", "regen_under_abs")
 class RunResult:
     """One simulated run: status, reason, the time series and the controller's statuses."""
 
-    status: str  # "ok" or "failed"
+    status: str  # "ok", "spin-out" or "failed" (the module's docstring)
     reason: str
     trace: pd.DataFrame
     controller_status: list[str]
@@ -165,19 +167,22 @@ class Simulator:
         s[Sim.soc] = self.car.params.battery.soc_initial
         return s
 
-    def _failure(self, s: np.ndarray) -> str | None:
+    def _ending(self, s: np.ndarray) -> tuple[str, str] | None:
+        """The status and reason that end the run at state ``s``, or None if it goes on."""
         cfg = self.settings
         if not np.isfinite(s[self.known]).all():
-            return "non-finite state"
+            return "failed", "non-finite state"
         u, v = s[Sim.u_f], s[Sim.v]
         if u <= 0 or abs(s[Sim.r]) > 5.0 or s[Sim.omega_1r : Sim.omega_2l + 1].min() < -1.0:
-            return f"exploding state (u_f = {u:.3g} m/s, r = {s[Sim.r]:.3g} rad/s)"
+            return "failed", f"exploding state (u_f = {u:.3g} m/s, r = {s[Sim.r]:.3g} rad/s)"
         beta = math.degrees(math.atan2(v, u))
-        if abs(beta) > cfg.max_sideslip_deg:
-            return f"spin-out: side slip {beta:.1f} deg beyond {cfg.max_sideslip_deg} deg"
         heading = math.degrees(s[Sim.psi] - s[Sim.psi_ref])
+        if abs(beta) > cfg.max_sideslip_deg:
+            limit = cfg.max_sideslip_deg
+            return "spin-out", f"spin-out: side slip {beta:.1f} deg beyond {limit} deg"
         if abs(heading) > cfg.max_heading_error_deg:
-            return f"spin-out: heading error {heading:.1f} deg beyond {cfg.max_heading_error_deg}"
+            limit = cfg.max_heading_error_deg
+            return "spin-out", f"spin-out: heading error {heading:.1f} deg beyond {limit}"
         return None
 
     def run(
@@ -280,9 +285,9 @@ class Simulator:
             if observer is not None:
                 observer(args, results)
             s, out = s_next, out_next
-            failure = self._failure(s)
-            if failure:
-                status, reason = "failed", f"{failure} at t = {t + Ts:.2f} s"
+            ending = self._ending(s)
+            if ending:
+                status, reason = ending[0], f"{ending[1]} at t = {t + Ts:.2f} s"
             elif s[Sim.u_f] < cfg.stop_speed:
                 reason = f"stopped at t = {t + Ts:.2f} s"
             if reason:

@@ -122,10 +122,12 @@ def over_seeds(runs: pd.DataFrame) -> pd.DataFrame:
         ok = group[group["status"] == "ok"]
         energy, deviation = ok["recuperated_energy_J"], ok["max_deviation_m"]
         failed = len(group) - len(ok)
+        spun = (group["status"] == "spin-out").sum()
         row = first.to_dict() | {
             "seeds": len(group),
             "failed_seeds": failed,
-            "status": "ok" if failed == 0 else "failed",
+            # "spin-out" where every seed that did not end ok spun out
+            "status": "ok" if failed == 0 else "spin-out" if spun == failed else "failed",
             "recuperated_energy_J": energy.mean(),
             "energy_min_J": energy.min(),
             "energy_max_J": energy.max(),
@@ -165,7 +167,8 @@ def _wheels_cell(group: pd.DataFrame) -> str:
 def _cell(row: pd.Series) -> str:
     seeds = int(row.get("seeds", 1))
     if row.status != "ok":
-        return "failed" if seeds == 1 else f"{int(row.failed_seeds)} of {seeds} seeds failed"
+        what = "spun out" if row.status == "spin-out" else "failed"
+        return what if seeds == 1 else f"{int(row.failed_seeds)} of {seeds} seeds {what}"
     if seeds > 1:
         text = (f"{row.recuperated_energy_J / 1e3:.1f} kJ ({row.energy_min_J / 1e3:.1f}–"
                 f"{row.energy_max_J / 1e3:.1f}) · {row.max_deviation_m:.2f} m worst "

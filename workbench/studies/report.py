@@ -27,6 +27,7 @@ from workbench.studies.glance import glance_lines
 from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
+from workbench.studies.store import read_time_series
 from workbench.studies.style import (
     Curve,
     braking_start,
@@ -404,12 +405,15 @@ def write_report(out_dir: Path) -> Path:
     folder.mkdir(exist_ok=True)
     study = summary["study"].iloc[0] if len(summary) else out_dir.name
     lines = [f"# Study `{study}`", ""]
-    n_failed = int((summary["status"] != "ok").sum())
-    lines += [f"{len(summary)} runs, {len(summary) - n_failed} ok, {n_failed} failed.", ""]
-    traces = {
-        row.run_id: pd.read_parquet(path).assign(mu=row.mu)
+    counts = summary["status"].value_counts()
+    spun, n_failed = int(counts.get("spin-out", 0)), int(counts.get("failed", 0))
+    lines += [f"{len(summary)} runs, {int(counts.get('ok', 0))} ok, {spun} spun out, "
+              f"{n_failed} failed.", ""]  # fmt: skip
+    runs_dir = out_dir / "runs"
+    traces = {  # BrokenRunError names a time series that does not match its row
+        row.run_id: read_time_series(runs_dir, row.run_id).assign(mu=row.mu)
         for _, row in summary.iterrows()
-        if (path := out_dir / "runs" / f"{row.run_id}.parquet").exists()
+        if (runs_dir / f"{row.run_id}.parquet").exists()
     }
     lines += glance_lines(summary, _label, out_dir)
     lines += stopping_lines(summary, _label)
@@ -446,7 +450,7 @@ def write_report(out_dir: Path) -> Path:
                 lines += [f"![{name}](figures/{name})", ""]
     failed = summary[summary["status"] != "ok"]
     if len(failed):
-        lines += ["## Failed runs", ""]
+        lines += ["## Runs that spun out or failed", ""]
         for _, row in failed.iterrows():
             lines.append(f"- `{row.run_id}` {row.scenario} / {_label(row)}: {row.reason}")
         lines.append("")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -56,6 +57,15 @@ from workbench.sim.simulator import RunResult, Simulator
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import RunSpec
 from workbench.studies.record import run_record
+from workbench.studies.store import (
+    SET_ASIDE,
+    TRACE_DIGEST,
+    BrokenRunError,
+    read_row,
+    set_aside,
+    write_row,
+    write_time_series,
+)
 
 INFORMATION_COLUMNS = ["information", "info_state", "info_mu", "mu_believed", "controller_params",
                        "seed"]  # fmt: skip
@@ -173,7 +183,7 @@ def _row(spec: RunSpec, status: str, reason: str) -> dict[str, object]:
 
 
 def _standard_columns(
-    spec: RunSpec, car: CarModel, trace: pd.DataFrame, reason: str
+    spec: RunSpec, car: CarModel, trace: pd.DataFrame, status: str
 ) -> dict[str, object]:
     """The manoeuvre's standard outputs and verdict: "pass", "fail" (a spin-out fails where
     the standard has limits), or "" where the standard has none, the run is "-style" or it
@@ -187,7 +197,7 @@ def _standard_columns(
         outputs = {}
     verdict = ""
     if manoeuvre.judged and trace["t"].iloc[-1] < spec.scenario.duration - 1e-6:
-        verdict = "fail" if reason.startswith("spin-out") else ""
+        verdict = "fail" if status == "spin-out" else ""
     elif manoeuvre.judged:
         verdict = "pass" if manoeuvre.verdict(outputs) else "fail"
     labels: dict[str, object] = {
@@ -218,32 +228,29 @@ def native_stdout_silenced():
             os.close(saved)
 
 
-def _scalar(value: object) -> object:
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not a summary value: {type(value).__name__}")
-
-
-def _finish(
-    spec: RunSpec, runs_dir: Path, row: dict[str, object], record: dict[str, object]
-) -> dict[str, object]:
-    """Write the run's summary row (its 'done' mark) with its record, and return the row."""
-    with atomic_path(runs_dir / f"{spec.run_id}.json") as tmp:
-        tmp.write_text(json.dumps(row | {"record": record}, default=_scalar) + "\n")
-    return row
-
-
 def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
-    """The stored summary row of a run that has ended (with its time series if it has one)."""
-    path = runs_dir / f"{spec.run_id}.json"
-    if not path.is_file():
-        return None
-    row = json.loads(path.read_text())
-    row.pop("record", None)
-    if row.get("status") == "ok" and not (runs_dir / f"{spec.run_id}.parquet").is_file():
+    """The stored summary row of a run that has ended, under ``spec``'s labels (None where it
+    has none); :class:`~workbench.studies.store.BrokenRunError` where it does not read back
+    whole."""
+    row = read_row(runs_dir, spec.run_id)
+    if row is None:
         return None
     # the labels are the study's, not the run's: the same run may be in another study
     return row | _row(spec, str(row["status"]), str(row["reason"]))
+
+
+def set_aside_broken(specs: Iterable[RunSpec], runs_dir: Path) -> list[str]:
+    """Set aside (:func:`~workbench.studies.store.set_aside`) every stored run of ``specs``
+    that does not read back whole, so that it runs again; one line each saying which file
+    and why."""
+    lines = []
+    for run_id in dict.fromkeys(spec.run_id for spec in specs):
+        try:
+            read_row(runs_dir, run_id)
+        except BrokenRunError as exc:
+            set_aside(runs_dir, run_id)
+            lines.append(f"{exc}: set aside in {runs_dir / SET_ASIDE}, the run runs again")
+    return lines
 
 
 def _bound_columns(car, trace, braking_start, spec, metrics) -> dict[str, float]:
@@ -311,16 +318,16 @@ def outcome(spec: RunSpec) -> Outcome:
 
 def store(spec: RunSpec, done: Outcome, runs_dir: Path) -> dict[str, object]:
     """Write a run's time series ``runs_dir/<run_id>.parquet`` (if it has one) and then its
-    row ``.json`` (its 'done' mark); return the row (failed if the time series could not be
-    written)."""
-    row = done.row
+    row ``.json`` (its 'done' mark), with their digests; return the row (failed if the time
+    series could not be written)."""
+    row, record = done.row, done.record
     if done.trace is not None:
         try:
-            with atomic_path(runs_dir / f"{spec.run_id}.parquet") as tmp:
-                done.trace.to_parquet(tmp, index=False)
+            record = record | {TRACE_DIGEST: write_time_series(runs_dir, spec.run_id, done.trace)}
         except Exception as exc:  # a full disk fails this run, not the study
             row = _failed_row(spec, f"after the simulation: its time series: {_reason(exc)}")
-    return _finish(spec, runs_dir, row, done.record)
+    write_row(runs_dir, spec.run_id, row, record)
+    return row
 
 
 def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
@@ -351,7 +358,7 @@ def _evaluated(
     stopped = result.reason.startswith("stopped")
     metrics |= stopping_metrics(trace, driver.braking_start, stopped, car.params.vehicle.g)
     row = _row(spec, result.status, result.reason) | metrics
-    row |= _standard_columns(spec, car, trace, result.reason)
+    row |= _standard_columns(spec, car, trace, result.status)
     if spec.bound and result.status == "ok":
         row |= _bound_columns(car, trace, driver.braking_start, spec, metrics)
     return row | {"wall_time_s": result.wall_time_s}
@@ -615,8 +622,15 @@ def planned_figures(specs: list[RunSpec]) -> int:
 
 
 def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
-    """Indices of the specs without a stored result."""
-    return [i for i, spec in enumerate(specs) if finished_row(spec, runs_dir) is None]
+    """Indices of the specs without a stored result (a broken one counts as none)."""
+
+    def stored(spec: RunSpec) -> bool:
+        try:
+            return finished_row(spec, runs_dir) is not None
+        except BrokenRunError:
+            return False
+
+    return [i for i, spec in enumerate(specs) if not stored(spec)]
 
 
 def run_all(
@@ -633,6 +647,8 @@ def run_all(
     spec order."""
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    for line in set_aside_broken(specs, runs_dir):
+        logging.getLogger(__name__).warning(line)
     rows: list[dict[str, object] | None] = [finished_row(spec, runs_dir) for spec in specs]
     first: dict[str, int] = {}
     for i, spec in enumerate(specs):

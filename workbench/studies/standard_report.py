@@ -94,9 +94,7 @@ def _outcome(row: pd.Series) -> str:
     """A run's cell in the pass/fail matrix."""
     if row.verdict in ("pass", "fail"):
         return row.verdict.upper()
-    if row.status != "ok":
-        return "spin-out" if str(row.reason).startswith("spin-out") else "failed"
-    return "ok"
+    return str(row.status)  # "ok", "spin-out" or "failed"
 
 
 def _matrix(runs: pd.DataFrame, label: Label) -> list[str]:
