@@ -165,7 +165,7 @@ ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
 # the RTI's QP condensed onto the motor torque and slips, held over five blocks of 4 intervals,
 # with two slacks for the horizon and a trust region of 0.01 on each slip's step per sample, by
-# DAQP (README, "C packages"; docs/nmpc.md, "The condensed QP on the slips"). Measured against
+# DAQP (docs/qp_routes.md; docs/nmpc.md, "The condensed QP on the slips"). Measured against
 # the whole QP on the compare study's NMPC runs: energy -1.8 to +6.8 %, deviation within 0.05 m
 # or better but for energy_rti in scenario 2 (+0.35 m); the blocks 1-1-1-1-1-1-6-8 chosen on the
 # earlier form (the slips eliminated) deviated 0.4 m more on mu 0.3. The trust region, against

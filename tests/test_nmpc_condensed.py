@@ -150,7 +150,7 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
 ):
     """DAQP's condensed step maps back to the torques, slips and states of the multiple-shooting
     step, on every recorded QP; qrqp agrees with it wherever qrqp's result passes the KKT test
-    (on this dense QP it often does not: measured, 3 of 5 fail; the README's C section)."""
+    (on this dense QP it often does not: measured, 3 of 5 fail; docs/qp_routes.md)."""
     ms, qps = recorded
     nmpc, solvers = condensed
     nx, nu, nk, _, per, N = _sizes(ms)

@@ -150,9 +150,9 @@ def test_a_spin_out_is_a_result_and_the_command_exits_0(tmp_path, monkeypatch):
     spec = ControllerSpec("one_sided", CONTROLLERS["phased_regen"].tuning, _OneSidedBrake, "test")
     monkeypatch.setitem(CONTROLLERS, "one_sided", spec)
     study = tmp_path / "study.yaml"
-    study.write_text(STUDY.replace("duration: 2.5", "duration: 6.0").replace(
-        "  - name: phased_regen\n", "  - name: one_sided\n").replace(
-        "    tunings: {default: {}, early_rear: {front_capacity_fraction: 0.5}}\n", ""))  # fmt: skip
+    text = STUDY.replace("duration: 2.5", "duration: 6.0")
+    text = text.replace("  - name: phased_regen\n", "  - name: one_sided\n")
+    study.write_text(text.replace(STUDY.splitlines()[-1] + "\n", ""))  # one_sided's tunings
     result = _run(study, tmp_path / "out")
     assert result.exit_code == 0, result.output
     summary = pd.read_csv(tmp_path / "out" / "summary.csv").set_index("controller")

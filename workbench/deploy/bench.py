@@ -22,6 +22,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import yaml
 from pydantic import BaseModel, Field
 
@@ -487,11 +488,32 @@ def _instruction_lines(figures: dict) -> list[str]:
     return lines
 
 
+INSTRUCTION_COLUMNS = ["entry", "family", "note", "instructions_mean", "instructions_median",
+                       "instructions_max", "ecu_ms_mean", "ecu_ms_max"]  # fmt: skip
+
+
+def instruction_table(figures: dict) -> pd.DataFrame:
+    """Per counted entry its C step's instructions per step (mean, median, max over its
+    package's trace) and their time [ms] on the bench's ECU model: ``instructions.csv``, the
+    machine-independent figure a reference table can hold."""
+    target = ecu()
+    rows = [
+        [name, f["family"], figures["notes"][name], n["mean"], n["median"], n["max"],
+         target.step_ms(n["mean"]), target.step_ms(n["max"])]
+        for name, f in figures["controllers"].items()
+        if (n := f.get("instructions"))
+    ]  # fmt: skip
+    return pd.DataFrame(rows, columns=INSTRUCTION_COLUMNS)
+
+
 def write(figures: dict, out: Path) -> Path:
-    """Write ``bench.json`` and ``bench.md`` into ``out``; return the report's path."""
+    """Write ``bench.json``, ``instructions.csv`` and ``bench.md`` into ``out``; return the
+    report's path."""
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "bench.json") as tmp:
         tmp.write_text(json.dumps(figures, indent=2) + "\n")
+    with atomic_path(out / "instructions.csv") as tmp:
+        instruction_table(figures).round(4).to_csv(tmp, index=False)
     with atomic_path(out / "bench.md") as tmp:
         tmp.write_text(markdown(figures))
     return out / "bench.md"
