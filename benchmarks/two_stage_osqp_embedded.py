@@ -29,7 +29,7 @@ from workbench.deploy.codegen import GENERATED_PRAGMA
 from workbench.deploy.targets import generate, paper_scenario_2
 from workbench.sim.scenarios import resolve_driver
 from workbench.sim.simulator import SimulationSettings, Simulator
-from workbench.studies.runner import native_stdout_silenced
+from workbench.studies.worker import native_stdout_silenced
 
 SETTINGS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "warm_starting": True, "max_iter": 20000}
 

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-import workbench.studies.runner as runner_module
+import workbench.studies.runner as runner_module  # run_all looks up its executor there
 from workbench.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -126,7 +126,7 @@ def test_every_invalid_value_is_one_paragraph_exit_2_and_nothing_written(tree, m
     def refused_input_ran(*args, **kwargs):
         raise AssertionError(f"{name}: {'.'.join(map(str, path))} = {new!r} ({what}) ran")
 
-    monkeypatch.setattr(runner_module, "_results", refused_input_ran)
+    monkeypatch.setattr(runner_module, "results", refused_input_ran)
     original = STUDIES / name
     mutated = tree / "studies" / Path(name).parent / f"mutated_{Path(name).name}"
     mutated.write_text(yaml.safe_dump(_set(yaml.safe_load(original.read_text()), path, new)))

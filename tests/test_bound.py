@@ -13,7 +13,8 @@ from workbench.sim.metrics import run_metrics, with_deviation
 from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
 from workbench.studies.bound import energy_bound
 from workbench.studies.load import load_study
-from workbench.studies.runner import BOUND_COLUMNS, SUMMARY_COLUMNS, run_all
+from workbench.studies.rows import BOUND_COLUMNS, SUMMARY_COLUMNS
+from workbench.studies.runner import run_all
 
 pytestmark = pytest.mark.slow
 

@@ -15,8 +15,9 @@ from controllers.registry import CONTROLLERS, BenchEntry, ControllerSpec, consta
 from models.layout import Input
 from workbench.cli import app
 from workbench.deploy import bench
+from workbench.studies.estimate import estimated_wall_s
 from workbench.studies.load import load_study
-from workbench.studies.runner import estimated_wall_s, run_all
+from workbench.studies.runner import run_all
 
 
 class HalfMotorTuning(Tuning):

@@ -1,4 +1,4 @@
-"""The wall-time estimate of `workbench run` (workbench.studies.runner.estimated_wall_s): the
+"""The wall-time estimate of `workbench run` (workbench.studies.estimate.estimated_wall_s): the
 runs at the per-sample cost this machine measured for their kind (from stored runs), the
 controllers' builds shared out over the workers, the starts and the report's figures; with the
 estimate's inputs fixed here, not the clock."""
@@ -14,8 +14,7 @@ import pytest
 import yaml
 
 from controllers.registry import CONTROLLERS
-from workbench.studies.load import load_study
-from workbench.studies.runner import (
+from workbench.studies.estimate import (
     CAR_SETUP_S,
     CLIENT_START_S,
     FIGURE_S,
@@ -26,6 +25,7 @@ from workbench.studies.runner import (
     run_kind,
     run_s,
 )
+from workbench.studies.load import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = """\

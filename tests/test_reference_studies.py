@@ -18,7 +18,8 @@ import pytest
 from workbench.sim.manoeuvres import STANDARD_COLUMNS
 from workbench.sim.metrics import DEFINITIONS
 from workbench.studies.load import load_study
-from workbench.studies.runner import BOUND_COLUMNS, TIMING_COLUMNS, run_all
+from workbench.studies.rows import BOUND_COLUMNS, TIMING_COLUMNS
+from workbench.studies.runner import run_all
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ["scenario", "controller", "tuning", "information", "seed", "mu", "decel_cmd"]

@@ -13,7 +13,7 @@ import time
 import pandas as pd
 
 from workbench.studies.load import load_study
-from workbench.studies.runner import TIMING_COLUMNS
+from workbench.studies.rows import TIMING_COLUMNS
 
 STUDY = """\
 name: resume
@@ -157,7 +157,7 @@ def test_a_workers_reused_controller_gives_a_new_ones_results(tmp_path):
     """A worker builds each controller once and reuses it for the next runs (reset at each
     run's start): every run, after others with the same controller (warm starts, OSQP's
     persistent solver, the NMPC's plan), equals a run on a controller built for it alone."""
-    from workbench.studies import runner
+    from workbench.studies import worker as runner
 
     specs = load_study(_study(tmp_path, REUSED)).runs
     assert len({spec.controller for spec in specs}) == 3 and len(specs) == 6

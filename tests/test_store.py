@@ -19,7 +19,8 @@ from controllers.registry import CONTROLLERS, ControllerSpec
 from models.layout import Input
 from workbench.cli import app
 from workbench.studies.load import load_study
-from workbench.studies.runner import TIMING_COLUMNS, finished_row
+from workbench.studies.rows import TIMING_COLUMNS
+from workbench.studies.runner import finished_row
 from workbench.studies.store import (
     ROW_DIGEST,
     TRACE_DIGEST,

@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 from controllers.registry import CONTROLLERS, ControllerSpec
 from workbench.cli import app
 from workbench.studies.load import StudyError, load_study
-from workbench.studies.runner import TIMING_COLUMNS, run_all
+from workbench.studies.rows import TIMING_COLUMNS
+from workbench.studies.runner import run_all
 
 STUDY = """\
 name: tiny
@@ -362,7 +363,7 @@ def test_an_error_after_the_simulation_fails_that_run_only(tmp_path, monkeypatch
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
     monkeypatch.setenv("REGEN_TEST_BREAK_METRICS", "1")
     if jobs == 1:  # this process started without it: patch the name the runner calls
-        from workbench.studies import runner as runner_module
+        from workbench.studies import rows as runner_module
 
         def broken(trace, braking_start, sample_time):
             if trace["u_f"].iloc[0] < 26.0:

@@ -15,8 +15,8 @@ from rich.table import Table
 
 from models.parameters import ParameterError, load_params
 from models.steady_state import SteadyStateError
+from workbench.studies.executors import Executor
 from workbench.studies.load import StudyError, load_study
-from workbench.studies.runner import Executor
 
 app = typer.Typer(
     add_completion=False,
@@ -133,17 +133,11 @@ def run(
     already have a result in the output folder are not run again."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
+    from workbench.studies.estimate import estimated_wall_s, machine_costs, machine_folders
+    from workbench.studies.executors import SchedulerError
     from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_estimator, write_paper_values
-    from workbench.studies.runner import (
-        SchedulerError,
-        estimated_wall_s,
-        machine_costs,
-        machine_folders,
-        pending,
-        run_all,
-        set_aside_broken,
-    )
+    from workbench.studies.runner import pending, run_all, set_aside_broken
 
     bench = _bench_or_default(bench)
     c_times = _c_times(bench)
@@ -247,7 +241,8 @@ def fit(
     from workbench.search.fit_file import FitError, load_fit
     from workbench.search.fit_report import write_fit
     from workbench.search.fitting import Evaluator, estimated_fit_s, planned_runs, run_fit
-    from workbench.studies.runner import SchedulerError, machine_costs, measured_costs
+    from workbench.studies.estimate import machine_costs, measured_costs
+    from workbench.studies.executors import SchedulerError
 
     mode = _executor(executor, scheduler)
     try:
@@ -326,7 +321,8 @@ def tune(
     )
     from workbench.search.tune_file import TuneError, load_tune
     from workbench.search.tune_report import write_tune
-    from workbench.studies.runner import SchedulerError, machine_costs, run_s
+    from workbench.studies.estimate import machine_costs, run_s
+    from workbench.studies.executors import SchedulerError
 
     mode = _executor(executor, scheduler)
     c_times = _c_times(_bench_or_default(bench))
@@ -500,7 +496,7 @@ def bench(
     OUT/bench.md."""
     from models.build import build_model
     from workbench.deploy.bench import run_bench, write
-    from workbench.studies.runner import native_stdout_silenced
+    from workbench.studies.worker import native_stdout_silenced
 
     console = Console(stderr=True)
     root = Path(__file__).resolve().parents[1]

@@ -41,19 +41,11 @@ from models.layout import Input
 from workbench.deploy import codegen
 from workbench.deploy.targets import DeployError, deployable, generate
 from workbench.files import atomic_path, digest
+from workbench.studies.estimate import CAR_SETUP_S, WORKER_START_S, Measured, build_s, run_s
 from workbench.studies.glance import C_REPLAY_FILE
+from workbench.studies.identity import simulation_identity
 from workbench.studies.load import RunSpec
-from workbench.studies.runner import (
-    CAR_SETUP_S,
-    WORKER_START_S,
-    Measured,
-    build_s,
-    ecu_model,
-    native_stdout_silenced,
-    run_s,
-    simulate,
-    study_controller,
-)
+from workbench.studies.worker import ecu_model, native_stdout_silenced, simulate, study_controller
 
 REPEATS = 3
 
@@ -123,7 +115,7 @@ def package_folder(spec: RunSpec) -> Path:
         "controller": spec.controller,
         "tuning": CONTROLLERS[spec.controller].tuning.model_validate(spec.tuning).model_dump(),
         "ecu": spec.controller_params_sha256 or spec.params_sha256,
-        "settings": spec.simulation.identity(),
+        "settings": simulation_identity(spec.simulation),
     }
     return cache_dir() / "packages" / f"{spec.controller}-{digest(key)[:16]}"
 

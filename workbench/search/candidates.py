@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from workbench.studies.executors import Executor
 from workbench.studies.load import RunSpec
-from workbench.studies.runner import Executor, run_all
+from workbench.studies.runner import run_all
 
 
 @dataclass

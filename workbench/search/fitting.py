@@ -21,17 +21,17 @@ import pandas as pd
 
 from workbench.search.candidates import BatchRunner
 from workbench.search.fit_file import LoadedFit, TargetRow
-from workbench.studies.load import RunSpec
-from workbench.studies.runner import (
+from workbench.studies.estimate import (
     CLIENT_START_S,
     WORKER_START_S,
-    Executor,
     Measured,
     batch_s,
     build_s,
     config_key,
     run_s,
 )
+from workbench.studies.executors import Executor
+from workbench.studies.load import RunSpec
 
 FAILED_OBJECTIVE = 1e6  # above any objective of finite residuals the fits here meet
 SENSITIVITY_STEP = 0.05  # the finite-difference step, as a fraction of each parameter's range
@@ -321,7 +321,7 @@ def estimated_fit_s(
 ) -> float:
     """The wall time of the whole fit on ``jobs`` workers [s]: per batch (:func:`_batches`,
     each a fresh set of workers) its runs at the measured cost of their kind
-    (:func:`~workbench.studies.runner.run_s`) and, where a free parameter changes the car, its
+    (:func:`~workbench.studies.estimate.run_s`) and, where a free parameter changes the car, its
     closed loop or a tuning, every candidate's car and controllers built anew (a new car or
     tuning compiles them: at the builds per run that ``own``, this fit's earlier evaluations,
     measured, else :data:`NEW_CAR_S` and the families' cold builds), shared out over the

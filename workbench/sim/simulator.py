@@ -100,19 +100,6 @@ class SimulationSettings(Strict):
             return self
         return self.model_copy(update={"actuator_tau_s": PAPER_ACTUATOR_TAU_S})
 
-    def identity(self) -> dict:
-        """The settings as a run's content address takes them: the brake system's options only
-        where its layer runs and they differ from their defaults (stored runs keep their ids)."""
-        data = self.model_dump(mode="json")
-        for name in LATER_SETTINGS:
-            if data[name] == type(self).model_fields[name].default:
-                del data[name]
-        return data
-
-
-# settings added after runs were stored: in a run's identity only when they differ from the default
-LATER_SETTINGS = ("anti_lock", "regen_under_abs")
-
 
 @dataclass
 class RunResult:

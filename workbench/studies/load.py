@@ -27,6 +27,7 @@ import importlib.metadata
 import itertools
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Literal
 
@@ -48,13 +49,10 @@ from workbench.sim.fmu_plant import PlantFmu, PlantFmuConfig, PlantFmuError, che
 from workbench.sim.information import Information
 from workbench.sim.scenarios import Scenario, Strict
 from workbench.sim.simulator import SimulationSettings
+from workbench.studies.identity import simulation_identity, tuning_identity
 
 PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
-# tuning fields added after runs were stored, hashed only away from their family's default: the
-# stored runs keep their ids
-LATER_FIELDS = frozenset({"move_blocks", "slack_blocks", "motor_boundary", "prediction",
-                          "wheel_substeps", "w_slip", "slip_step_limit"})  # fmt: skip
 
 
 class StudyError(ValueError):
@@ -227,22 +225,20 @@ class RunSpec:
     estimator: VSETuning = field(default_factory=VSETuning)
     plant: PlantFmu | None = None  # None: the built-in plant
 
-    @property
+    @cached_property
     def run_id(self) -> str:
         """Content address: a hash of the run's fully resolved configuration, the model
         parameters and the package version (the study's name and labels are not in it); of the
         information condition only what differs from the truth (so truth runs keep their ids),
         and the seed, sensors and estimator only where a VSE runs (elsewhere they change
-        nothing, and runs that differ only by them execute once); :data:`LATER_FIELDS` only away
-        from their family's default."""
-        default = CONTROLLERS[self.controller].tuning().model_dump(mode="json")
+        nothing, and runs that differ only by them execute once); the tuning and the
+        simulation settings as :mod:`workbench.studies.identity`'s policy takes them. Computed
+        once per spec."""
         config: dict[str, object] = {
             "scenario": self.scenario.model_dump(mode="json"),
             "controller": self.controller,
-            "tuning": {
-                k: v for k, v in self.tuning.items() if k not in LATER_FIELDS or v != default.get(k)
-            },
-            "simulation": self.simulation.identity(),
+            "tuning": tuning_identity(self.controller, self.tuning),
+            "simulation": simulation_identity(self.simulation),
             "params": self.params_sha256,
             "package": self.package_version,
             "bound": self.bound,
