@@ -16,13 +16,14 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from models.config_file import ConfigError, get_path, merged, read_mapping, validation_detail
 
 PARAMS_PACKAGE = "models"
 
 
-class ParameterError(ValueError):
+class ParameterError(ConfigError):
     """A parameter file is missing, unreadable, or holds a value outside its allowed range."""
 
 
@@ -296,74 +297,7 @@ class BrakeSystem(_Frozen):
 
 
 def _read_yaml(path: Path | resources.abc.Traversable, label: str) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"{label}: file not found.") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{label}: not valid YAML ({exc}).") from None
-    if not isinstance(data, dict):
-        raise ParameterError(
-            f"{label}: expected a mapping of keys to values, got {type(data).__name__}."
-        )
-    return data
-
-
-def merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    """``base`` with ``override`` merged in, mapping by mapping (other values replaced)."""
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = merged(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _lookup(data: Any, loc: tuple[Any, ...]) -> tuple[bool, Any]:
-    """(found, value) at the key path ``loc`` through mappings and lists."""
-    node: Any = data
-    for key in loc:
-        try:
-            node = node[key]
-        except (KeyError, IndexError, TypeError):
-            return False, None
-    return True, node
-
-
-def _data_path(data: Any, loc: tuple[Any, ...]) -> tuple[Any, ...]:
-    """``loc`` without the tags pydantic adds for a member of a tagged union (keys the data
-    does not have, followed by a key it has), so the path names the file's own keys."""
-    path: list[Any] = []
-    node: Any = data
-    for i, key in enumerate(loc):
-        tag = isinstance(node, dict) and key not in node and i + 1 < len(loc)
-        if tag and loc[i + 1] in node:
-            continue
-        path.append(key)
-        found, node = _lookup(node, (key,))
-        if not found:
-            return (*path, *loc[i + 1 :])
-    return tuple(path)
-
-
-def validation_detail(
-    exc: ValidationError, data: Any, prefix: str = "", unknown_key: str | None = None
-) -> str:
-    """What is wrong, in one sentence: the key path (after ``prefix``), the value given, and what
-    is allowed. ``unknown_key`` replaces pydantic's words for a key that is not allowed."""
-    err = exc.errors()[0]
-    loc = _data_path(data, tuple(err["loc"]))
-    key = ".".join([prefix, *(str(k) for k in loc)] if prefix else [str(k) for k in loc])
-    key = key or "(top level)"
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "missing":
-        return f"key '{key}' is missing; it is required."
-    if err["type"] == "extra_forbidden":
-        return f"key '{key}' {unknown_key or f'is not allowed here ({msg.lower()})'}."
-    found, value = _lookup(data, loc)
-    shown = f" = {value!r}" if found and loc and not isinstance(value, dict | list) else ""
-    return f"'{key}'{shown} is not allowed: {msg}."
+    return read_mapping(path, ParameterError, "parameter", label)
 
 
 def _validate(
@@ -376,7 +310,7 @@ def _validate(
         loc = tuple(exc.errors()[0]["loc"])
         label = sources[-1][0]
         for source_label, source_data in reversed(sources):
-            if _lookup(source_data, loc)[0]:
+            if get_path(source_data, loc)[0]:
                 label = source_label
                 break
         unknown = f"is not a known parameter; allowed keys: {sorted(model.model_fields)}"

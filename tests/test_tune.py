@@ -200,7 +200,7 @@ def test_a_bad_tune_file_gets_one_paragraph_naming_the_key_and_nothing_is_writte
 def test_every_tunable_family_declares_a_valid_space_with_reasons():
     """Each knob names a numeric field of the family's tuning, its default lies inside its
     bounds and it says why its range; the bounds' corners are valid tunings."""
-    from workbench.studies.load import get_path
+    from models.config_file import get_path
 
     tunable = [spec for spec in CONTROLLERS.values() if spec.space]
     assert {spec.name for spec in tunable} == {"sdre", "two_stage", "nmpc"}

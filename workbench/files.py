@@ -11,7 +11,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 
 @contextmanager
@@ -42,20 +41,3 @@ def canonical_json(value: object) -> str:
 def digest(value: object) -> str:
     """SHA-256 of ``value`` as canonical JSON (:func:`canonical_json`)."""
     return hashlib.sha256(canonical_json(value).encode()).hexdigest()
-
-
-def yaml_mapping(path: Path, error: type[Exception], what: str) -> dict:
-    """The mapping a YAML file holds; ``error`` with one sentence naming the file otherwise
-    (missing, a folder, not YAML, not a mapping of ``what``)."""
-    label = str(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{label}: file not found.") from None
-    except IsADirectoryError:
-        raise error(f"{label}: is a folder, not a {what} file.") from None
-    except yaml.YAMLError as exc:
-        raise error(f"{label}: not valid YAML ({' '.join(str(exc).split())}).") from None
-    if not isinstance(data, dict):
-        raise error(f"{label}: expected a mapping of {what} keys, got {type(data).__name__}.")
-    return data

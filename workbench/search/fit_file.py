@@ -29,24 +29,28 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.base import unit_of, value_at
 from controllers.registry import CONTROLLERS
+from models.config_file import (
+    ConfigError,
+    get_path,
+    merged,
+    read_mapping,
+    set_path,
+    validation_detail,
+)
 from models.parameters import (
     ParameterError,
     load_params,
-    merged,
     params_data,
-    validation_detail,
 )
 from workbench.config import Strict
-from workbench.files import digest, yaml_mapping
+from workbench.files import digest
 from workbench.sim.scenarios import Scenario
 from workbench.sim.simulator import SimulationSettings
 from workbench.studies.load import (
     LoadedStudy,
     RunSpec,
     StudyError,
-    get_path,
     load_study,
-    set_path,
     study_file,
 )
 
@@ -54,7 +58,7 @@ ROW_KEYS = ("scenario", "controller", "tuning")
 FITTED_LABEL = "fitted"  # the params label of a candidate's car
 
 
-class FitError(ValueError):
+class FitError(ConfigError):
     """A fit file cannot be read or does not describe a valid fit."""
 
 
@@ -320,7 +324,7 @@ def _current(run: RunSpec, params: dict[str, Any], path: str) -> tuple[bool, Any
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """The fit file's mapping, with the file it ``extends`` underneath (mapping by mapping)."""
     label = str(path)
-    data = yaml_mapping(path, FitError, "fit")
+    data = read_mapping(path, FitError, "fit")
     base = data.pop("extends", None)
     if base is None:
         return data

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 import yaml
 
+from models.config_file import set_path
 from workbench.files import atomic_path
 from workbench.search.fit_file import LoadedFit
 from workbench.search.fitting import (
@@ -30,7 +31,6 @@ from workbench.search.fitting import (
     residuals,
 )
 from workbench.studies.glance import verdict
-from workbench.studies.load import set_path
 from workbench.studies.paper import paper_trends, q2_behaviour
 from workbench.studies.style import legend_outside
 

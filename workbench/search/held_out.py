@@ -17,7 +17,8 @@ from typing import Any
 import pandas as pd
 import yaml
 
-from workbench.files import atomic_path, yaml_mapping
+from models.config_file import read_mapping
+from workbench.files import atomic_path
 from workbench.search.tune_file import HeldOut, LoadedTune, TuneError, absolute_path
 from workbench.studies.load import LoadedStudy, load_study
 
@@ -32,7 +33,7 @@ def held_out_mapping(
     """The held-out study: ``entry``'s study with the baselines and ``tunings`` (family ->
     tuned name -> values) as its controllers."""
     source_path = (loaded.path.parent / entry.study).resolve()
-    data = dict(yaml_mapping(source_path, TuneError, "study"))
+    data = dict(read_mapping(source_path, TuneError, "study"))
     folder = source_path.parent
     for key in ("params", "sensors"):
         if data.get(key) is not None:

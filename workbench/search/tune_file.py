@@ -26,15 +26,12 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.base import TuningRange
 from controllers.registry import CONTROLLERS
-from models.parameters import validation_detail
+from models.config_file import ConfigError, get_path, read_mapping, set_path, validation_detail
 from workbench.config import Strict
-from workbench.files import yaml_mapping
 from workbench.studies.load import (
     LoadedStudy,
     RunSpec,
     StudyError,
-    get_path,
-    set_path,
     study_from_mapping,
 )
 
@@ -42,7 +39,7 @@ FRONTIER_PROFILE = "friction_only"  # whose speed profile the frontier's problem
 START = "start"  # the tuning name of a family's start in the training runs
 
 
-class TuneError(ValueError):
+class TuneError(ConfigError):
     """A tune file cannot be read or does not describe a valid tune."""
 
 
@@ -255,7 +252,7 @@ def _training_mapping(tune: Tune, path: Path, hand: dict[str, dict[str, Any]]) -
         controllers.append({"name": family, "tunings": {START: entry.start} | hand.get(family, {})})
     if tune.study is not None:
         study_path = (path.parent / tune.study).resolve()
-        source = yaml_mapping(study_path, TuneError, "study")
+        source = read_mapping(study_path, TuneError, "study")
         base = {k: source[k] for k in ("scenarios", "simulation", "params") if k in source}
         base["params"] = absolute_path(base.get("params"), study_path.parent)
     else:
@@ -269,7 +266,7 @@ def _hand_picked(tune: Tune, path: Path, label: str) -> dict[str, dict[str, Any]
     """family -> the hand-picked study's tunings of it (named as there; 'start' avoided)."""
     if tune.hand_picked is None:
         return {}
-    source = yaml_mapping((path.parent / tune.hand_picked).resolve(), TuneError, "study")
+    source = read_mapping((path.parent / tune.hand_picked).resolve(), TuneError, "study")
     out: dict[str, dict[str, Any]] = {}
     for entry in source.get("controllers", []):
         family = entry.get("name")
@@ -288,7 +285,7 @@ def load_tune(path: Path | str) -> LoadedTune:
     """Read and validate a tune file and build its training runs. Raises :class:`TuneError`."""
     path = Path(path)
     label = str(path)
-    data = yaml_mapping(path, TuneError, "tune")
+    data = read_mapping(path, TuneError, "tune")
     try:
         tune = Tune.model_validate(data)
     except ValidationError as exc:

@@ -36,15 +36,15 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from controllers.registry import CONTROLLERS
 from controllers.vse import VSETuning
+from models.config_file import ConfigError, read_mapping, set_path, validation_detail
 from models.parameters import (
     ModelParams,
     ParameterError,
     SensorSet,
     load_params,
     load_sensors,
-    validation_detail,
 )
-from workbench.files import digest, yaml_mapping
+from workbench.files import digest
 from workbench.sim.fmu_plant import PlantFmu, PlantFmuConfig, PlantFmuError, check_plant_fmu
 from workbench.sim.information import Information
 from workbench.sim.scenarios import Scenario, Strict
@@ -55,7 +55,7 @@ PACKAGE_VERSION = importlib.metadata.version("regen-workbench")
 DEFAULT_PARAMS_LABEL = "models/params (default)"  # the car of a study that names no params
 
 
-class StudyError(ValueError):
+class StudyError(ConfigError):
     """A study file cannot be read or does not describe a valid study."""
 
 
@@ -276,39 +276,6 @@ def _describe_error(label: str, exc: ValidationError, data: Any, prefix: str = "
     return f"{label}: {validation_detail(exc, data, prefix)}"
 
 
-def set_path(data: Any, path: list[str], value: Any) -> Any:
-    """``data`` with the field at ``path`` set; a numeric key indexes a list (``Q.2``).
-    Raises ValueError for an index that is not a whole number or is past the list's end."""
-    head, *rest = path
-    if isinstance(data, list | tuple):
-        if not head.isdigit() or int(head) >= len(data):
-            raise ValueError(
-                f"index {head!r} is not one of the list's indices 0-{len(data) - 1}"
-                if data
-                else f"index {head!r}: the list is empty"
-            )
-        index = int(head)
-        out_list = list(data)
-        out_list[index] = set_path(out_list[index], rest, value) if rest else value
-        return out_list
-    out = dict(data or {})
-    out[head] = set_path(out.get(head), rest, value) if rest else value
-    return out
-
-
-def get_path(data: Any, path: list[str]) -> tuple[bool, Any]:
-    """(found, value) of the field at ``path`` (a numeric key indexes a list)."""
-    node = data
-    for key in path:
-        if isinstance(node, list | tuple) and key.isdigit() and int(key) < len(node):
-            node = node[int(key)]
-        elif isinstance(node, dict) and key in node:
-            node = node[key]
-        else:
-            return False, None
-    return True, node
-
-
 def _apply(
     point: dict[str, Any], scenario: dict[str, Any], tuning: dict[str, Any], defaults: dict
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
@@ -483,7 +450,7 @@ def _expand(
 def load_study(path: Path | str) -> LoadedStudy:
     """Read, validate and expand a study file. Raises :class:`StudyError`."""
     path = Path(path)
-    return study_from_mapping(yaml_mapping(path, StudyError, "study"), path, str(path))
+    return study_from_mapping(read_mapping(path, StudyError, "study"), path, str(path))
 
 
 def study_from_mapping(data: dict[str, Any], path: Path, label: str) -> LoadedStudy:
