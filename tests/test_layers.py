@@ -1,5 +1,6 @@
 """Imports point one way: workbench -> controllers -> models; inside the workbench, studies and
-deploy -> sim, search -> studies (never back), and nothing below the command line imports it."""
+deploy -> sim, search -> studies (never back), the workflows over all of them, and nothing
+below the command line imports it."""
 
 from __future__ import annotations
 
@@ -13,10 +14,21 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {
     "models": ("controllers", "workbench"),
     "controllers": ("workbench",),
-    "workbench/sim": ("workbench.studies", "workbench.deploy", "workbench.cli"),
-    "workbench/studies": ("workbench.search", "workbench.deploy", "workbench.cli"),
-    "workbench/search": ("workbench.deploy", "workbench.cli"),
-    "workbench/deploy": ("workbench.cli",),
+    "workbench/sim": (
+        "workbench.studies",
+        "workbench.deploy",
+        "workbench.cli",
+        "workbench.workflows",
+    ),
+    "workbench/studies": (
+        "workbench.search",
+        "workbench.deploy",
+        "workbench.cli",
+        "workbench.workflows",
+    ),
+    "workbench/search": ("workbench.deploy", "workbench.cli", "workbench.workflows"),
+    "workbench/deploy": ("workbench.cli", "workbench.workflows"),
+    "workbench/workflows": ("workbench.cli",),
 }
 
 

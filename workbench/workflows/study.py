@@ -1,0 +1,159 @@
+"""Running a study, as a workflow: :func:`plan` (the runs, what is done already, the estimate),
+:func:`execute` (the runs, the C column, the report) and its :class:`StudyResult`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from workbench.studies.estimate import estimated_wall_s, machine_costs, machine_folders
+from workbench.studies.executors import SchedulerError
+from workbench.studies.load import LoadedStudy, load_study
+from workbench.studies.runner import pending, run_all, set_aside_broken
+from workbench.workflows.execution import Execution
+from workbench.workflows.progress import Progress, Silent, WorkflowError
+
+DEFAULT_BENCH = Path("results/bench/bench.json")  # where `workbench bench` writes by default
+
+
+def bench_or_default(bench: Path | None) -> Path | None:
+    """``bench``, else :data:`DEFAULT_BENCH` where `workbench bench` has written it."""
+    return bench if bench is not None or not DEFAULT_BENCH.is_file() else DEFAULT_BENCH
+
+
+def c_times(bench: Path | None) -> dict[str, dict] | None:
+    """The C step times of a bench file (None without one); WorkflowError for a bad file."""
+    from workbench.studies.glance import read_c_times
+
+    if bench is None:
+        return None
+    try:
+        return read_c_times(bench)
+    except ValueError as exc:
+        raise WorkflowError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What :func:`execute` will do: the study's runs, those without a stored result, where
+    they go and what they should cost on this machine."""
+
+    loaded: LoadedStudy
+    execution: Execution
+    c_replay: bool
+    bench: Path | None
+    to_run: int
+    estimated_wall_s: float
+
+    def headline(self) -> str:
+        """One line: the study, its runs, what is done and the estimate."""
+        runs, where = len(self.loaded.runs), self.execution
+        return (f"study {self.loaded.study.name}: {runs} runs -> {where.out_dir}; "
+                f"{runs - self.to_run} done already, {self.to_run} to run "
+                f"(estimate {self.estimated_wall_s:.0f} s with {where.workers})")  # fmt: skip
+
+    def as_dict(self) -> dict[str, object]:
+        """The plan as ``--dry-run`` prints it."""
+        return {"runs": len(self.loaded.runs), "to_run": self.to_run,
+                "estimated_wall_s": round(self.estimated_wall_s, 1)}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """A study's results: its summary (one row per run), its output folder and report, and
+    the stored runs that were set aside and run again."""
+
+    summary: pd.DataFrame
+    out_dir: Path
+    report: Path
+    set_aside: tuple[str, ...] = ()
+
+    @property
+    def failed(self) -> pd.DataFrame:
+        """The runs that could not be carried out (an error, a non-finite state)."""
+        return self.summary[self.summary["status"] == "failed"]
+
+    @property
+    def not_ok(self) -> pd.DataFrame:
+        """The runs that did not end ok: spun out or failed."""
+        return self.summary[self.summary["status"] != "ok"]
+
+
+def plan(
+    study: Path | str,
+    out: Path | str | None = None,
+    jobs: int = 2,
+    executor: str = "local",
+    scheduler: str | None = None,
+    c_replay: bool = True,
+    bench: Path | str | None = None,
+) -> StudyPlan:
+    """The plan of running ``study`` into ``out`` (default: the study's output folder):
+    ConfigError for a bad file, WorkflowError for bad options."""
+    bench_path = bench_or_default(Path(bench) if bench is not None else None)
+    c_times(bench_path)  # a bad bench file is refused before anything runs
+    loaded = load_study(Path(study))
+    out_dir = Path(out) if out is not None else loaded.output
+    execution = Execution.checked(out_dir, jobs, executor, scheduler)
+    todo = pending(loaded.runs, out_dir / "runs")
+    measured = machine_costs(out_dir)
+    estimate = estimated_wall_s([loaded.runs[i] for i in todo], jobs, measured)
+    if c_replay:
+        from workbench.deploy.replay import estimated_replay_s
+
+        estimate += estimated_replay_s(loaded.runs, jobs, measured, machine_folders(out_dir))
+    return StudyPlan(loaded, execution, c_replay, bench_path, len(todo), estimate)
+
+
+def _replay_c(plan: StudyPlan, summary: pd.DataFrame, progress: Progress) -> None:
+    """The C column: each deployable controller and tuning's C step on one of the study's
+    runs (:mod:`workbench.deploy.replay`), a progress task per phase."""
+    from workbench.deploy.replay import replay_study, replayed_runs
+
+    ok = set(summary.loc[summary["status"] == "ok", "run_id"])
+    specs = replayed_runs(plan.loaded.runs, ok)
+    if specs:
+        tasks = {"recorded": progress.task("C packages, runs recorded", len(specs)),
+                 "replayed": progress.task("C steps replayed", len(specs))}  # fmt: skip
+        replay_study(
+            specs, plan.execution.out_dir, plan.execution.jobs, lambda phase: tasks[phase]()
+        )
+
+
+def write_study_report(out_dir: Path, bench: Path | None) -> Path:
+    """Render the study's report from its stored results, the bench file's C times beside;
+    BrokenRunError names a stored time series that does not match its row."""
+    from workbench.studies.glance import write_c_times
+    from workbench.studies.report import write_report
+
+    times = c_times(bench)
+    if bench is not None and times is not None:
+        write_c_times(times, bench, out_dir)
+    return write_report(out_dir)
+
+
+def execute(plan: StudyPlan, progress: Progress | None = None) -> StudyResult:
+    """Run the plan's runs without a stored result, then the C column and the report."""
+    from workbench.studies.report import write_estimator, write_paper_values
+
+    progress, where = progress or Silent(), plan.execution
+    runs_dir = where.out_dir / "runs"
+    aside = tuple(set_aside_broken(plan.loaded.runs, runs_dir))
+    for line in aside:
+        progress.note(f"set aside {line}")
+    advance = progress.task("running", len(plan.loaded.runs))
+    try:
+        summary = run_all(plan.loaded.runs, where.out_dir, where.jobs, lambda _: advance(),
+                          where.executor, where.scheduler)  # fmt: skip
+        if plan.c_replay:
+            _replay_c(plan, summary, progress)
+    except SchedulerError as exc:
+        raise WorkflowError(f"scheduler {where.scheduler}: {exc}") from None
+    except OSError as exc:  # the output folder: permissions, a full disk
+        raise WorkflowError(f"cannot write the results to {where.out_dir}: {exc}") from None
+    write_paper_values(plan.loaded.study.paper_values, where.out_dir)
+    write_estimator(plan.loaded, where.out_dir)
+    report = write_study_report(where.out_dir, plan.bench)
+    return StudyResult(summary, where.out_dir, report, aside)
