@@ -18,6 +18,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from models.advisor import battery_data, motor_data
 from models.config_file import ConfigError, get_path, merged, read_mapping, validation_detail
 
 PARAMS_PACKAGE = "models"
@@ -317,67 +318,6 @@ def _validate(
         raise ParameterError(f"{label}: {validation_detail(exc, data, section, unknown)}") from None
 
 
-def _motor_data(raw: dict[str, Any]) -> dict[str, Any]:
-    """Generating half of the ADVISOR map, torques as magnitudes in ascending order."""
-    torque = np.asarray(raw["map_trq"], dtype=float)
-    eff = np.asarray(raw["eff_map"], dtype=float)
-    gen = torque <= 0
-    order = np.argsort(-torque[gen])
-    return {
-        "speed": np.asarray(raw["map_spd_rad_s"], dtype=float),
-        "gen_torque": np.abs(torque[gen][order]),
-        "efficiency": eff[:, gen][:, order],
-        "max_gen_torque": -np.asarray(raw["max_gen_trq"], dtype=float),
-    }
-
-
-def _battery_data(raw: dict[str, Any], cfg: dict[str, Any], label: str) -> dict[str, Any]:
-    """Pack values from the per-module ADVISOR tables at ``cfg['temperature_C']``."""
-    allowed = {"temperature_C", "modules_in_series", "capacity_scale", "soc_initial", "P_eps"}
-    unknown = sorted(set(cfg) - allowed)
-    if unknown:
-        raise ParameterError(
-            f"{label}: key 'battery.{unknown[0]}' is not a known parameter; allowed keys: "
-            f"{sorted(allowed | {'data_file'})}."
-        )
-    temps = np.asarray(raw["tmp_C"], dtype=float)
-    t = cfg.get("temperature_C")
-    if not isinstance(t, int | float) or not temps[0] <= t <= temps[-1]:
-        raise ParameterError(
-            f"{label}: 'battery.temperature_C' = {t!r} is not allowed: must be a number within the "
-            f"data's temperatures {temps[0]}..{temps[-1]} C."
-        )
-    n = cfg.get("modules_in_series")
-    scale = cfg.get("capacity_scale")
-    if not isinstance(n, int) or n < 1:
-        raise ParameterError(
-            f"{label}: 'battery.modules_in_series' = {n!r} is not allowed: must be an integer >= 1."
-        )
-    if not isinstance(scale, int | float) or scale <= 0:
-        raise ParameterError(
-            f"{label}: 'battery.capacity_scale' = {scale!r} is not allowed: must be a number > 0."
-        )
-    module = raw["per_module"]
-
-    def at_t(table: list[list[float]]) -> np.ndarray:
-        arr = np.asarray(table, dtype=float)
-        return np.array([np.interp(t, temps, arr[:, j]) for j in range(arr.shape[1])])
-
-    return {
-        "soc": np.asarray(raw["soc"], dtype=float),
-        "voc": at_t(module["voc_V"]) * n,
-        "r_chg": at_t(module["r_chg_ohm"]) * n / scale,
-        "r_dis": at_t(module["r_dis_ohm"]) * n / scale,
-        "capacity_Ah": float(np.interp(t, temps, raw["max_ah_cap_Ah"])) * scale,
-        "coulombic_eff": float(np.interp(t, temps, raw["coulombic_eff"])),
-        "v_max": float(module["max_volts_V"]) * n,
-        "soc_initial": cfg.get("soc_initial"),
-        "P_eps": cfg.get("P_eps"),
-        "modules_in_series": n,
-        "capacity_scale": float(scale),
-    }
-
-
 DEFAULT_LABELS = {
     "vehicle": "models/params/vehicle.yaml",
     "tyre": "models/params/tyre.yaml",
@@ -453,7 +393,7 @@ def load_params(override: Path | str | Mapping[str, Any] | None = None) -> Model
     motor_label = sources("motor")[-1][0]
     motor_raw = _packaged(str(motor_cfg.pop("data_file", "")), f"motor data ({motor_label})")
     motor = _validate(
-        MotorParams, "motor", {**motor_cfg, **_motor_data(motor_raw)}, sources("motor")
+        MotorParams, "motor", {**motor_cfg, **motor_data(motor_raw)}, sources("motor")
     )
 
     battery_cfg = section("battery")
@@ -464,7 +404,7 @@ def load_params(override: Path | str | Mapping[str, Any] | None = None) -> Model
     battery = _validate(
         BatteryParams,
         "battery",
-        _battery_data(battery_raw, battery_cfg, battery_label),
+        battery_data(battery_raw, battery_cfg, battery_label, ParameterError),
         sources("battery"),
     )
     return ModelParams(vehicle=vehicle, tyre=tyre, motor=motor, battery=battery)

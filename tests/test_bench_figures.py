@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from workbench.deploy.bench import INSTRUCTION_COLUMNS, instruction_table
+from workbench.deploy.bench_report import INSTRUCTION_COLUMNS, instruction_table
 
 ROOT = Path(__file__).resolve().parents[1]
 ECU = yaml.safe_load((ROOT / "workbench" / "deploy" / "ecu.yaml").read_text())

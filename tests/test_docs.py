@@ -50,7 +50,7 @@ def test_the_study_reference_names_every_key_of_the_schema():
         SteeringProfile,
     )
     from workbench.sim.simulator import SimulationSettings
-    from workbench.studies.load import PaperValue, Study, Sweep
+    from workbench.studies.schema import PaperValue, Study, Sweep
 
     text = (ROOT / "docs" / "studies.md").read_text()
     models = [Study, SimulationSettings, Scenario, SteeringProfile, SineWithDwell, BrakingProfile,

@@ -81,7 +81,8 @@ def plan_bench(
 def execute_bench(plan: BenchPlan, progress: Progress | None = None) -> BenchResult:
     """Measure every step (about ten minutes with the studies) and write the bench's files."""
     from models.build import build_model
-    from workbench.deploy.bench import run_bench, write
+    from workbench.deploy.bench import run_bench
+    from workbench.deploy.bench_report import write
     from workbench.studies.worker import native_stdout_silenced
 
     progress = progress or Silent()
