@@ -159,7 +159,7 @@ def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp
     candidates compile their car and controllers (the models' cold builds, or what this fit
     measured per run before), shared out over the workers; with the steering level alone free
     the car is the study's, built once per worker and batch."""
-    from workbench.search.fit_file import load_fit
+    from workbench.search.fit_load import load_fit
     from workbench.search.fitting import NEW_CAR_S, _batches, estimated_fit_s
 
     open_loop = {"sdre": 500.0, "friction_only": 100.0, "phased_regen": 150.0}

@@ -14,7 +14,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from workbench.search.fit_file import FitError, load_fit
+from workbench.search.fit_file import FitError
+from workbench.search.fit_load import load_fit
 from workbench.search.fitting import Evaluator, run_fit
 from workbench.studies.load import load_study
 from workbench.studies.runner import run_all

@@ -15,7 +15,7 @@ from controllers.sdre import SDRE, Penalty, SDRETuning
 from controllers.sdre_law import front_friction_limit
 from models.layout import Input, Reduced
 from models.sdc import sdc_function
-from workbench.search.fit_file import load_fit
+from workbench.search.fit_load import load_fit
 
 ROOT = Path(__file__).resolve().parents[1]
 OFF = Penalty(rho=0.0, sigma=0.01)

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 from matplotlib.colors import to_hex
 
 from models.layout import WHEEL_LABELS
-from workbench.studies import report
+from workbench.studies import run_figures as report
 from workbench.studies.style import (
     FAMILIES,
     LEAD_S,

@@ -9,33 +9,25 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import pandas as pd
 
-from models.layout import WHEEL_LABELS
 from models.parameters import load_sensors
 from workbench.files import atomic_path
-from workbench.sim.metrics import DEFINITIONS, stretches
+from workbench.sim.metrics import DEFINITIONS
 from workbench.studies.brake_report import stopping_lines
 from workbench.studies.degradation import degradation_lines, estimation_figure, has_conditions
 from workbench.studies.glance import glance_lines
 from workbench.studies.paper import paper_trends
 from workbench.studies.pareto import friction_sweep_figure, tradeoff_figure, tradeoff_groups
+from workbench.studies.run_figures import save, scenario_figures
 from workbench.studies.standard_report import has_manoeuvres, manoeuvre_lines
 from workbench.studies.store import read_time_series
 from workbench.studies.style import (
-    Curve,
-    braking_start,
     curves,
-    grid_of,
-    legend_outside,
-    panels,
-    time_window,
 )
 from workbench.studies.tables import cell
 
@@ -64,18 +56,6 @@ BOUND_TABLE_COLUMNS = {  # studies with ``bound: true``
     "energy_bound_J": ("clairvoyant bound [kJ]", 1e-3, "{:.1f}"),
     "energy_pct_of_bound": ("of bound [%]", 1.0, "{:.1f}"),
 }
-WHEEL_NAMES = {"1r": "front right", "1l": "front left", "2r": "rear right", "2l": "rear left"}
-# the torque channels' colours: the torques plot draws one run per panel, so a channel's
-# colour cannot clash with a family's there
-TORQUE_COLOURS = ("#0072B2", "#0072B2", "#D55E00", "#D55E00", "#000000")
-HATCHES = ("", "//", "..", "xx", "\\\\", "oo", "--", "++")
-TORQUES = {
-    "M_fr1r": "friction front right",
-    "M_fr1l": "friction front left",
-    "M_fr2r": "friction rear right",
-    "M_fr2l": "friction rear left",
-    "M_rb": "motor (both front wheels)",
-}
 
 
 def _label(row: pd.Series) -> str:
@@ -85,169 +65,6 @@ def _label(row: pd.Series) -> str:
         seed = row.get("seed", math.nan)  # NaN: a row over every seed (glance.over_seeds)
         label += f" [{condition}, seed {int(seed)}]" if pd.notna(seed) else f" [{condition}]"
     return label
-
-
-def _save(fig: plt.Figure, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str) -> None:
-    ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
-    ax.grid(alpha=0.3)
-    legend_outside(ax)
-
-
-def _trajectory(scenario: str, runs: list[Curve]) -> plt.Figure:
-    """The whole run: each vehicle's path, and from the braking onset its nominal path."""
-    fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
-    for c in runs:
-        tr = c.trace
-        ax.plot(tr["x"], tr["y"], color=c.colour, ls=c.linestyle, lw=1.3, label=c.label)
-        after = tr["t"] >= braking_start(tr)
-        ax.plot(tr.loc[after, "x_ref"], tr.loc[after, "y_ref"], color=c.colour, lw=0.6,
-                alpha=0.6)  # fmt: skip
-    ax.plot([], [], color="0.4", lw=0.6, label="thin: each run's nominal path from braking on")
-    ax.set_aspect("equal", adjustable="datalim")
-    _finish(ax, "x [m]", "y [m]", f"{scenario}: trajectory, whole run (cf. paper Fig. 8)")
-    return fig
-
-
-def _over_time(scenario: str, runs: list[Curve], ylabel: str, title: str, draw) -> plt.Figure:
-    """``draw(ax, curve)`` for every run, one panel per family where they would crowd, on the
-    braking window."""
-    groups = panels(runs)
-    fig, axes = grid_of(len(groups))
-    for ax, (family, group) in zip(axes, groups, strict=True):
-        for c in group:
-            draw(ax, c)
-        ax.set(ylabel=ylabel, title=family or None)
-        ax.grid(alpha=0.3)
-        legend_outside(ax)
-    axes[-1].set(xlabel="t [s]", xlim=time_window(c.trace for c in runs))
-    fig.suptitle(f"{scenario}: {title}")
-    return fig
-
-
-def _deviation(scenario: str, runs: list[Curve]) -> plt.Figure:
-    def draw(ax: plt.Axes, c: Curve) -> None:
-        ax.plot(c.trace["t"], c.trace["deviation"], color=c.colour, ls=c.linestyle, label=c.label)
-
-    title = "deviation from the scenario's reference (cf. paper Figs. 9, 12, 14)"
-    return _over_time(scenario, runs, "deviation [m]", title, draw)
-
-
-def _tyre_forces(scenario: str, runs: list[Curve]) -> plt.Figure:
-    """Each wheel's utilisation |F| / (mu Fz), 1 the friction limit (paper Fig. 13 draws the
-    force and its maximum; their ratio is what saturates): a column per wheel, a row per family
-    where the runs would crowd one axis."""
-    groups = panels(runs)
-    size = (13, max(2.0 * len(groups), 3.5))
-    fig, axes = plt.subplots(len(groups), 4, figsize=size, sharex=True, sharey=True,
-                             squeeze=False, layout="constrained")  # fmt: skip
-    for row, (family, group) in zip(axes, groups, strict=True):
-        for ax, wheel in zip(row, WHEEL_LABELS, strict=True):
-            for c in group:
-                ax.plot(c.trace["t"], c.trace[f"util_{wheel}"], color=c.colour, ls=c.linestyle,
-                        lw=1.1, label=c.label)  # fmt: skip
-            ax.axhline(1.0, color="k", lw=0.8, ls=":")
-            ax.grid(alpha=0.3)
-        row[0].set_ylabel(f"{family}\n|F| / (mu Fz)" if family else "|F| / (mu Fz) [-]")
-        legend_outside(row[-1])
-    for ax, wheel in zip(axes[0], WHEEL_LABELS, strict=True):
-        ax.set_title(WHEEL_NAMES[wheel])
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    axes[-1, -1].set_xlim(time_window(c.trace for c in runs))
-    fig.suptitle(f"{scenario}: tyre utilisation per wheel, 1 = the friction limit "
-                 "(cf. paper Fig. 13)")  # fmt: skip
-    return fig
-
-
-ABS_PHASES = [f"ecu_phase_{w}" for w in WHEEL_LABELS]
-
-
-ABS_SHADE: dict[str, Any] = {"color": "0.85", "zorder": 0}
-
-
-def _shade_abs(ax: plt.Axes, trace: pd.DataFrame) -> bool:
-    """Shade the times ABS acts on any wheel (the brake ECU's phase not off), where it ran;
-    whether it did."""
-    if not set(ABS_PHASES) <= set(trace.columns):
-        return False
-    active = (trace[ABS_PHASES].fillna(0.0) != 0).any(axis=1).to_numpy()
-    t = trace["t"].to_numpy()
-    for start, stop in stretches(active):
-        ax.axvspan(t[start], t[min(stop, len(t) - 1)], **ABS_SHADE)
-    return bool(active.any())
-
-
-def _torques(scenario: str, runs: list[Curve]) -> plt.Figure:
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.4 * len(runs)), sharex=True,
-                             sharey=True, squeeze=False, layout="constrained")  # fmt: skip
-    shaded = False
-    for ax, c in zip(axes[:, 0], runs, strict=True):
-        for (name, text), colour in zip(TORQUES.items(), TORQUE_COLOURS, strict=True):
-            # an axle's two wheels share a hue, the left one dashed
-            style = {"ls": "--" if "left" in text else "-", "lw": 1.8 if name == "M_rb" else 1.1}
-            ax.plot(c.trace["t"], c.trace[name], color=colour, label=text, **style)
-        shaded = _shade_abs(ax, c.trace) or shaded
-        ax.set(ylabel="torque [N m]")
-        ax.set_title(c.label, color=c.colour, fontsize=9)
-        ax.grid(alpha=0.3)
-    if shaded:  # the shading's key, on the first panel whether it has ABS or not
-        axes[0, 0].fill_between([], [], label="ABS acting (any wheel)", **ABS_SHADE)
-    legend_outside(axes[0, 0])
-    axes[-1, 0].set(xlabel="t [s]", xlim=time_window(c.trace for c in runs))
-    fig.suptitle(f"{scenario}: braking torques applied (cf. paper Fig. 15)")
-    return fig
-
-
-def _energy(scenario: str, runs: list[Curve]) -> plt.Figure:
-    """Per run over the braking phase: the braking energy (light bar) and what of it was
-    recuperated (dark bar, its share written on it), runs grouped by family."""
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(runs) + 2.5), 4.5), layout="constrained")
-    for i, c in enumerate(runs):
-        tr = c.trace
-        since = tr["t"] >= braking_start(tr)
-        base = tr.loc[since].iloc[0] if since.any() else tr.iloc[-1]
-        braking = max(float(tr["E_braking"].iloc[-1] - base["E_braking"]), 0.0) / 1e3
-        recuperated = max(float(tr["E_recuperated"].iloc[-1] - base["E_recuperated"]), 0.0) / 1e3
-        ax.bar(i, braking, color=c.colour, alpha=0.3, width=0.8)
-        hatch = HATCHES[c.variant % len(HATCHES)]
-        ax.bar(i, recuperated, color=c.colour, width=0.55, hatch=hatch)
-        if braking > 0:
-            ax.text(i, recuperated, f"{100 * recuperated / braking:.0f} %", ha="center",
-                    va="bottom", fontsize=7)  # fmt: skip
-    ax.set_xticks(range(len(runs)), [c.label for c in runs], rotation=35, ha="right", fontsize=7)
-    for tick, c in zip(ax.get_xticklabels(), runs, strict=True):
-        tick.set_color(c.colour)
-    ax.bar([0], [0], color="0.5", alpha=0.3, label="braking energy")
-    ax.bar([0], [0], color="0.5", label="recuperated (share of braking)")
-    ax.set(ylabel="energy over the braking phase [kJ]")
-    ax.grid(alpha=0.3, axis="y")
-    legend_outside(ax)
-    ax.set_title(f"{scenario}: braking and recuperated energy, per run")
-    return fig
-
-
-FIGURES = {
-    "trajectory": _trajectory,
-    "deviation": _deviation,
-    "tyre_forces": _tyre_forces,
-    "torques": _torques,
-    "energy": _energy,
-}
-
-
-def _plots(scenario: str, runs: list[Curve], folder: Path) -> list[str]:
-    """Write the scenario's figures; return their file names."""
-    names = []
-    for kind, draw in FIGURES.items():
-        names.append(f"{scenario}_{kind}.png")
-        _save(draw(scenario, runs), folder / names[-1])
-    return names
 
 
 PAPER_FILE = "paper_values.csv"
@@ -378,9 +195,9 @@ def _tradeoffs(summary: pd.DataFrame, folder: Path) -> list[str]:
                   "maximum deviation; stars mark the paper's Q1 and Q2.", ""]  # fmt: skip
         for k, (key, group) in enumerate(groups):
             name = f"pareto_{k}.png"
-            lines += tradeoff_figure(key, group, folder / name, _save)
+            lines += tradeoff_figure(key, group, folder / name, save)
             lines += ["", f"![{name}](figures/{name})", ""]
-    if friction_sweep_figure(summary, folder / "friction_sweep.png", _save):
+    if friction_sweep_figure(summary, folder / "friction_sweep.png", save):
         lines += ["## Friction sweep", "", "![friction_sweep.png](figures/friction_sweep.png)", ""]
     return lines
 
@@ -393,41 +210,18 @@ def _estimation_plots(summary: pd.DataFrame, traces: dict, folder: Path) -> list
         runs = curves((row, _label(row).split(" [")[0], traces[row.run_id])
                       for _, row in group.iterrows() if row.run_id in traces)  # fmt: skip
         name = f"{scenario}_{condition}_estimation.png"
-        if estimation_figure(f"{scenario}, {condition}", runs, folder / name, _save):
+        if estimation_figure(f"{scenario}, {condition}", runs, folder / name, save):
             lines += [f"![{name}](figures/{name})", ""]
     return lines
 
 
-def write_report(out_dir: Path) -> Path:
-    """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
-    summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
-    folder = out_dir / "figures"
-    folder.mkdir(exist_ok=True)
-    study = summary["study"].iloc[0] if len(summary) else out_dir.name
-    lines = [f"# Study `{study}`", ""]
-    counts = summary["status"].value_counts()
-    spun, n_failed = int(counts.get("spin-out", 0)), int(counts.get("failed", 0))
-    lines += [f"{len(summary)} runs, {int(counts.get('ok', 0))} ok, {spun} spun out, "
-              f"{n_failed} failed.", ""]  # fmt: skip
-    runs_dir = out_dir / "runs"
-    traces = {  # BrokenRunError names a time series that does not match its row
-        row.run_id: read_time_series(runs_dir, row.run_id).assign(mu=row.mu)
-        for _, row in summary.iterrows()
-        if (runs_dir / f"{row.run_id}.parquet").exists()
-    }
-    lines += glance_lines(summary, _label, out_dir)
-    lines += stopping_lines(summary, _label)
-    lines += _paper_comparison(summary, out_dir)
-    lines += _tradeoffs(summary, folder)
-    if has_manoeuvres(summary):
-        lines += manoeuvre_lines(summary, traces, folder, _label, _save)
-    if has_conditions(summary):
-        lines += degradation_lines(summary)
-        lines += _estimator_lines(out_dir)
-        lines += _estimation_plots(summary, traces, folder)
+def _scenario_lines(summary: pd.DataFrame, traces: dict, folder: Path) -> list[str]:
+    """Per scenario the table of every run and, for at most MAX_PLOTTED_RUNS runs, its
+    figures."""
     table = dict(TABLE_COLUMNS)
     if "energy_bound_J" in summary.columns:
         table |= BOUND_TABLE_COLUMNS
+    lines: list[str] = []
     for scenario, group in summary.groupby("scenario", sort=False):
         mu, decel = group["mu"].iloc[0], group["decel_cmd"].iloc[0]
         lines += [f"## Scenario `{scenario}` (mu = {mu}, deceleration {decel} m/s²)", ""]
@@ -446,8 +240,14 @@ def write_report(out_dir: Path) -> Path:
             lines += [f"({len(runs)} runs: time-series plots are drawn for at most "
                       f"{MAX_PLOTTED_RUNS} per scenario.)", ""]  # fmt: skip
         elif runs:
-            for name in _plots(str(scenario), curves(runs), folder):
+            for name in scenario_figures(str(scenario), curves(runs), folder):
                 lines += [f"![{name}](figures/{name})", ""]
+    return lines
+
+
+def _closing_lines(summary: pd.DataFrame) -> list[str]:
+    """The runs that did not end ok, with their reasons, and every metric's definition."""
+    lines = []
     failed = summary[summary["status"] != "ok"]
     if len(failed):
         lines += ["## Runs that spun out or failed", ""]
@@ -458,6 +258,36 @@ def write_report(out_dir: Path) -> Path:
     lines += [f"- `{name}`: {text}." for name, text in DEFINITIONS.items()]
     if "energy_bound_J" in summary.columns:
         lines += [f"- `{name}`: {text}." for name, text in BOUND_DEFINITIONS.items()]
+    return lines
+
+
+def write_report(out_dir: Path) -> Path:
+    """Render ``out_dir/report.md`` and ``out_dir/figures/*.png`` from saved results."""
+    summary = pd.read_csv(out_dir / "summary.csv", keep_default_na=True)
+    folder = out_dir / "figures"
+    folder.mkdir(exist_ok=True)
+    study = summary["study"].iloc[0] if len(summary) else out_dir.name
+    counts = summary["status"].value_counts()
+    lines = [f"# Study `{study}`", "", f"{len(summary)} runs, {int(counts.get('ok', 0))} ok, "
+             f"{int(counts.get('spin-out', 0))} spun out, {int(counts.get('failed', 0))} "
+             "failed.", ""]  # fmt: skip
+    runs_dir = out_dir / "runs"
+    traces = {  # BrokenRunError names a time series that does not match its row
+        row.run_id: read_time_series(runs_dir, row.run_id).assign(mu=row.mu)
+        for _, row in summary.iterrows()
+        if (runs_dir / f"{row.run_id}.parquet").exists()
+    }
+    lines += glance_lines(summary, _label, out_dir)
+    lines += stopping_lines(summary, _label)
+    lines += _paper_comparison(summary, out_dir)
+    lines += _tradeoffs(summary, folder)
+    if has_manoeuvres(summary):
+        lines += manoeuvre_lines(summary, traces, folder, _label, save)
+    if has_conditions(summary):
+        lines += degradation_lines(summary)
+        lines += _estimator_lines(out_dir)
+        lines += _estimation_plots(summary, traces, folder)
+    lines += _scenario_lines(summary, traces, folder) + _closing_lines(summary)
     with atomic_path(out_dir / "report.md") as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return out_dir / "report.md"

@@ -7,7 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from workbench.search.fit_file import LoadedFit, load_fit
+from workbench.search.fit_file import LoadedFit
+from workbench.search.fit_load import load_fit
 from workbench.search.fitting import Evaluator, FitResult, estimated_fit_s, planned_runs, run_fit
 from workbench.studies.estimate import machine_costs, measured_costs
 from workbench.studies.executors import SchedulerError
