@@ -303,19 +303,22 @@ def write_fmu(d: Deployment, package: Path, sample_time: float) -> Path:
         _compile(d, src, sources, binary)
         (root / "modelDescription.xml").write_text(model_description(
             d, variables, identifier, fmu_guid, sample_time, sources, version))  # fmt: skip
-        target = package / f"{identifier}.fmu"
-        part = target.with_suffix(".fmu.part")
-        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(root.rglob("*")):
-                if path.is_file():
-                    # a fixed date: the same package gives the same FMU, byte for byte
-                    info = zipfile.ZipInfo(path.relative_to(root).as_posix(), (2020, 1, 1, 0, 0, 0))
-                    info.compress_type = zipfile.ZIP_DEFLATED
-                    # the shared object executable, the rest readable, once unpacked
-                    mode = 0o755 if path.suffix == ".so" else 0o644
-                    info.external_attr = mode << 16
-                    zf.writestr(info, path.read_bytes())
-        part.replace(target)
+        return _zipped(root, package / f"{identifier}.fmu")
+
+
+def _zipped(root: Path, target: Path) -> Path:
+    """``target``: every file under ``root`` zipped, reproducibly (a fixed date: the same
+    package gives the same FMU, byte for byte), written under a temporary name first."""
+    part = target.with_suffix(".fmu.part")
+    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(root.rglob("*")):
+            if path.is_file():
+                info = zipfile.ZipInfo(path.relative_to(root).as_posix(), (2020, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                # the shared object executable, the rest readable, once unpacked
+                info.external_attr = (0o755 if path.suffix == ".so" else 0o644) << 16
+                zf.writestr(info, path.read_bytes())
+    part.replace(target)
     return target
 
 

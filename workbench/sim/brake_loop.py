@@ -86,6 +86,17 @@ class BrakeLoop:
         return b
 
 
+def _regen_lost_W(M_set: ca.MX, M_cmd: ca.MX, sk: ca.MX, motor_power: ca.Function) -> ca.MX:
+    """The motor power [W] (>= 0) the blend-out under ABS gives up: the motor torque the front
+    wheels' ABS torques would have carried (twice the lower front wheel's total, friction plus
+    the motor's half), up to the command, against the motor torque set."""
+    motor = M_set[Input.M_rb]
+    carried = ca.fmin(M_set[0], M_set[1]) + 0.5 * motor
+    could = ca.fmin(M_cmd[Input.M_rb], 2.0 * carried)
+    omega_front = 0.5 * (sk[Sim.omega_1r] + sk[Sim.omega_1l])
+    return ca.fmax(motor_power(could, omega_front) - motor_power(motor, omega_front), 0.0)
+
+
 def brake_interval_function(
     car: CarModel,
     brakes: BrakeSystem,
@@ -128,14 +139,7 @@ def brake_interval_function(
         x_ecu, M_set = ecu(*arguments)
         calls += [*arguments, x_ecu, M_set]
         M_now, pending = line.advance(pending, M_set)
-        # the motor torque the front wheels' ABS torques would have carried (twice the lower
-        # front wheel's total: friction plus the motor's half), up to the command
-        motor = M_set[Input.M_rb]
-        carried = ca.fmin(M_set[0], M_set[1]) + 0.5 * motor
-        could = ca.fmin(M_cmd[Input.M_rb], 2.0 * carried)
-        omega_front = 0.5 * (sk[Sim.omega_1r] + sk[Sim.omega_1l])
-        gain = motor_power(could, omega_front) - motor_power(motor, omega_front)
-        lost += cycle * ca.fmax(gain, 0.0)
+        lost += cycle * _regen_lost_W(M_set, M_cmd, sk, motor_power)
         for _ in range(substeps):
             sk = step(sk, M_now, delta_rate, road, tau, rate)
     sk, out = pinned(sk, outputs(sk, road), pin)

@@ -199,6 +199,23 @@ def verdict(group: pd.DataFrame, label: Callable[[pd.Series], str]) -> str:
             f"{best.max_deviation_m:.2f} m)")  # fmt: skip
 
 
+def _about_steps(replayed: bool, bench_source: str | None) -> list[str]:
+    """What the table's step columns hold: the Python step's, and the C step's from the
+    study's own replays, from a bench file (``bench_source``), or neither."""
+    about = [PYTHON_STEP]
+    if replayed:
+        about.append(C_REPLAYED)
+    if bench_source is not None:
+        about.append(f"C (bench): the family's generated step replayed by `workbench bench` "
+                     f"on the paper's scenario 2, its bench entry named (from "
+                     f"`{bench_source}`).")  # fmt: skip
+    if not replayed and bench_source is None:
+        about.append("C: `workbench run` replays the study's own runs through each family's C "
+                     "package (skipped here), or give a `workbench bench` `bench.json` with "
+                     "`--bench`.")  # fmt: skip
+    return about
+
+
 def glance_lines(
     summary: pd.DataFrame, label: Callable[[pd.Series], str], out_dir: Path
 ) -> list[str]:
@@ -221,17 +238,7 @@ def glance_lines(
     replayed = _replayed(out_dir)
     header = ["controller", *(f"`{s}`" for s in scenarios), "ABS · locked [s]",
               "Python step median / max [µs]", "C step median / max [µs]"]  # fmt: skip
-    about_c = [PYTHON_STEP]
-    if replayed:
-        about_c.append(C_REPLAYED)
-    if stored:
-        about_c.append(f"C (bench): the family's generated step replayed by `workbench "
-                       f"bench` on the paper's scenario 2, its bench entry named (from "
-                       f"`{source}`).")  # fmt: skip
-    if not replayed and not stored:
-        about_c.append("C: `workbench run` replays the study's own runs through each "
-                       "family's C package (skipped here), or give a `workbench bench` "
-                       "`bench.json` with `--bench`.")  # fmt: skip
+    about_c = _about_steps(bool(replayed), source if stored else None)
     lines = ["## At a glance", "",
              "Per scenario: recuperated energy · max path deviation · max side slip (and the "
              "share of the clairvoyant bound where computed). ABS · locked: over the scenarios, "

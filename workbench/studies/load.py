@@ -232,6 +232,47 @@ def _car(label: str, key: str, path: str | None) -> Car:
     return Car(params, digest(params.model_dump()), name)
 
 
+def _resolved(
+    study: Study,
+    label: str,
+    scenario: Scenario,
+    family: str,
+    tuning_name: str,
+    values: dict[str, Any],
+    point: dict[str, Any],
+) -> tuple[Scenario, Any, dict[str, Any]]:
+    """One run's scenario and tuning at a sweep ``point`` (validated), and the tuning's values
+    the point set; StudyError naming the scenario, the tuning and the point otherwise."""
+    spec = CONTROLLERS[family]
+    values = _with_preset(label, family, tuning_name, values)
+    try:
+        scen, tun, applied = _apply(
+            point, scenario.source(), values, spec.tuning().model_dump(mode="json")
+        )
+    except ValueError as exc:  # an index into a list of the scenario or the tuning
+        raise StudyError(
+            f"{label}: sweep point {point} on scenarios[{scenario.name}] / "
+            f"controllers[{family}].tunings.{tuning_name}: {exc}."
+        ) from None
+    try:
+        scenario_run = Scenario.model_validate(scen)
+    except ValidationError as exc:
+        where = f"scenarios[{scenario.name}] (sweep point {point})"
+        raise StudyError(_describe_error(label, exc, scen, where)) from None
+    if study.bound and scenario_run.road is not None:
+        raise StudyError(
+            f"{label}: 'bound' = true, but scenario {scenario.name!r} has a road of "
+            "patches: the clairvoyant bound takes one friction for the four wheels; "
+            "set bound: false or remove 'road'."
+        )
+    try:
+        tuning = spec.tuning.model_validate(tun)
+    except ValidationError as exc:
+        where = f"controllers[{family}].tunings.{tuning_name}"
+        raise StudyError(_describe_error(label, exc, tun, where)) from None
+    return scenario_run, tuning, applied
+
+
 def _expand(
     study: Study,
     label: str,
@@ -247,34 +288,9 @@ def _expand(
     seen: set[tuple[str, str]] = set()
     combos = itertools.product(study.scenarios, study.controllers, conditions.items())
     for scenario, entry, (info_name, (info, ecu)) in combos:
-        spec = CONTROLLERS[entry.name]
         for (tuning_name, values), point in itertools.product(entry.tunings.items(), points):
-            values = _with_preset(label, entry.name, tuning_name, values)
-            try:
-                scen, tun, applied = _apply(
-                    point, scenario.source(), values, spec.tuning().model_dump(mode="json")
-                )
-            except ValueError as exc:  # an index into a list of the scenario or the tuning
-                raise StudyError(
-                    f"{label}: sweep point {point} on scenarios[{scenario.name}] / "
-                    f"controllers[{entry.name}].tunings.{tuning_name}: {exc}."
-                ) from None
-            try:
-                scenario_run = Scenario.model_validate(scen)
-            except ValidationError as exc:
-                where = f"scenarios[{scenario.name}] (sweep point {point})"
-                raise StudyError(_describe_error(label, exc, scen, where)) from None
-            if study.bound and scenario_run.road is not None:
-                raise StudyError(
-                    f"{label}: 'bound' = true, but scenario {scenario.name!r} has a road of "
-                    "patches: the clairvoyant bound takes one friction for the four wheels; "
-                    "set bound: false or remove 'road'."
-                )
-            try:
-                tuning = spec.tuning.model_validate(tun)
-            except ValidationError as exc:
-                where = f"controllers[{entry.name}].tunings.{tuning_name}"
-                raise StudyError(_describe_error(label, exc, tun, where)) from None
+            scenario_run, tuning, applied = _resolved(study, label, scenario, entry.name,
+                                                      tuning_name, values, point)  # fmt: skip
             run = RunSpec(
                 study=study.name,
                 scenario=scenario_run,
