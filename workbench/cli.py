@@ -272,12 +272,12 @@ def report(
     bench: Annotated[Path | None, BENCH_OPTION] = None,
 ) -> None:
     """Re-render report.md and its plots from a study's saved results."""
-    from workbench.workflows.study import write_study_report
+    from workbench.workflows.study import c_times, write_study_report
 
     if not (folder / "summary.csv").is_file():
         _fail(f"{folder}: no summary.csv here; give the output folder of a study run.")
     with _user_errors():
-        typer.echo(str(write_study_report(folder, bench)))
+        typer.echo(str(write_study_report(folder, bench, c_times(bench))))
 
 
 @app.command(name="list")

@@ -12,7 +12,7 @@ rebuilt from the rows of the study's runs. Where the runs execute is the executo
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -36,18 +36,27 @@ def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
     return row | labelled_row(spec, str(row["status"]), str(row["reason"]))
 
 
-def set_aside_broken(specs: Iterable[RunSpec], runs_dir: Path) -> list[str]:
-    """Set aside (:func:`~workbench.studies.store.set_aside`) every stored run of ``specs``
-    that does not read back whole, so that it runs again; one line each saying which file
-    and why."""
-    lines = []
-    for run_id in dict.fromkeys(spec.run_id for spec in specs):
-        try:
-            read_row(runs_dir, run_id)
-        except BrokenRunError as exc:
-            set_aside(runs_dir, run_id)
-            lines.append(f"{exc}: set aside in {runs_dir / SET_ASIDE}, the run runs again")
-    return lines
+def _stored_rows(
+    specs: list[RunSpec], runs_dir: Path, on_set_aside: Callable[[str], None]
+) -> list[dict[str, object] | None]:
+    """Each spec's stored row (None where it has none), each run read once; a stored run that
+    does not read back whole is set aside (:func:`~workbench.studies.store.set_aside`), so
+    that it runs again, and ``on_set_aside`` told which file and why."""
+    read: dict[str, dict[str, object] | None] = {}
+    rows = []
+    for spec in specs:
+        if spec.run_id not in read:
+            try:
+                read[spec.run_id] = read_row(runs_dir, spec.run_id)
+            except BrokenRunError as exc:
+                set_aside(runs_dir, spec.run_id)
+                on_set_aside(f"{exc}: set aside in {runs_dir / SET_ASIDE}, the run runs again")
+                read[spec.run_id] = None
+        row = read[spec.run_id]
+        # the labels are the study's, not the run's: the same run may be in another study
+        rows.append(None if row is None else row | labelled_row(spec, str(row["status"]),
+                                                                str(row["reason"])))  # fmt: skip
+    return rows
 
 
 def pending(specs: list[RunSpec], runs_dir: Path) -> list[int]:
@@ -69,16 +78,16 @@ def run_all(
     on_done: Callable[[dict], None] | None = None,
     executor: Executor = "local",
     scheduler: str | None = None,
+    on_set_aside: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
-    """Run every spec without a stored result (``executor`` local: ``jobs`` processes, 1 runs
-    in this process; dask: a LocalCluster of ``jobs`` workers or the cluster at
+    """Run every spec without a whole stored result (``executor`` local: ``jobs`` processes, 1
+    runs in this process; dask: a LocalCluster of ``jobs`` workers or the cluster at
     ``scheduler``); write ``summary.csv`` and ``summary.parquet`` from all the specs' rows, in
-    spec order."""
+    spec order. A stored run that does not read back whole runs again, ``on_set_aside`` (by
+    default the log) told which file and why."""
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    for line in set_aside_broken(specs, runs_dir):
-        logging.getLogger(__name__).warning(line)
-    rows: list[dict[str, object] | None] = [finished_row(spec, runs_dir) for spec in specs]
+    rows = _stored_rows(specs, runs_dir, on_set_aside or logging.getLogger(__name__).warning)
     first: dict[str, int] = {}
     for i, spec in enumerate(specs):
         first.setdefault(spec.run_id, i)

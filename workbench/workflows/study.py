@@ -11,7 +11,7 @@ import pandas as pd
 from workbench.studies.estimate import estimated_wall_s, machine_costs, machine_folders
 from workbench.studies.executors import SchedulerError
 from workbench.studies.load import LoadedStudy, load_study
-from workbench.studies.runner import pending, run_all, set_aside_broken
+from workbench.studies.runner import pending, run_all
 from workbench.workflows.execution import Execution
 from workbench.workflows.progress import Progress, Silent, WorkflowError
 
@@ -44,6 +44,7 @@ class StudyPlan:
     execution: Execution
     c_replay: bool
     bench: Path | None
+    c_times: dict[str, dict] | None  # the bench file's C step times, read once
     to_run: int
     estimated_wall_s: float
 
@@ -93,7 +94,7 @@ def plan(
     """The plan of running ``study`` into ``out`` (default: the study's output folder):
     ConfigError for a bad file, WorkflowError for bad options."""
     bench_path = bench_or_default(Path(bench) if bench is not None else None)
-    c_times(bench_path)  # a bad bench file is refused before anything runs
+    times = c_times(bench_path)  # a bad bench file is refused before anything runs
     loaded = load_study(Path(study))
     out_dir = Path(out) if out is not None else loaded.output
     execution = Execution.checked(out_dir, jobs, executor, scheduler)
@@ -104,7 +105,7 @@ def plan(
         from workbench.deploy.replay import estimated_replay_s
 
         estimate += estimated_replay_s(loaded.runs, jobs, measured, machine_folders(out_dir))
-    return StudyPlan(loaded, execution, c_replay, bench_path, len(todo), estimate)
+    return StudyPlan(loaded, execution, c_replay, bench_path, times, len(todo), estimate)
 
 
 def _replay_c(plan: StudyPlan, summary: pd.DataFrame, progress: Progress) -> None:
@@ -122,13 +123,13 @@ def _replay_c(plan: StudyPlan, summary: pd.DataFrame, progress: Progress) -> Non
         )
 
 
-def write_study_report(out_dir: Path, bench: Path | None) -> Path:
-    """Render the study's report from its stored results, the bench file's C times beside;
-    BrokenRunError names a stored time series that does not match its row."""
+def write_study_report(out_dir: Path, bench: Path | None, times: dict[str, dict] | None) -> Path:
+    """Render the study's report from its stored results, ``bench``'s C times (``times``, as
+    :func:`c_times` read them) kept beside; BrokenRunError names a stored time series that
+    does not match its row."""
     from workbench.studies.glance import write_c_times
     from workbench.studies.report import write_report
 
-    times = c_times(bench)
     if bench is not None and times is not None:
         write_c_times(times, bench, out_dir)
     return write_report(out_dir)
@@ -139,14 +140,16 @@ def execute(plan: StudyPlan, progress: Progress | None = None) -> StudyResult:
     from workbench.studies.report import write_estimator, write_paper_values
 
     progress, where = progress or Silent(), plan.execution
-    runs_dir = where.out_dir / "runs"
-    aside = tuple(set_aside_broken(plan.loaded.runs, runs_dir))
-    for line in aside:
+    aside: list[str] = []
+
+    def set_aside(line: str) -> None:
+        aside.append(line)
         progress.note(f"set aside {line}")
+
     advance = progress.task("running", len(plan.loaded.runs))
     try:
         summary = run_all(plan.loaded.runs, where.out_dir, where.jobs, lambda _: advance(),
-                          where.executor, where.scheduler)  # fmt: skip
+                          where.executor, where.scheduler, set_aside)  # fmt: skip
         if plan.c_replay:
             _replay_c(plan, summary, progress)
     except SchedulerError as exc:
@@ -155,5 +158,5 @@ def execute(plan: StudyPlan, progress: Progress | None = None) -> StudyResult:
         raise WorkflowError(f"cannot write the results to {where.out_dir}: {exc}") from None
     write_paper_values(plan.loaded.study.paper_values, where.out_dir)
     write_estimator(plan.loaded, where.out_dir)
-    report = write_study_report(where.out_dir, plan.bench)
-    return StudyResult(summary, where.out_dir, report, aside)
+    report = write_study_report(where.out_dir, plan.bench, plan.c_times)
+    return StudyResult(summary, where.out_dir, report, tuple(aside))
