@@ -41,3 +41,12 @@ def canonical_json(value: object) -> str:
 def digest(value: object) -> str:
     """SHA-256 of ``value`` as canonical JSON (:func:`canonical_json`)."""
     return hashlib.sha256(canonical_json(value).encode()).hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in blocks (time series and packages run to MBs)."""
+    sha = hashlib.sha256()
+    with path.open("rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()

@@ -21,7 +21,6 @@ builds, ``make -C DIR check`` runs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -39,7 +38,7 @@ import numpy as np
 from controllers.deployment import Deployment, flat
 from models.compiled import casadi_dir
 from models.generated_c import patched
-from workbench.files import atomic_path, digest
+from workbench.files import atomic_path, digest, file_sha256
 
 FORMAT_VERSION = 3  # bump when the package layout changes: every fingerprint changes with it
 CFLAGS = "-std=c99 -Wall -Wextra -Werror -O2"
@@ -266,7 +265,7 @@ def up_to_date(out: Path, config: dict) -> bool:
         return False
     old = json.loads(manifest_path.read_text())
     return old.get("fingerprint") == fingerprint(config) and all(
-        (out / name).is_file() and _sha(out / name) == sha
+        (out / name).is_file() and file_sha256(out / name) == sha
         for name, sha in old.get("files", {}).items()
     )
 
@@ -308,7 +307,7 @@ def write_package(
         with atomic_path(out / name) as tmp:
             tmp.write_text(text)
     write_trace(trace, out / "trace.bin")
-    listed = {name: _sha(out / name) for name in [*files, "trace.bin"]}
+    listed = {name: file_sha256(out / name) for name in [*files, "trace.bin"]}
     manifest = {"fingerprint": fingerprint(config), "config": config, "meta": meta, "files": listed}
     with atomic_path(out / "manifest.json") as tmp:
         tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
@@ -340,10 +339,6 @@ def generated_source(f: ca.Function) -> tuple[str, str]:
         generator.generate(tmp + "/")
         folder = Path(tmp)
         return (folder / f"{f.name()}.c").read_text(), (folder / f"{f.name()}.h").read_text()
-
-
-def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def build(out: Path) -> None:

@@ -31,7 +31,6 @@ allowed (:class:`PlantFmuError`).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import tempfile
 from dataclasses import dataclass
@@ -45,6 +44,7 @@ from models.build import CarModel
 from models.layout import WHEEL_LABELS, Input, State
 from models.steady_state import reference_model
 from models.units import BASE_ORDER, BASE_UNITS, SIGNAL_UNITS
+from workbench.files import file_sha256
 from workbench.sim.closed_loop import OUTPUTS, ROAD_SIZE, Sim
 from workbench.sim.scenarios import Strict
 
@@ -199,7 +199,7 @@ def check_plant_fmu(config: PlantFmuConfig, base: Path, sample_time: float) -> P
             f"'plant.map.outputs' lacks {', '.join(missing)}: the sensors, the estimator, the "
             "supervisor and the controllers read them."
         )
-    return PlantFmu(path, hashlib.sha256(path.read_bytes()).hexdigest(), m)
+    return PlantFmu(path, file_sha256(path), m)
 
 
 class FmuPlantLoop:

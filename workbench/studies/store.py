@@ -14,7 +14,6 @@ be a whole Parquet file, and a spin-out they stored as ``failed`` read as ``spin
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from workbench.files import atomic_path, digest
+from workbench.files import atomic_path, digest, file_sha256
 
 SET_ASIDE = "set_aside"
 TRACE_DIGEST = "time_series_sha256"  # the record's key for its time series' digest
@@ -33,14 +32,6 @@ WITH_TIME_SERIES = ("ok", "spin-out")  # statuses whose runs always have a time 
 
 class BrokenRunError(Exception):
     """A stored run that does not read back whole; the message names the file and what is wrong."""
-
-
-def _file_sha256(path: Path) -> str:
-    sha = hashlib.sha256()
-    with path.open("rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            sha.update(block)
-    return sha.hexdigest()
 
 
 def _scalar(value: object) -> object:
@@ -53,7 +44,7 @@ def write_time_series(runs_dir: Path, run_id: str, trace: pd.DataFrame) -> str:
     """Write ``runs_dir/<run_id>.parquet`` atomically; return its SHA-256 (hex)."""
     with atomic_path(runs_dir / f"{run_id}.parquet") as tmp:
         trace.to_parquet(tmp, index=False)
-        return _file_sha256(tmp)
+        return file_sha256(tmp)
 
 
 def write_row(runs_dir: Path, run_id: str, row: dict[str, object], record: dict) -> None:
@@ -96,7 +87,7 @@ def _check_time_series(runs_dir: Path, run_id: str, content: dict) -> None:
     if not path.is_file():
         raise BrokenRunError(f"{path}: missing, though its row {run_id}.json says the run ended")
     if expected is not None:
-        if _file_sha256(path) != expected:
+        if file_sha256(path) != expected:
             raise BrokenRunError(f"{path}: does not match the digest its row holds (cut short?)")
         return
     try:
