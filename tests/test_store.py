@@ -12,6 +12,7 @@ import shutil
 
 import pandas as pd
 import pytest
+from test_study import STUDY  # the tiny study: friction-only and two phased_regen tunings
 from typer.testing import CliRunner
 
 from controllers.base import Command
@@ -30,20 +31,6 @@ from workbench.studies.store import (
     write_time_series,
 )
 
-STUDY = """\
-name: store
-scenarios:
-  - name: s3_short
-    speed_kmh: 100
-    mu: 0.3
-    steering: {t_start: 0.2, ramp_s: 0.5, lateral_accel_fraction: 0.6}
-    braking: {t_start: 1.0, ramp_s: 0.3, decel: 1.72}
-    duration: 2.5
-controllers:
-  - name: friction_only
-  - name: phased_regen
-    tunings: {default: {}, early_rear: {front_capacity_fraction: 0.5}}
-"""
 runner = CliRunner()
 
 
