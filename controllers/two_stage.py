@@ -24,7 +24,6 @@ from collections.abc import Iterable
 from typing import Literal
 
 import casadi as ca
-import control
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
@@ -135,6 +134,10 @@ class TwoStage(Deployable):
     """Upper-level LQR yaw moment and lower-level QP allocation."""
 
     def __init__(self, car: CarModel, tuning: TwoStageTuning) -> None:
+        # python-control (and the matplotlib it brings) costs 0.9 s to import: paid by the
+        # processes that build a two-stage controller, not by every one that lists it
+        import control
+
         self.car = car
         self.tuning = tuning
         grid = np.asarray(tuning.speed_grid, dtype=float)

@@ -224,9 +224,15 @@ def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypa
         + CAR_SETUP_S
         for s in chosen
     )
-    replays = 2 * replay.REPEATS * 400 * 15.0e-6
-    want = prepare / 2 + WORKER_START_S + replays
+    # the builds and recordings share the workers with the runs (whose start they pay), the
+    # two replays take a core each where there are two
+    one = replay.REPEATS * 400 * 15.0e-6
+    replays = max(2 * one / min(replay.replay_cores(2), 2), one)
+    want = prepare / 2 + replays
     assert replay.estimated_replay_s(specs, 2, measured, [earlier]) == pytest.approx(want)
+    # with no run to do, the workers start for the C column alone
+    alone = replay.estimated_replay_s(specs, 2, measured, [earlier], runs_beside=False)
+    assert alone == pytest.approx(want + WORKER_START_S)
 
 
 def test_a_run_driven_in_a_way_not_yet_measured_costs_its_family_s_dearest_measured_kind():

@@ -5,8 +5,13 @@ given with --bench (a bad one is the one-paragraph error)."""
 from __future__ import annotations
 
 import json
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from types import SimpleNamespace
 
 import pandas as pd
+import pytest
 from typer.testing import CliRunner
 
 from workbench.cli import app
@@ -143,7 +148,10 @@ def test_over_seeds_one_row_per_controller_and_condition_and_the_worst_seed_deci
     assert "the verdict takes the mean energy" in text
 
 
-def test_the_c_column_is_the_study_s_own_run_replayed_through_the_c_package(tmp_path, monkeypatch):
+@pytest.mark.parametrize("jobs", ["1", "2"])  # in this process; on the study's worker pool
+def test_the_c_column_is_the_study_s_own_run_replayed_through_the_c_package(
+    tmp_path, monkeypatch, jobs
+):
     """The SDRE's C package replays the study's run with the largest deceleration (scenario
     a); the harness sees exactly the samples the run's Python step made through its step
     Function (every sample but the cold starts) and reproduces its results; the cell says so,
@@ -154,7 +162,7 @@ def test_the_c_column_is_the_study_s_own_run_replayed_through_the_c_package(tmp_
     (tmp_path / "glance.yaml").write_text(
         STUDY + "  - name: sdre\n    tunings: {Q2: {preset: Q2}}\n"
     )
-    args = ["run", "glance.yaml", "--out", "out", "--jobs", "1", "--bench", "bench.json"]
+    args = ["run", "glance.yaml", "--out", "out", "--jobs", jobs, "--bench", "bench.json"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     replayed = json.loads((tmp_path / "out" / C_REPLAY_FILE).read_text())["replayed"]
@@ -174,25 +182,61 @@ def test_the_c_column_is_the_study_s_own_run_replayed_through_the_c_package(tmp_
     assert "C (replay)" in text and "C (bench)" in text
 
 
-def test_the_replayed_run_is_the_truth_condition_s_largest_deceleration_first_seed():
-    from types import SimpleNamespace
-
-    from workbench.deploy.replay import replayed_runs
+def _replay_specs() -> list:
+    """Stand-ins for a study's runs, as :func:`~workbench.deploy.replay.replayed_runs` reads
+    them."""
 
     def spec(i, controller, info, seed, decel, manoeuvre=None):
-        scenario = SimpleNamespace(braking=SimpleNamespace(decel=decel), manoeuvre=manoeuvre)
+        scenario = SimpleNamespace(braking=SimpleNamespace(decel=decel), manoeuvre=manoeuvre,
+                                   name=f"s{i}")  # fmt: skip
         return SimpleNamespace(run_id=str(i), controller=controller, tuning_name="t",
                                information_name=info, seed=seed, scenario=scenario)  # fmt: skip
 
-    specs = [spec(0, "sdre", "estimated", 1, 1.72), spec(1, "sdre", "truth", 1, 1.18),
-             spec(2, "sdre", "truth", 2, 1.72), spec(3, "sdre", "truth", 1, 1.72),
-             spec(4, "sdre", "truth", 1, 2.0), spec(5, "phased_regen", "truth", 1, 1.72),
-             spec(6, "nmpc", "estimated", 1, 1.0),
-             spec(7, "nmpc", "truth", 1, 3.0, "iso7975")]  # fmt: skip
+    return [spec(0, "sdre", "estimated", 1, 1.72), spec(1, "sdre", "truth", 1, 1.18),
+            spec(2, "sdre", "truth", 2, 1.72), spec(3, "sdre", "truth", 1, 1.72),
+            spec(4, "sdre", "truth", 1, 2.0), spec(5, "phased_regen", "truth", 1, 1.72),
+            spec(6, "nmpc", "estimated", 1, 1.0),
+            spec(7, "nmpc", "truth", 1, 3.0, "iso7975")]  # fmt: skip
+
+
+def test_the_replayed_run_is_the_truth_condition_s_largest_deceleration_first_seed():
+    from workbench.deploy.replay import replayed_runs
+
+    specs = _replay_specs()
     ok = {"0", "1", "2", "3", "5", "6", "7"}  # 4 failed
-    chosen = replayed_runs(specs, ok)  # type: ignore[arg-type]
+    chosen = replayed_runs(specs, ok)
     assert [s.run_id for s in chosen] == ["3", "6"]  # no C for phased_regen, no manoeuvre
-    assert [s.run_id for s in replayed_runs(specs)] == ["4", "6"]  # type: ignore[arg-type]
+    assert [s.run_id for s in replayed_runs(specs)] == ["4", "6"]
+
+
+def test_the_c_column_prepares_beside_the_runs_and_replaces_a_choice_that_did_not_end_ok(
+    tmp_path, monkeypatch
+):
+    """Begun on a pool, the C column hands it each controller and tuning's first choice at
+    once, before any run has ended; at the end, a choice whose run did not end ok (4) is
+    replaced by the next (3), prepared then in this process, while the pool's recording of
+    the other (6) is the one replayed."""
+    from workbench.deploy import replay
+
+    prepared = []
+
+    def fake_prepared(spec, path):
+        prepared.append((spec.run_id, threading.current_thread() is threading.main_thread()))
+        return replay.Replayed(spec.controller, spec.tuning_name, spec.run_id,
+                               spec.scenario.name, spec.information_name)  # fmt: skip
+
+    monkeypatch.setattr(replay, "_prepared", fake_prepared)
+    monkeypatch.setattr(replay, "_replayed", lambda made, *_: replace(made, samples=9))
+    steps = []
+    with ThreadPoolExecutor(1) as pool, replay.c_column(_replay_specs(), pool, steps.append) as c:
+        pool.shutdown(wait=True)  # what the pool was given at the start, done
+        assert sorted(prepared) == [("4", False), ("6", False)]
+        done = c.finish({"0", "1", "2", "3", "5", "6", "7"}, tmp_path, jobs=2)
+    assert prepared[2:] == [("3", True)]
+    assert [(r.run_id, r.samples) for r in done] == [("3", 9), ("6", 9)]
+    stored = json.loads((tmp_path / C_REPLAY_FILE).read_text())["replayed"]
+    assert [r["run_id"] for r in stored] == ["3", "6"]
+    assert steps.count("recorded") == 3 and steps.count("replayed") == 2
 
 
 def test_a_friction_sweep_gets_a_column_per_friction_not_seeds(tmp_path):

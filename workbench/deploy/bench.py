@@ -4,8 +4,9 @@ Each controller runs the paper's scenario 2 (1.18 m/s^2 while cornering, 20 s); 
 step times are the run's own (``Command.wall_time_ns``); the same run's steps are replayed
 through the controller's generated C package (``harness``, REPEATS times). ipopt to
 convergence runs the scenario at 20 Hz (one solve takes ~0.1 s) and has no C. Also: the
-simulation's real-time factor (scenario 2, phased_regen) and the paper study's wall time with
-two worker processes. Figures are measured here and now, never asserted.
+simulation's real-time factor (scenario 2, phased_regen), the paper and compare studies' runs'
+wall times on two worker processes and a sweep's, run whole, on one and on two. Figures are
+measured here and now, never asserted.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import platform
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -211,31 +213,37 @@ def _study_wall_s(runs: list, jobs: int) -> float:
         return time.perf_counter() - start
 
 
-def simulation_figures(car: CarModel, root: Path) -> dict[str, float]:
+StudyWall = Callable[[Path, int], float]  # a study file's whole `workbench run` [s] on n workers
+
+
+def simulation_figures(car: CarModel, root: Path, whole_study: StudyWall) -> dict[str, float]:
     """The simulator's real-time factor (scenario 2, phased_regen, median of 3 runs), the wall
-    times [s] of the paper and compare studies on 2 workers, and of :data:`SWEEP` on 1 and on
-    2 workers."""
+    times [s] of the paper and compare studies' runs on 2 workers, and of :data:`SWEEP` run
+    whole (``whole_study``: its runs, its C column, its report) on 1 and on 2 workers, after
+    one run on 2 that builds the C packages the compile cache has not got."""
     spec = CONTROLLERS["phased_regen"]
     simulator = Simulator(car, SimulationSettings())
     driver = resolve_driver(car, paper_scenario_2())
     walls = [simulator.run(driver, spec.build(car, spec.tuning())).wall_time_s for _ in range(3)]
     factor = paper_scenario_2().duration / float(np.median(walls))
-    with tempfile.TemporaryDirectory() as tmp:
-        sweep = Path(tmp) / "sweep.yaml"
-        sweep.write_text(SWEEP)
-        runs = load_study(sweep).runs
     paper = load_study(root / "studies" / "paper.yaml").runs
     compare = load_study(root / "studies" / "compare.yaml").runs
-    return {
+    figures = {
         "sim_realtime_factor": factor,
         "paper_study_runs": len(paper),
         "paper_study_wall_s": _study_wall_s(paper, 2),
         "compare_study_runs": len(compare),
         "compare_study_wall_s": _study_wall_s(compare, 2),
-        "sweep_runs": len(runs),
-        "sweep_1_worker_s": _study_wall_s(runs, 1),
-        "sweep_2_workers_s": _study_wall_s(runs, 2),
     }
+    with tempfile.TemporaryDirectory() as tmp:
+        sweep = Path(tmp) / "sweep.yaml"
+        sweep.write_text(SWEEP)
+        whole_study(sweep, 2)  # the C packages built, if the cache has not got them
+        return figures | {
+            "sweep_runs": len(load_study(sweep).runs),
+            "sweep_1_worker_s": whole_study(sweep, 1),
+            "sweep_2_workers_s": whole_study(sweep, 2),
+        }
 
 
 UNTIMED = ("sim_realtime_factor", "paper_study_runs", "paper_study_wall_s",
@@ -250,19 +258,20 @@ def run_bench(
     progress=None,
     repeats: int = REPEATS,
     instructions: bool = True,
-    studies: bool = True,
+    whole_study: StudyWall | None = None,
 ) -> dict:
     """Every figure; the C packages are built under ``out / "packages"``, each replayed
     ``repeats`` times (and once under callgrind if ``instructions``); the simulation's and
-    the studies' wall times if ``studies`` (else NaN)."""
+    the studies' wall times if given ``whole_study`` (:func:`simulation_figures`; else NaN)."""
     controllers = {}
     for entry in entries():
         if progress:
             progress(entry.name)
         figures = controller_figures(car, entry, out / "packages", repeats, instructions)
         controllers[entry.name] = figures | {"family": entry.controller, "tuning": entry.tuning}
-    if progress and studies:
+    if progress and whole_study:
         progress("simulation and studies")
-    timed = simulation_figures(car, root) if studies else dict.fromkeys(UNTIMED, float("nan"))
+    timed = (simulation_figures(car, root, whole_study) if whole_study
+             else dict.fromkeys(UNTIMED, float("nan")))  # fmt: skip
     figures = {"controllers": controllers, "repeats": repeats, **timed}
     return figures | {"machine": machine(), "notes": {e.name: e.note for e in entries()}}

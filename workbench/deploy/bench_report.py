@@ -103,7 +103,7 @@ TARGETS: tuple[tuple[str, Callable[[dict], float], float, bool], ...] = (
      lambda f: 2 * _max_instructions(f, BRAKE_ECU), 20e3, True),
     ("the compare study on 2 workers, wall [s]", lambda f: f["compare_study_wall_s"], 30.0,
      True),
-    ("a 36-run sweep of 20-s runs, 2 workers vs 1, speed-up [x]",
+    ("a 36-run sweep of 20-s runs with its C column, 2 workers vs 1, speed-up [x]",
      lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"], 1.8, False),
 )  # fmt: skip
 
@@ -167,11 +167,13 @@ def _studies_line(figures: dict) -> str:
         return "Simulation and studies: not timed (`--no-studies`)."
     return (f"Simulation real-time factor (scenario 2, phased_regen, median of 3): "
             f"{figures['sim_realtime_factor']:.0f}x. Studies (wall time, fresh folders, worker "
-            f"start-up included): paper ({figures['paper_study_runs']} runs, 2 workers) "
-            f"{figures['paper_study_wall_s']:.1f} s; compare ({figures['compare_study_runs']} "
-            f"runs, 2 workers) {figures['compare_study_wall_s']:.1f} s; a sweep of "
-            f"{figures['sweep_runs']} runs of 20 s (phased_regen, SDRE Q2, two-stage stability "
-            f"x 12 decelerations) {figures['sweep_1_worker_s']:.1f} s on 1 worker, "
+            f"start-up included): the runs of paper ({figures['paper_study_runs']} runs, 2 "
+            f"workers) {figures['paper_study_wall_s']:.1f} s and compare "
+            f"({figures['compare_study_runs']} runs, 2 workers) "
+            f"{figures['compare_study_wall_s']:.1f} s; a sweep of {figures['sweep_runs']} runs "
+            f"of 20 s (phased_regen, SDRE Q2, two-stage stability x 12 decelerations) run whole "
+            f"(its runs, C column and report, the C packages built) "
+            f"{figures['sweep_1_worker_s']:.1f} s on 1 worker, "
             f"{figures['sweep_2_workers_s']:.1f} s on 2.")  # fmt: skip
 
 

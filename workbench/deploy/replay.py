@@ -15,6 +15,11 @@ not a two-stage on OSQP or Clarabel, not an NMPC on ipopt):
    measures the operating system as much as the code), then its median and maximum [µs], and
    the largest relative difference of the C's results from the Python step's.
 
+Steps 1 and 2 run on the study's worker pool from its start, beside its runs (a run chosen
+before it has ended: one that then does not end ok is replaced by the next choice, prepared
+after the runs); step 3 waits for the runs and replays :func:`replay_cores` packages at a time,
+one harness per core, nothing else of the workbench beside them.
+
 ``workbench bench`` measures the same code on the paper's scenario 2 with more replays and
 instruction counts; this is its counterpart for the study in hand.
 """
@@ -24,12 +29,12 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
-import multiprocessing
+import os
 import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -163,52 +168,78 @@ def _replayed(made: Replayed, spec: RunSpec, trace_path: Path, repeats: int) -> 
     )
 
 
-def replay_study(
-    specs: list[RunSpec],
-    out_dir: Path,
-    jobs: int = 1,
-    progress: Callable[[str], None] | None = None,
-    repeats: int = REPEATS,
-) -> list[Replayed]:
-    """Each of ``specs`` (:func:`replayed_runs`): the packages built and the runs recorded on
-    ``jobs`` processes, then the harness replays one at a time (nothing else of the workbench
-    running beside them); kept in ``out_dir/c_replay.json`` for the report's at-a-glance
-    table. ``progress`` is told each finished step ("recorded", "replayed")."""
+def replay_cores(jobs: int) -> int:
+    """How many harnesses replay at a time: the study's workers, at most one per core this
+    process may use (two replays sharing a core would time each other)."""
+    return max(1, min(jobs, len(os.sched_getaffinity(0))))
+
+
+class CColumn:
+    """The C column of a study in flight (:func:`c_column`): each deployable controller and
+    tuning's package built and run recorded on the study's worker pool from the start, beside
+    its runs (on the run :func:`replayed_runs` chooses were every run to end ok); then, once the
+    runs are done, :meth:`finish` replays them."""
+
+    def __init__(self, specs: list[RunSpec], folder: Path, pool: Executor | None,
+                 progress: Callable[[str], None]) -> None:  # fmt: skip
+        self.specs, self.folder, self.progress = specs, folder, progress
+        self.started: dict[Path, Future[Replayed]] = {}
+        for spec in replayed_runs(specs):
+            if pool is not None:
+                future = pool.submit(_prepared, spec, self._trace(spec))
+                future.add_done_callback(lambda _: progress("recorded"))
+                self.started[self._trace(spec)] = future
+
+    def _trace(self, spec: RunSpec) -> Path:
+        """Where ``spec``'s run is recorded for its controller and tuning (two tuning names
+        that resolve alike share a run id, not a recording)."""
+        return self.folder / f"{digest([spec.controller, spec.tuning_name, spec.run_id])}.bin"
+
+    def _made(self, spec: RunSpec) -> Replayed:
+        """``spec``'s package built and run recorded: on the pool from the start, else now
+        (a run chosen because the first choice did not end ok, or one job)."""
+        future = self.started.get(self._trace(spec))
+        if future is None:
+            made = _prepared(spec, self._trace(spec))
+            self.progress("recorded")
+            return made
+        try:
+            return future.result()
+        except Exception as exc:  # the worker process itself died
+            return Replayed(spec.controller, spec.tuning_name, spec.run_id, spec.scenario.name,
+                            spec.information_name, reason=f"worker failed: {exc!r}")  # fmt: skip
+
+    def finish(
+        self, ok: set[str], out_dir: Path, jobs: int, repeats: int = REPEATS
+    ) -> list[Replayed]:
+        """Replay each controller and tuning's package on its chosen run among those that
+        ended ok (``ok``: their ids), :func:`replay_cores` harnesses at a time and nothing else
+        of the workbench beside them; kept in ``out_dir/c_replay.json``."""
+        specs = replayed_runs(self.specs, ok)
+        made = [self._made(spec) for spec in specs]
+
+        def replayed(k: int) -> Replayed:
+            done = _replayed(made[k], specs[k], self._trace(specs[k]), repeats)
+            self.progress("replayed")
+            return done
+
+        with ThreadPoolExecutor(max_workers=replay_cores(jobs)) as harnesses:
+            done = list(harnesses.map(replayed, range(len(specs))))
+        with atomic_path(out_dir / C_REPLAY_FILE) as tmp_file:
+            rows = [asdict(r) for r in done]
+            tmp_file.write_text(json.dumps({"repeats": repeats, "replayed": rows}, indent=2) + "\n")
+        return done
+
+
+@contextlib.contextmanager
+def c_column(
+    specs: list[RunSpec], pool: Executor | None, progress: Callable[[str], None]
+) -> Iterator[CColumn]:
+    """A study's C column begun on ``pool`` (None: built and recorded in this process at
+    :meth:`CColumn.finish`), its recordings in a folder of their own while it lasts;
+    ``progress`` is told each finished step ("recorded", "replayed")."""
     with tempfile.TemporaryDirectory() as tmp:
-        paths = [Path(tmp) / f"{i}.bin" for i in range(len(specs))]
-        prepared: list[Replayed | None] = [None] * len(specs)
-        if jobs <= 1:
-            for i, (spec, path) in enumerate(zip(specs, paths, strict=True)):
-                prepared[i] = _prepared(spec, path)
-                if progress is not None:
-                    progress("recorded")
-        else:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-                jobs_of = enumerate(zip(specs, paths, strict=True))
-                futures = {pool.submit(_prepared, spec, path): i for i, (spec, path) in jobs_of}
-                for future in as_completed(futures):
-                    i = futures[future]
-                    try:
-                        prepared[i] = future.result()
-                    except Exception as exc:  # the worker process itself died
-                        spec = specs[i]
-                        prepared[i] = Replayed(
-                            spec.controller, spec.tuning_name, spec.run_id, spec.scenario.name,
-                            spec.information_name, reason=f"worker failed: {exc!r}",
-                        )  # fmt: skip
-                    if progress is not None:
-                        progress("recorded")
-        done = []
-        for spec, path, made in zip(specs, paths, prepared, strict=True):
-            assert made is not None  # every spec was prepared above
-            done.append(_replayed(made, spec, path, repeats))
-            if progress is not None:
-                progress("replayed")
-    with atomic_path(out_dir / C_REPLAY_FILE) as tmp_file:
-        rows = [asdict(r) for r in done]
-        tmp_file.write_text(json.dumps({"repeats": repeats, "replayed": rows}, indent=2) + "\n")
-    return done
+        yield CColumn(specs, Path(tmp), pool, progress)
 
 
 # a package's first build on a machine (its generation, with the 5-s trace recorded, and gcc
@@ -243,18 +274,21 @@ def measured_replays(folders: list[Path]) -> dict[str, dict[str, float]]:
 
 
 def estimated_replay_s(
-    specs: list[RunSpec], jobs: int, measured: Measured | None, folders: list[Path]
-) -> float:
-    """The C column's wall time [s] (:func:`replay_study` of :func:`replayed_runs`, every run
-    assumed ok): on ``jobs`` workers each package's build (where the compile cache has not
-    got it) and its run recorded again with the controller built (twice: the package's and
-    the run's), then the replays one after another; at this machine's measured costs where
-    it has them (:func:`measured_replays`, ``measured``), else the models above."""
+    specs: list[RunSpec], jobs: int, measured: Measured | None, folders: list[Path],
+    runs_beside: bool = True,
+) -> float:  # fmt: skip
+    """What the C column adds to a study's wall time [s] (:class:`CColumn` of
+    :func:`replayed_runs`, every run assumed ok): each package's build (where the compile
+    cache has not got it) and its run recorded again with the controller built (twice: the
+    package's and the run's), shared out over ``jobs`` workers with the runs (whose start the
+    runs pay, unless there are none, ``runs_beside`` False), then the replays,
+    :func:`replay_cores` at a time; at this machine's measured costs where it has them
+    (:func:`measured_replays`, ``measured``), else the models above."""
     chosen = replayed_runs(specs)
     if not chosen:
         return 0.0
     c = measured_replays(folders)
-    prepare = replays = 0.0
+    prepare, replays = 0.0, []
     for spec in chosen:
         family = c.get(spec.controller, {})
         made = (package_folder(spec) / "harness").is_file()
@@ -262,6 +296,8 @@ def estimated_replay_s(
         prepare += build + run_s(spec, measured) + 2 * build_s(spec, measured) + CAR_SETUP_S
         steps = spec.scenario.duration * spec.simulation.controller_rate_hz
         per = family.get("sample_us", C_SAMPLE_US[spec.controller])
-        replays += REPEATS * steps * per * 1e-6
-    workers = max(1, min(jobs, len(chosen)))
-    return prepare / workers + WORKER_START_S * (workers > 1) + replays
+        replays.append(REPEATS * steps * per * 1e-6)
+    workers = max(1, jobs if runs_beside else min(jobs, len(chosen)))
+    start = WORKER_START_S * (workers > 1 and not runs_beside)
+    harnesses = min(replay_cores(jobs), len(chosen))
+    return prepare / workers + start + max(sum(replays) / harnesses, max(replays))

@@ -1,14 +1,16 @@
 """Where a study's runs execute: in this process, on a pool of local worker processes, or on a
 Dask cluster, behind one signature (:func:`results`); and how a run's outcome is stored.
 
-Every executor takes the specs, the study's ``runs/`` folder, the number of workers and the
-scheduler's address (Dask only) and yields (index, summary row) in completion order. A run that
+Every executor takes the specs, the study's ``runs/`` folder, the number of workers, the
+scheduler's address (Dask only) and the study's local worker pool (:func:`worker_pool`; local
+only, None: a pool of its own) and yields (index, summary row) in completion order. A run that
 fails, for whatever reason, is a ``failed`` row with its reason; a worker that dies fails its
 run, not the study.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import tempfile
 from collections.abc import Callable, Iterator
@@ -47,13 +49,32 @@ def execute(spec: RunSpec, runs_dir: Path) -> dict[str, object]:
     return store(spec, outcome(spec), runs_dir)
 
 
+@contextlib.contextmanager
+def worker_pool(jobs: int) -> Iterator[ProcessPoolExecutor | None]:
+    """The study's local worker processes (spawned: nothing of this process's state, CasADi's
+    least, crosses into them), shared by its runs and its C column so that they start once
+    and the C column's builds overlap the runs; None for one job (everything in this
+    process)."""
+    if jobs <= 1:
+        yield None
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        yield pool
+
+
 def dask_results(
-    specs: list[RunSpec], runs_dir: Path, jobs: int, scheduler: str | None
+    specs: list[RunSpec],
+    runs_dir: Path,
+    jobs: int,
+    scheduler: str | None,
+    pool: ProcessPoolExecutor | None = None,
 ) -> Iterator[tuple[int, dict]]:
     """(index, row) from a Dask cluster: the one at ``scheduler``, else a LocalCluster of
     ``jobs`` single-threaded worker processes. A worker gets the RunSpec alone (the car as
     content: no file path, no output folder) and hands back the run's :class:`Outcome`; this
-    process writes it into ``runs_dir``, so the workers need no file system of ours."""
+    process writes it into ``runs_dir``, so the workers need no file system of ours (``pool``
+    unused)."""
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -91,17 +112,23 @@ def dask_results(
 
 
 def local_results(
-    specs: list[RunSpec], runs_dir: Path, jobs: int, scheduler: str | None = None
+    specs: list[RunSpec],
+    runs_dir: Path,
+    jobs: int,
+    scheduler: str | None = None,
+    pool: ProcessPoolExecutor | None = None,
 ) -> Iterator[tuple[int, dict]]:
-    """(index, row) from this machine: in this process for one job, else a pool of ``jobs``
-    spawned worker processes, each of which stores its runs itself (``scheduler`` unused)."""
+    """(index, row) from this machine: in this process for one job, else on ``pool`` (a
+    :func:`worker_pool` of ``jobs`` processes of its own if None), each worker storing its runs
+    itself (``scheduler`` unused)."""
     if jobs <= 1:
         for i, spec in enumerate(specs):
             yield i, execute(spec, runs_dir)
         return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        futures = {pool.submit(execute, spec, runs_dir): i for i, spec in enumerate(specs)}
+    with contextlib.ExitStack() as stack:
+        workers = pool if pool is not None else stack.enter_context(worker_pool(jobs))
+        assert workers is not None  # jobs > 1
+        futures = {workers.submit(execute, spec, runs_dir): i for i, spec in enumerate(specs)}
         for future in as_completed(futures):
             i = futures[future]
             try:
@@ -110,8 +137,10 @@ def local_results(
                 yield i, failed_row(specs[i], f"worker failed: {type(exc).__name__}: {exc}")
 
 
-EXECUTORS: dict[str, Callable[[list[RunSpec], Path, int, str | None], Iterator[tuple[int, dict]]]]
-EXECUTORS = {"local": local_results, "dask": dask_results}
+RunsOf = Callable[
+    [list[RunSpec], Path, int, str | None, ProcessPoolExecutor | None], Iterator[tuple[int, dict]]
+]
+EXECUTORS: dict[str, RunsOf] = {"local": local_results, "dask": dask_results}
 
 
 def results(
@@ -120,6 +149,7 @@ def results(
     jobs: int,
     executor: Executor = "local",
     scheduler: str | None = None,
+    pool: ProcessPoolExecutor | None = None,
 ) -> Iterator[tuple[int, dict]]:
     """(index, summary row) for every spec, in completion order, from ``executor``."""
-    return EXECUTORS[executor](specs, runs_dir, jobs, scheduler)
+    return EXECUTORS[executor](specs, runs_dir, jobs, scheduler, pool)

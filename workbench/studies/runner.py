@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -79,12 +80,13 @@ def run_all(
     executor: Executor = "local",
     scheduler: str | None = None,
     on_set_aside: Callable[[str], None] | None = None,
+    pool: ProcessPoolExecutor | None = None,
 ) -> pd.DataFrame:
-    """Run every spec without a whole stored result (``executor`` local: ``jobs`` processes, 1
-    runs in this process; dask: a LocalCluster of ``jobs`` workers or the cluster at
-    ``scheduler``); write ``summary.csv`` and ``summary.parquet`` from all the specs' rows, in
-    spec order. A stored run that does not read back whole runs again, ``on_set_aside`` (by
-    default the log) told which file and why."""
+    """Run every spec without a whole stored result (``executor`` local: ``jobs`` processes,
+    ``pool`` if given, 1 runs in this process; dask: a LocalCluster of ``jobs`` workers or the
+    cluster at ``scheduler``); write ``summary.csv`` and ``summary.parquet`` from all the
+    specs' rows, in spec order. A stored run that does not read back whole runs again,
+    ``on_set_aside`` (by default the log) told which file and why."""
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     rows = _stored_rows(specs, runs_dir, on_set_aside or logging.getLogger(__name__).warning)
@@ -96,7 +98,7 @@ def run_all(
     for row in rows:
         if row is not None and on_done:
             on_done(row)
-    for k, row in results([specs[i] for i in todo], runs_dir, jobs, executor, scheduler):
+    for k, row in results([specs[i] for i in todo], runs_dir, jobs, executor, scheduler, pool):
         rows[todo[k]] = row
         if on_done:
             on_done(row)

@@ -4,6 +4,8 @@ its FMU (:func:`codegen`), and the bench of every step's cost (:func:`plan_bench
 
 from __future__ import annotations
 
+import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,6 +80,17 @@ def plan_bench(
     return BenchPlan(Path(out), repeats, instructions, studies)
 
 
+def whole_study_wall_s(study: Path, jobs: int) -> float:
+    """Wall time [s] of running ``study`` on ``jobs`` workers into a fresh folder, as
+    ``workbench run`` does it: its runs, its C column and its report."""
+    from workbench.workflows.study import execute, plan
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        execute(plan(study, out=tmp, jobs=jobs))
+        return time.perf_counter() - start
+
+
 def execute_bench(plan: BenchPlan, progress: Progress | None = None) -> BenchResult:
     """Measure every step (about ten minutes with the studies) and write the bench's files."""
     from models.build import build_model
@@ -89,5 +102,6 @@ def execute_bench(plan: BenchPlan, progress: Progress | None = None) -> BenchRes
     root = Path(__file__).resolve().parents[2]
     with native_stdout_silenced():
         figures = run_bench(build_model(), root, plan.out, lambda n: progress.note(f"bench: {n}"),
-                            plan.repeats, plan.instructions, plan.studies)  # fmt: skip
+                            plan.repeats, plan.instructions,
+                            whole_study_wall_s if plan.studies else None)  # fmt: skip
     return BenchResult(figures, write(figures, plan.out))

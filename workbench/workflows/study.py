@@ -3,17 +3,24 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from workbench.studies.estimate import estimated_wall_s, machine_costs, machine_folders
-from workbench.studies.executors import SchedulerError
+from workbench.studies.executors import SchedulerError, worker_pool
 from workbench.studies.load import LoadedStudy, load_study
 from workbench.studies.runner import pending, run_all
 from workbench.workflows.execution import Execution
 from workbench.workflows.progress import Progress, Silent, WorkflowError
+
+if TYPE_CHECKING:
+    from workbench.deploy.replay import CColumn
 
 DEFAULT_BENCH = Path("results/bench/bench.json")  # where `workbench bench` writes by default
 
@@ -104,23 +111,26 @@ def plan(
     if c_replay:
         from workbench.deploy.replay import estimated_replay_s
 
-        estimate += estimated_replay_s(loaded.runs, jobs, measured, machine_folders(out_dir))
+        folders = machine_folders(out_dir)
+        estimate += estimated_replay_s(loaded.runs, jobs, measured, folders, bool(todo))
     return StudyPlan(loaded, execution, c_replay, bench_path, times, len(todo), estimate)
 
 
-def _replay_c(plan: StudyPlan, summary: pd.DataFrame, progress: Progress) -> None:
-    """The C column: each deployable controller and tuning's C step on one of the study's
-    runs (:mod:`workbench.deploy.replay`), a progress task per phase."""
-    from workbench.deploy.replay import replay_study, replayed_runs
+@contextlib.contextmanager
+def _c_column(plan: StudyPlan, pool: Executor | None,
+              progress: Progress) -> Iterator[CColumn | None]:  # fmt: skip
+    """The C column begun on the study's pool (:mod:`workbench.deploy.replay`), a progress
+    task per phase; None where the plan has none or the study nothing to replay."""
+    from workbench.deploy.replay import c_column, replayed_runs
 
-    ok = set(summary.loc[summary["status"] == "ok", "run_id"])
-    specs = replayed_runs(plan.loaded.runs, ok)
-    if specs:
-        tasks = {"recorded": progress.task("C packages, runs recorded", len(specs)),
-                 "replayed": progress.task("C steps replayed", len(specs))}  # fmt: skip
-        replay_study(
-            specs, plan.execution.out_dir, plan.execution.jobs, lambda phase: tasks[phase]()
-        )
+    chosen = replayed_runs(plan.loaded.runs)
+    if not plan.c_replay or not chosen:
+        yield None
+        return
+    tasks = {"recorded": progress.task("C packages, runs recorded", len(chosen)),
+             "replayed": progress.task("C steps replayed", len(chosen))}  # fmt: skip
+    with c_column(plan.loaded.runs, pool, lambda phase: tasks[phase]()) as column:
+        yield column
 
 
 def write_study_report(out_dir: Path, bench: Path | None, times: dict[str, dict] | None) -> Path:
@@ -148,10 +158,12 @@ def execute(plan: StudyPlan, progress: Progress | None = None) -> StudyResult:
 
     advance = progress.task("running", len(plan.loaded.runs))
     try:
-        summary = run_all(plan.loaded.runs, where.out_dir, where.jobs, lambda _: advance(),
-                          where.executor, where.scheduler, set_aside)  # fmt: skip
-        if plan.c_replay:
-            _replay_c(plan, summary, progress)
+        with worker_pool(where.jobs) as pool, _c_column(plan, pool, progress) as column:
+            summary = run_all(plan.loaded.runs, where.out_dir, where.jobs, lambda _: advance(),
+                              where.executor, where.scheduler, set_aside, pool)  # fmt: skip
+            if column is not None:
+                column.finish(set(summary.loc[summary["status"] == "ok", "run_id"]),
+                              where.out_dir, where.jobs)  # fmt: skip
     except SchedulerError as exc:
         raise WorkflowError(f"scheduler {where.scheduler}: {exc}") from None
     except OSError as exc:  # the output folder: permissions, a full disk
