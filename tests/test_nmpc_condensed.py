@@ -445,7 +445,6 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     retry = compiled_step(cold_retry(nmpc.qp), judged, limits, libraries, optimisation="-O1")
     first = [np.full(n, 7.0), np.full(m, 7.0), np.full(n, 7.0)]  # x, lam_a, lam_x
     again = retry(1, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
-    np.testing.assert_allclose(np.asarray(again[0]).ravel(), np.asarray(cold[0]).ravel(),
-                               atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(*(np.asarray(v).ravel() for v in (again[0], cold[0])), atol=1e-9)
     kept = retry(0, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
     assert all(np.all(np.asarray(k).ravel() == f) for k, f in zip(kept, first, strict=True))

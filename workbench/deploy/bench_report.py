@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,48 +64,100 @@ def _worst_p99_ratio(figures: dict) -> float:
                for f in figures["controllers"].values() if f["c_us"])  # fmt: skip
 
 
-# issue 15's targets on the C steps' per-sample minima over the replays: (label, the measured
-# value, the limit, whether the value must be at most (True) or at least (False) the limit)
-TARGETS: tuple[tuple[str, Callable[[dict], float], float, bool], ...] = (
-    ("NMPC RTI in C (horizon 20, qrqp), median [µs]", lambda f: _c(f, "nmpc_rti", "median"),
-     200.0, True),
-    ("NMPC RTI in C (horizon 20, qrqp), max [µs]", lambda f: _c(f, "nmpc_rti", "max"), 1000.0,
-     True),
-    ("NMPC RTI in C (horizon 20, condensed, DAQP), median [µs]",
-     lambda f: _c(f, "nmpc_rti_daqp", "median"), 200.0, True),
-    ("NMPC RTI in C (horizon 20, condensed, DAQP), max [µs]",
-     lambda f: _c(f, "nmpc_rti_daqp", "max"), 1000.0, True),
-    ("NMPC RTI in C (horizon 20, HPIPM), median [µs]",
-     lambda f: _c(f, "nmpc_rti_hpipm", "median"), 200.0, True),
-    ("NMPC RTI in C (horizon 20, HPIPM), max [µs]", lambda f: _c(f, "nmpc_rti_hpipm", "max"),
-     1000.0, True),
-    ("NMPC RTI in C (qrqp) vs Python ipopt to convergence, speed-up [x]",
-     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us"), 100.0, False),
-    ("NMPC RTI in C (HPIPM) vs Python ipopt to convergence, speed-up [x]",
-     lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti_hpipm", "c_us"), 100.0, False),
-    ("two-stage in C, median [µs]", lambda f: _c(f, "two_stage", "median"), 10.0, True),
-    ("two-stage in C, max [µs]", lambda f: _c(f, "two_stage", "max"), 100.0, True),
-    ("SDRE in C, median [µs]", lambda f: _c(f, "sdre", "median"), 5.0, True),
-    ("SDRE in C, max [µs]", lambda f: _c(f, "sdre", "max"), 50.0, True),
-    ("VSE (EKF step) in C, median [µs]", lambda f: _c(f, "vse", "median"), 20.0, True),
-    ("every C step, p99 / median (the largest) [x]", _worst_p99_ratio, 2.0, True),
+@dataclass(frozen=True)
+class Target:
+    """A speed target of the bench: what it measures (``label``, with its unit), how that is
+    read off the figures (``value``; NaN where not measured), the ``limit`` and whether the
+    value must be at most (``at_most``) or at least the limit."""
+
+    label: str
+    value: Callable[[dict], float]
+    limit: float
+    at_most: bool = True
+
+    def line(self, figures: dict) -> str:
+        """The target met, missed or not measured, with the measured value, as the report's
+        line."""
+        measured = self.value(figures)
+        relation = "<=" if self.at_most else ">="
+        if np.isnan(measured):
+            return f"- not measured: {self.label} (target {relation} {self.limit:g})"
+        met = measured <= self.limit if self.at_most else measured >= self.limit
+        return (f"- {'met' if met else '**missed**'}: {self.label} {measured:,.1f} "
+                f"(target {relation} {self.limit:g})")  # fmt: skip
+
+
+# issue 15's targets on the C steps' per-sample minima over the replays, then those of the
+# issues named
+TARGETS: tuple[Target, ...] = (
+    Target("NMPC RTI in C (horizon 20, qrqp), median [µs]",
+           lambda f: _c(f, "nmpc_rti", "median"),
+           200.0, at_most=True),
+    Target("NMPC RTI in C (horizon 20, qrqp), max [µs]",
+           lambda f: _c(f, "nmpc_rti", "max"),
+           1000.0, at_most=True),
+    Target("NMPC RTI in C (horizon 20, condensed, DAQP), median [µs]",
+           lambda f: _c(f, "nmpc_rti_daqp", "median"),
+           200.0, at_most=True),
+    Target("NMPC RTI in C (horizon 20, condensed, DAQP), max [µs]",
+           lambda f: _c(f, "nmpc_rti_daqp", "max"),
+           1000.0, at_most=True),
+    Target("NMPC RTI in C (horizon 20, HPIPM), median [µs]",
+           lambda f: _c(f, "nmpc_rti_hpipm", "median"),
+           200.0, at_most=True),
+    Target("NMPC RTI in C (horizon 20, HPIPM), max [µs]",
+           lambda f: _c(f, "nmpc_rti_hpipm", "max"),
+           1000.0, at_most=True),
+    Target("NMPC RTI in C (qrqp) vs Python ipopt to convergence, speed-up [x]",
+           lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us"),
+           100.0, at_most=False),
+    Target("NMPC RTI in C (HPIPM) vs Python ipopt to convergence, speed-up [x]",
+           lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti_hpipm", "c_us"),
+           100.0, at_most=False),
+    Target("two-stage in C, median [µs]",
+           lambda f: _c(f, "two_stage", "median"),
+           10.0, at_most=True),
+    Target("two-stage in C, max [µs]",
+           lambda f: _c(f, "two_stage", "max"),
+           100.0, at_most=True),
+    Target("SDRE in C, median [µs]",
+           lambda f: _c(f, "sdre", "median"),
+           5.0, at_most=True),
+    Target("SDRE in C, max [µs]",
+           lambda f: _c(f, "sdre", "max"),
+           50.0, at_most=True),
+    Target("VSE (EKF step) in C, median [µs]",
+           lambda f: _c(f, "vse", "median"),
+           20.0, at_most=True),
+    Target("every C step, p99 / median (the largest) [x]",
+           _worst_p99_ratio,
+           2.0, at_most=True),
     # issue 24's instruction targets: the µs targets at each package's throughput before it
-    ("NMPC RTI in C (horizon 20, qrqp), instructions per step (mean)",
-     lambda f: _instructions(f, "nmpc_rti"), 2.8e6, True),
-    ("NMPC RTI in C (horizon 20, condensed, DAQP), instructions per step (mean)",
-     lambda f: _instructions(f, "nmpc_rti_daqp"), 2.8e6, True),
-    ("two-stage in C, instructions per step (mean)", lambda f: _instructions(f, "two_stage"),
-     105e3, True),
-    ("SDRE in C, instructions per step (mean)", lambda f: _instructions(f, "sdre"), 38e3, True),
-    ("VSE (EKF step) in C, instructions per step (mean)", lambda f: _instructions(f, "vse"),
-     90e3, True),
+    Target("NMPC RTI in C (horizon 20, qrqp), instructions per step (mean)",
+           lambda f: _instructions(f, "nmpc_rti"),
+           2.8e6, at_most=True),
+    Target("NMPC RTI in C (horizon 20, condensed, DAQP), instructions per step (mean)",
+           lambda f: _instructions(f, "nmpc_rti_daqp"),
+           2.8e6, at_most=True),
+    Target("two-stage in C, instructions per step (mean)",
+           lambda f: _instructions(f, "two_stage"),
+           105e3, at_most=True),
+    Target("SDRE in C, instructions per step (mean)",
+           lambda f: _instructions(f, "sdre"),
+           38e3, at_most=True),
+    Target("VSE (EKF step) in C, instructions per step (mean)",
+           lambda f: _instructions(f, "vse"),
+           90e3, at_most=True),
     # issue 36's: the brake ECU's local controllers within 20 k instructions per 10 ms sample
-    ("brake ECU in C, instructions per 10 ms (two cycles, the largest cycle's)",
-     lambda f: 2 * _max_instructions(f, BRAKE_ECU), 20e3, True),
-    ("the compare study on 2 workers, wall [s]", lambda f: f["compare_study_wall_s"], 30.0,
-     True),
-    ("a 36-run sweep of 20-s runs with its C column, 2 workers vs 1, speed-up [x]",
-     lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"], 1.8, False),
+    Target("brake ECU in C, instructions per 10 ms (two cycles, the largest cycle's)",
+           lambda f: 2 * _max_instructions(f, BRAKE_ECU),
+           20e3, at_most=True),
+    Target("the compare study's runs on 2 workers, wall [s]",
+           lambda f: f["compare_study_wall_s"],
+           30.0, at_most=True),
+    Target("a 36-run sweep of 20-s runs with its C column, 2 workers vs 1, speed-up [x]",
+           lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"],
+           1.8, at_most=False),
 )  # fmt: skip
 
 
@@ -180,15 +233,7 @@ def _studies_line(figures: dict) -> str:
 def _target_lines(figures: dict) -> list[str]:
     """Each speed target met or missed, with its measured value."""
     lines = ["", "## Targets (issues 15 and 24; C on the per-sample minima)", ""]
-    for label, value, limit, at_most in TARGETS:
-        measured = value(figures)
-        relation = "<=" if at_most else ">="
-        if np.isnan(measured):
-            lines.append(f"- not measured: {label} (target {relation} {limit:g})")
-            continue
-        met = measured <= limit if at_most else measured >= limit
-        lines.append(f"- {'met' if met else '**missed**'}: {label} {measured:,.1f} "
-                     f"(target {relation} {limit:g})")  # fmt: skip
+    lines += [target.line(figures) for target in TARGETS]
     beside = _ratio(figures, "nmpc_ipopt", "python_us", "nmpc_rti", "python_us")
     lines.append(f"- beside them: the NMPC RTI (qrqp) in Python vs Python ipopt, speed-up "
                  f"{beside:.1f}x")  # fmt: skip

@@ -206,7 +206,31 @@ def write_tune(
     wall_s: float | None = None,
 ) -> Path:
     """Write every file of the tune into ``out_dir``; the report's path."""
+    _write_tables(loaded, result, frontier, held, out_dir)
+    for scenario in loaded.scenarios:
+        _front_figure(loaded, result, frontier, scenario, out_dir / f"front_{scenario}.png")
+    _convergence_figure(loaded, result, out_dir / "convergence.png")
+    lines = _effort_lines(loaded, wall_s)
+    lines += _verdict_lines(verdict_frame(loaded, result, frontier), c_times)
+    lines += ["", "## Fronts", ""]
+    lines += [f"![{s}](front_{s}.png)" for s in loaded.scenarios]
+    lines += ["", "## Convergence", "", "![convergence](convergence.png)", ""]
+    lines += ["## Held out", "", "The tuned tunings, untouched, on studies they were not "
+              "tuned on (the run keeps the budget it was tuned for, or not).", ""]  # fmt: skip
+    lines += _held_out_lines(loaded, result, held)
+    lines += ["", "## Budgets a family cannot reach", ""]
     runs_dir = out_dir / "evaluations" / "runs"
+    lines += _diagnosis(loaded, result, runs_dir) or ["Every family reaches every budget."]
+    report = out_dir / REPORT_FILE
+    with atomic_path(report) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return report
+
+
+def _write_tables(loaded: LoadedTune, result: TuneResult, frontier: pd.DataFrame,
+                  held: pd.DataFrame, out_dir: Path) -> None:  # fmt: skip
+    """The tune's tables: the tuned tunings beside the frontier's bound, the frontier, every
+    evaluation, the held-out runs, and the tuned tunings as a study file's tunings."""
     tuned = tuned_frame(loaded, result)
     bound = frontier.set_index(["scenario", "budget_m"])["energy_bound_J"]
     keys = zip(tuned.scenario, tuned.budget_m, strict=True)
@@ -217,10 +241,11 @@ def write_tune(
     _csv(held, out_dir / "held_out.csv")
     with atomic_path(out_dir / "tuned_tunings.yaml") as tmp:
         tmp.write_text(yaml.dump(tuned_tunings(loaded, result), Dumper=_Plain, sort_keys=False))
-    for scenario in loaded.scenarios:
-        _front_figure(loaded, result, frontier, scenario, out_dir / f"front_{scenario}.png")
-    _convergence_figure(loaded, result, out_dir / "convergence.png")
-    verdicts = verdict_frame(loaded, result, frontier)
+
+
+def _effort_lines(loaded: LoadedTune, wall_s: float | None) -> list[str]:
+    """The report's head: the training scenarios and budgets, the effort each family got and
+    the knobs it searched, the tune's wall time."""
     search = loaded.tune.search
     n = evaluations_per_family(loaded)
     lines = [
@@ -246,7 +271,13 @@ def write_tune(
         lines.append(f"| {family} | {described} |")
     if wall_s is not None:
         lines += ["", f"Wall time of this tune: {wall_s:.0f} s."]
-    lines += [
+    return lines
+
+
+def _verdict_lines(verdicts: pd.DataFrame, c_times: dict[str, dict] | None) -> list[str]:
+    """The verdict per budget: each family's best tuning that keeps it, its energy and share
+    of the frontier, beside the bench's C step time."""
+    lines = [
         "",
         "## Verdict per budget",
         "",
@@ -270,15 +301,4 @@ def write_tune(
         )
     if not c_times:
         lines += ["", "(No bench file: run `workbench bench` and pass `--bench` for C times.)"]
-    lines += ["", "## Fronts", ""]
-    lines += [f"![{s}](front_{s}.png)" for s in loaded.scenarios]
-    lines += ["", "## Convergence", "", "![convergence](convergence.png)", ""]
-    lines += ["## Held out", "", "The tuned tunings, untouched, on studies they were not "
-              "tuned on (the run keeps the budget it was tuned for, or not).", ""]  # fmt: skip
-    lines += _held_out_lines(loaded, result, held)
-    lines += ["", "## Budgets a family cannot reach", ""]
-    lines += _diagnosis(loaded, result, runs_dir) or ["Every family reaches every budget."]
-    report = out_dir / REPORT_FILE
-    with atomic_path(report) as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
-    return report
+    return lines

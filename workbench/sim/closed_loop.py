@@ -18,6 +18,7 @@ terminals; stored = power into the cells after the battery's resistance.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -102,16 +103,29 @@ class ClosedLoop:
     outputs: Native  # (s, road) -> (outputs,)
 
 
-def _augmented(car: CarModel, per_kind: bool = False) -> tuple[ca.Function, ca.Function]:
-    """The closed loop's dynamics and outputs. The actuators: one lag ``tau`` for the five
-    torques (the paper's reading), or with ``per_kind`` a lag ``tau[5]`` and a slope limit
-    ``rate[5]`` each (:mod:`models.actuators`)."""
+@dataclass(frozen=True)
+class _Signals:
+    """The closed loop's signals at state ``s`` on ``road`` (SX): the plant's derivative and
+    tyre forces, each wheel's and the mean friction, the powertrain's powers [W], the
+    reference yaw rate [rad/s] and side slip [rad]."""
+
+    x: ca.SX
+    M_app: ca.SX
+    dx: ca.SX
+    forces: Any
+    mu_wheels: ca.SX
+    mu: ca.SX
+    omega_front: ca.SX
+    P_motor: ca.SX
+    battery: tuple  # (I_batt, dsoc, P_stored, P_charge_max, V_batt)
+    P_braking: ca.SX
+    r_des: ca.SX
+    beta_ref: ca.SX
+
+
+def _signals(car: CarModel, s: ca.SX, road: ca.SX) -> _Signals:
+    """:class:`_Signals` of the car at the simulation state ``s`` on ``road``."""
     p = car.params.vehicle
-    s = ca.SX.sym("s", Sim.size())
-    M_cmd = ca.SX.sym("M_cmd", Input.size())
-    delta_rate, road = ca.SX.sym("delta_rate"), ca.SX.sym("road", ROAD_SIZE)
-    tau = ca.SX.sym("tau", Input.size() if per_kind else 1)
-    rate = ca.SX.sym("rate", Input.size())
     x, M_app, delta = s[PLANT], s[APPLIED], s[Sim.delta]
     mu_wheels = wheel_friction(car.vehicle, s, road)
     mu = mean_friction(mu_wheels)
@@ -119,25 +133,80 @@ def _augmented(car: CarModel, per_kind: bool = False) -> tuple[ca.Function, ca.F
     omega = x[WHEEL_SPEEDS]
     omega_front = 0.5 * (omega[0] + omega[1])
     P_motor = car.powertrain.motor_power(M_app[Input.M_rb], omega_front)
-    I_batt, dsoc, P_stored, P_charge_max, V_batt = car.powertrain.battery(P_motor, s[Sim.soc])
+    battery = car.powertrain.battery(P_motor, s[Sim.soc])
     P_braking = ca.dot(car.vehicle.wheel_torques(M_app) * ca.tanh(omega / p.omega_eps), omega)
-
-    u_f, v = x[State.u_f], x[State.v]
     # the reference moves along its own course psi_ref + beta_ref: the bicycle's steady side
     # slip at r_des, so a car that holds r_des holds the path
-    r_des, beta_ref = reference_model(car.vehicle, u_f, delta, mu)
+    r_des, beta_ref = reference_model(car.vehicle, x[State.u_f], delta, mu)
+    return _Signals(x, M_app, dx, forces, mu_wheels, mu, omega_front, P_motor, tuple(battery),
+                    P_braking, r_des, beta_ref)  # fmt: skip
+
+
+def _outputs(car: CarModel, sig: _Signals) -> ca.SX:
+    """The closed loop's outputs (:data:`OUTPUTS`, in order) from its signals."""
+    x, forces, mu_wheels = sig.x, sig.forces, sig.mu_wheels
+    I_batt, _, P_stored, P_charge_max, V_batt = sig.battery
+    util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu_wheels * forces.Fz)
+    f_x, f_y = car.vehicle.imu_specific_force(x[: Reduced.size()], forces)
+    gear = car.params.motor.gear_ratio
+    u_f, v, r = x[State.u_f], x[State.v], x[State.r]
+    omega_front = sig.omega_front
+    outputs = ca.vertcat(
+        forces.Fx,
+        forces.Fy,
+        forces.Fz,
+        forces.kappa,
+        forces.alpha,
+        util,
+        sig.dx[State.u_f] - r * v,
+        sig.dx[State.v] + r * u_f,
+        sig.r_des,
+        sig.beta_ref,
+        sig.P_motor,
+        sig.P_motor,  # no auxiliary loads: the battery terminals see the motor's electrical power
+        P_stored,
+        P_charge_max,
+        # the motor's torque limit at the wheels: its speed-dependent map and, conservatively
+        # (efficiency < 1), mechanical power within the battery's charge-power limit
+        motor_torque_limit(omega_front, car.powertrain.regen_limit(omega_front), P_charge_max),
+        f_x,
+        f_y,
+        gear * omega_front,
+        sig.M_app[Input.M_rb] / gear,
+        V_batt,
+        I_batt,
+        mu_wheels,
+        sig.mu,
+    )
+    if outputs.numel() != len(OUTPUTS):
+        raise AssertionError(f"{outputs.numel()} outputs for {len(OUTPUTS)} names")
+    return outputs
+
+
+def _augmented(car: CarModel, per_kind: bool = False) -> tuple[ca.Function, ca.Function]:
+    """The closed loop's dynamics and outputs. The actuators: one lag ``tau`` for the five
+    torques (the paper's reading), or with ``per_kind`` a lag ``tau[5]`` and a slope limit
+    ``rate[5]`` each (:mod:`models.actuators`)."""
+    s = ca.SX.sym("s", Sim.size())
+    M_cmd = ca.SX.sym("M_cmd", Input.size())
+    delta_rate, road = ca.SX.sym("delta_rate"), ca.SX.sym("road", ROAD_SIZE)
+    tau = ca.SX.sym("tau", Input.size() if per_kind else 1)
+    rate = ca.SX.sym("rate", Input.size())
+    sig = _signals(car, s, road)
+    _, dsoc, P_stored, _, _ = sig.battery
+    u_f, v = sig.x[State.u_f], sig.x[State.v]
     speed = ca.sqrt(u_f**2 + v**2)
-    course_ref = s[Sim.psi_ref] + beta_ref
+    course_ref = s[Sim.psi_ref] + sig.beta_ref
     ds = ca.vertcat(
-        dx,
-        torque_rate(M_cmd, M_app, tau, rate) if per_kind else (M_cmd - M_app) / tau,
+        sig.dx,
+        torque_rate(M_cmd, sig.M_app, tau, rate) if per_kind else (M_cmd - sig.M_app) / tau,
         delta_rate,
         dsoc,
-        r_des,
+        sig.r_des,
         speed * ca.cos(course_ref),
         speed * ca.sin(course_ref),
-        P_braking,
-        P_motor,
+        sig.P_braking,
+        sig.P_motor,
         P_stored,
         speed,
     )
@@ -149,38 +218,7 @@ def _augmented(car: CarModel, per_kind: bool = False) -> tuple[ca.Function, ca.F
         names,
         ["ds"],
     )
-    util = ca.sqrt(forces.Fx**2 + forces.Fy**2) / (mu_wheels * forces.Fz)
-    f_x, f_y = car.vehicle.imu_specific_force(x[: Reduced.size()], forces)
-    gear = car.params.motor.gear_ratio
-    outputs = ca.vertcat(
-        forces.Fx,
-        forces.Fy,
-        forces.Fz,
-        forces.kappa,
-        forces.alpha,
-        util,
-        dx[State.u_f] - x[State.r] * v,
-        dx[State.v] + x[State.r] * u_f,
-        r_des,
-        beta_ref,
-        P_motor,
-        P_motor,  # no auxiliary loads: the battery terminals see the motor's electrical power
-        P_stored,
-        P_charge_max,
-        # the motor's torque limit at the wheels: its speed-dependent map and, conservatively
-        # (efficiency < 1), mechanical power within the battery's charge-power limit
-        motor_torque_limit(omega_front, car.powertrain.regen_limit(omega_front), P_charge_max),
-        f_x,
-        f_y,
-        gear * omega_front,
-        M_app[Input.M_rb] / gear,
-        V_batt,
-        I_batt,
-        mu_wheels,
-        mu,
-    )
-    if outputs.numel() != len(OUTPUTS):
-        raise AssertionError(f"{outputs.numel()} outputs for {len(OUTPUTS)} names")
+    outputs = _outputs(car, sig)
     out = ca.Function("closed_loop_outputs", [s, road], [outputs], ["s", "road"], ["outputs"])
     return dynamics, out
 

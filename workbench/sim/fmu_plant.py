@@ -114,9 +114,19 @@ def _exponents(unit) -> tuple[tuple[int, ...], float, float] | None:
 def check_plant_fmu(config: PlantFmuConfig, base: Path, sample_time: float) -> PlantFmu:
     """The FMU and its map checked against its model description (module docstring);
     PlantFmuError otherwise. ``base``: the study file's folder."""
+    path = (base / config.fmu) if not Path(config.fmu).is_absolute() else Path(config.fmu)
+    md = _model_description(config, path, sample_time)
+    m = own_plant_map() if config.map == "workbench" else config.map
+    _check_map(m, {v.name: v for v in md.modelVariables},
+               {u.name: _exponents(u) for u in md.unitDefinitions})  # fmt: skip
+    return PlantFmu(path, file_sha256(path), m)
+
+
+def _model_description(config: PlantFmuConfig, path: Path, sample_time: float):
+    """The model description of the FMU at ``path``: an FMI 2.0 co-simulation FMU that can
+    step at the study's ``sample_time`` [s]; PlantFmuError otherwise."""
     from fmpy import read_model_description
 
-    path = (base / config.fmu) if not Path(config.fmu).is_absolute() else Path(config.fmu)
     where = "'plant.fmu'"
     if not path.is_file():
         raise PlantFmuError(f"{where} = {config.fmu!r}: no such file ({path}).")
@@ -138,30 +148,38 @@ def check_plant_fmu(config: PlantFmuConfig, base: Path, sample_time: float) -> P
                 f"sample time {sample_time:g} s is not one; set simulation.controller_rate_hz so "
                 "that it is."
             )
-    variables = {v.name: v for v in md.modelVariables}
-    units = {u.name: _exponents(u) for u in md.unitDefinitions}
-    m = own_plant_map() if config.map == "workbench" else config.map
+    return md
 
-    def check(section: str, signal: str, name: str, causalities: tuple[str, ...]) -> None:
-        key = f"'plant.map.{section}.{signal}' = {name!r}"
-        v = variables.get(name)
-        if v is None:
-            raise PlantFmuError(f"{key}: the FMU has no variable {name!r}.")
-        if v.causality not in causalities or v.type != "Real":
+
+def _check_variable(variables: dict, units: dict, section: str, signal: str, name: str,
+                    causalities: tuple[str, ...]) -> None:  # fmt: skip
+    """The FMU's variable ``name`` that the map's ``section.signal`` names: a Real of one of
+    ``causalities``, in the signal's SI unit where the FMU states one; PlantFmuError
+    otherwise."""
+    key = f"'plant.map.{section}.{signal}' = {name!r}"
+    v = variables.get(name)
+    if v is None:
+        raise PlantFmuError(f"{key}: the FMU has no variable {name!r}.")
+    if v.causality not in causalities or v.type != "Real":
+        raise PlantFmuError(
+            f"{key}: that variable is a {v.type} {v.causality}; a Real "
+            f"{' or '.join(causalities)} is needed here."
+        )
+    expected = INPUT_UNITS.get(signal) if section == "inputs" else SIGNAL_UNITS.get(signal)
+    if v.unit and expected and expected in BASE_UNITS:
+        want = tuple(BASE_UNITS[expected].get(k, 0) for k in BASE_ORDER)
+        have = units.get(v.unit)
+        if have is not None and (have[0] != want or have[1] != 1.0 or have[2] != 0.0):
             raise PlantFmuError(
-                f"{key}: that variable is a {v.type} {v.causality}; a Real "
-                f"{' or '.join(causalities)} is needed here."
+                f"{key}: its unit is {v.unit!r}, but {signal} is in {expected} (the "
+                "workbench converts nothing: map a variable in SI units)."
             )
-        expected = INPUT_UNITS.get(signal) if section == "inputs" else SIGNAL_UNITS.get(signal)
-        if v.unit and expected and expected in BASE_UNITS:
-            want = tuple(BASE_UNITS[expected].get(k, 0) for k in BASE_ORDER)
-            have = units.get(v.unit)
-            if have is not None and (have[0] != want or have[1] != 1.0 or have[2] != 0.0):
-                raise PlantFmuError(
-                    f"{key}: its unit is {v.unit!r}, but {signal} is in {expected} (the "
-                    "workbench converts nothing: map a variable in SI units)."
-                )
 
+
+def _check_map(m: PlantMap, variables: dict, units: dict) -> None:
+    """Every signal the map names is one the workbench knows, mapped to a fitting variable
+    (:func:`_check_variable`), and the map drives and reads what the workbench must;
+    PlantFmuError otherwise."""
     known_inputs = (*REQUIRED_INPUTS, *STEERING, *OPTIONAL_INPUTS)
     for signal, name in m.inputs.items():
         if signal not in known_inputs:
@@ -170,21 +188,21 @@ def check_plant_fmu(config: PlantFmuConfig, base: Path, sample_time: float) -> P
                 f"{', '.join(REQUIRED_INPUTS)}, delta_rate or delta, tau, pin, "
                 f"road[1..{ROAD_SIZE}]."
             )
-        check("inputs", signal, name, ("input",))
+        _check_variable(variables, units, "inputs", signal, name, ("input",))
     for signal, name in m.outputs.items():
         if signal not in Sim.names() and signal not in OUTPUTS:
             raise PlantFmuError(
                 f"'plant.map.outputs.{signal}': not a workbench signal; the signals are the "
                 "simulation state's and the closed loop's (docs/fmi.md)."
             )
-        check("outputs", signal, name, ("output",))
+        _check_variable(variables, units, "outputs", signal, name, ("output",))
     for signal, name in m.start.items():
         if signal not in Sim.names():
             raise PlantFmuError(
                 f"'plant.map.start.{signal}': not a signal of the simulation state "
                 f"({', '.join(Sim.names())})."
             )
-        check("start", signal, name, ("parameter", "input"))
+        _check_variable(variables, units, "start", signal, name, ("parameter", "input"))
     missing = [s for s in REQUIRED_INPUTS if s not in m.inputs]
     if not any(s in m.inputs for s in STEERING):
         missing.append("delta_rate (or delta)")
@@ -199,7 +217,6 @@ def check_plant_fmu(config: PlantFmuConfig, base: Path, sample_time: float) -> P
             f"'plant.map.outputs' lacks {', '.join(missing)}: the sensors, the estimator, the "
             "supervisor and the controllers read them."
         )
-    return PlantFmu(path, file_sha256(path), m)
 
 
 class FmuPlantLoop:

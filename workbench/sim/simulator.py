@@ -29,14 +29,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 import pandas as pd
 from pydantic import Field
 
-from controllers.base import ControlContext, Controller
+from controllers.base import Command, ControlContext, Controller
 from controllers.brake_ecu import EcuState, abs_active
 from controllers.vse import VSETuning
 from models.build import CarModel
@@ -45,8 +45,9 @@ from models.parameters import load_brakes, load_sensors
 from models.vehicle import free_rolling_state
 from workbench.sim.brake_loop import BrakeLoop, brake_loop
 from workbench.sim.closed_loop import OUTPUTS, ClosedLoop, Sim, closed_loop
+from workbench.sim.driver import PathFollower
 from workbench.sim.fmu_plant import FmuPlantLoop, PlantFmu
-from workbench.sim.information import INFO_COLUMNS, Information, InformationChain
+from workbench.sim.information import INFO_COLUMNS, Information, InformationChain, Knowledge
 from workbench.sim.scenarios import Driver, Strict, road_vector
 from workbench.sim.sensors import MEASURED
 
@@ -181,111 +182,195 @@ class Simulator:
         seed: int = 0,
     ) -> RunResult:
         """Simulate ``driver``'s scenario with ``controller``, which knows what ``information``
-        hands it (default: the truth); sensor noise from ``seed``. ``observer``, if given, sees
-        the arguments and results of every sample interval (what the plant's C package
-        replays)."""
+        hands it (default: the truth), sensor noise from ``seed``; ``observer`` sees each sample
+        interval's arguments and results (what the plant's C package replays)."""
         start = time.perf_counter()
-        cfg, loop = self.settings, self.loop
-        Ts = cfg.sample_time
-        road = road_vector(driver.scenario)
-        n = round(driver.scenario.duration / Ts)
-        log = np.full((n + 1, len(COLUMNS)), np.nan)
-        statuses: list[str] = []
-        stats: list[dict[str, float]] = []
-        status, reason = "ok", ""
-
-        def record(k: int, s: np.ndarray, out: np.ndarray) -> None:
-            t = k * Ts
-            log[k, COL["t"]] = t
-            log[k, 1 : 1 + Sim.size()] = s
-            log[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
-            log[k, COL["decel_cmd"]] = driver.decel(t)
-
-        brakes = self.brakes
-        if self.fmu is not None:
-            lag = cfg.actuator_tau_s
-            assert lag is not None  # a plant FMU runs the paper's one lag (checked at __init__)
-            s, out = self.fmu.start(self.initial_state(driver), road, lag)
-            interval: Callable[..., tuple] = self.fmu.interval
-        else:
-            s = self.initial_state(driver)
-            (out,) = loop.outputs(s, road)
-            interval = loop.interval
-        if brakes is not None:
-            b = brakes.initial_state()
-            # the brake ECU's wheel-speed readings: their own seeded stream (the information
-            # chain's draws stay as they are)
-            noise = brakes.noise_std * np.random.default_rng([seed, 1]).standard_normal(
-                (n, 4 * brakes.cycles)
-            )
-            log[0, COL[BRAKE_COLUMNS[0]] :] = brakes.logged(b)
-        # the brake ECU's ABS flags as the controller gets them: on the bus, one sample late
-        flags: tuple[bool, bool, bool, bool] = (False, False, False, False)
+        Ts = self.settings.sample_time
+        road, n = road_vector(driver.scenario), round(driver.scenario.duration / Ts)
+        log = _Log(np.full((n + 1, len(COLUMNS)), np.nan))
+        status, reason, last = "ok", "", n
+        s, out, interval = self._plant_start(driver, road)
+        ecu = None if self.brakes is None else _BrakeRun.started(self.brakes, n, seed)
+        if ecu is not None:
+            log.brakes(0, ecu.logged())
         chain = information or self.truth_chain()
         chain.start(n, seed, out[_OUT["mu_mean"]])
         controller.reset(ControlContext(sample_time=Ts))
         follower = driver.follower(self.car.params.vehicle.L, Ts)
-        last = n
         for k in range(n):
             t = k * Ts
-            record(k, s, out)
-            known = chain.observe(k, s, out, driver.decel(t), out[_OUT["mu_mean"]], flags,
-                                  reported=brakes is not None)  # fmt: skip
-            log[k, COL[INFO_COLUMNS[0]] : COL[INFO_COLUMNS[-1]] + 1] = known.log
-            try:
-                command = controller.step(t, known.z, known.reference)
-                torques = np.asarray(command.torques, dtype=float).reshape(Input.size())
-            except Exception as exc:  # a controller's bug ends its run, not the study
-                reason = f"controller raised {type(exc).__name__} at t = {t:.2f} s: {exc}"
-            else:
-                if not math.isfinite(torques.sum()):
-                    reason = f"controller returned non-finite torques {torques} at t = {t:.2f} s"
-            if reason:  # the state at k is logged; there is no command for it
+            log.sample(k, Ts, s, out, driver.decel(t))
+            known = chain.observe(k, s, out, driver.decel(t), out[_OUT["mu_mean"]],
+                                  NO_FLAGS if ecu is None else ecu.flags,
+                                  reported=ecu is not None)  # fmt: skip
+            log.rows[k, COL[INFO_COLUMNS[0]] : COL[INFO_COLUMNS[-1]] + 1] = known.log
+            command, torques, reason = _commanded(controller, t, known)
+            if command is None:  # the state at k is logged; there is no command for it
                 status, last = "failed", k
                 break
-            log[k, COL["M_fr1r_cmd"] : COL["M_rb_cmd"] + 1] = torques
+            log.command(k, torques, command)
             chain.commanded(torques)
-            log[k, COL["solve_time_us"]] = command.wall_time_ns / 1e3
-            log[k, COL["iterations"]] = command.iterations
-            statuses.append(command.status)
-            stats.append(command.stats)
-            applied = np.maximum(torques, 0.0)
-            applied[Input.M_rb] = min(applied[Input.M_rb], out[_OUT["motor_limit"]])
-            if follower is None:
-                delta_rate = (driver.steer(t + Ts) - driver.steer(t)) / Ts
-            else:
-                speed = math.hypot(s[Sim.u_f], s[Sim.v])
-                delta_rate = follower.rate(s[Sim.x], s[Sim.y], s[Sim.psi], speed, s[Sim.delta])
+            applied = _applied(torques, out[_OUT["motor_limit"]])
+            delta_rate = _steering_rate(driver, follower, s, t, Ts)
             # the nominal path stays on the car until the driver brakes (the interval pins it)
             pin = 1.0 if t + Ts < driver.braking_start - 1e-9 else 0.0
-            if brakes is None:
-                args = [s, applied, delta_rate, road, cfg.actuator_tau_s, pin]
-                s_next, out_next = interval(*args)
-                results = [s_next, out_next]
-            else:
-                imu = known.log[_IMU]
-                args = [s, b, applied, delta_rate, road, pin, noise[k], imu]
-                flags = abs_active(b)
-                results = list(brakes.at(s[Sim.u_f])(*args))
-                s_next, b, out_next = results[:3]
-                log[k + 1, COL[BRAKE_COLUMNS[0]] :] = brakes.logged(b)
+            if ecu is None:
+                args = [s, applied, delta_rate, road, self.settings.actuator_tau_s, pin]
+                results = list(interval(*args))
+            else:  # the plant and the brake ECU's cycles over the sample
+                args, results = ecu.interval(s, applied, delta_rate, road, pin, k, known.log[_IMU])
+                log.brakes(k + 1, ecu.logged())
+            s, out = results[0], results[1 if ecu is None else 2]
             if observer is not None:
                 observer(args, results)
-            s, out = s_next, out_next
-            ending = self._ending(s)
-            if ending:
-                status, reason = ending[0], f"{ending[1]} at t = {t + Ts:.2f} s"
-            elif s[Sim.u_f] < cfg.stop_speed:
-                reason = f"stopped at t = {t + Ts:.2f} s"
+            status, reason = self._verdict(s, t + Ts)
             if reason:
                 last = k + 1
                 break
-        if np.isnan(log[last, COL["t"]]):
-            record(last, s, out)
+        if np.isnan(log.rows[last, COL["t"]]):
+            log.sample(last, Ts, s, out, driver.decel(last * Ts))
         if self.fmu is not None:
             self.fmu.close()
-        trace = pd.DataFrame(log[: last + 1], columns=COLUMNS)
-        if any(stats):  # the controller's own statistics, one column each (stat_<name>)
-            extra = pd.DataFrame(stats).add_prefix("stat_").reindex(range(len(trace)))
+        return RunResult(status, reason, log.trace(last), log.statuses,
+                         time.perf_counter() - start)  # fmt: skip
+
+    def _plant_start(
+        self, driver: Driver, road: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, Callable[..., tuple]]:
+        """The simulation state and the plant's outputs at t = 0, and the sample interval that
+        advances them: the plant FMU's, else the closed loop's."""
+        if self.fmu is not None:
+            lag = self.settings.actuator_tau_s
+            assert lag is not None  # a plant FMU runs the paper's one lag (checked at __init__)
+            s, out = self.fmu.start(self.initial_state(driver), road, lag)
+            return s, out, self.fmu.interval
+        s = self.initial_state(driver)
+        (out,) = self.loop.outputs(s, road)
+        return s, out, self.loop.interval
+
+    def _verdict(self, s: np.ndarray, t: float) -> tuple[str, str]:
+        """The run's status at state ``s``, time ``t`` [s], and the reason it ends there (none
+        where it goes on): failed or spun out (:meth:`_ending`), or stopped."""
+        ending = self._ending(s)
+        if ending:
+            return ending[0], f"{ending[1]} at t = {t:.2f} s"
+        if s[Sim.u_f] < self.settings.stop_speed:
+            return "ok", f"stopped at t = {t:.2f} s"
+        return "ok", ""
+
+
+# the ABS flags of a car whose brake ECU is not simulated: none ever active
+NO_FLAGS: tuple[bool, bool, bool, bool] = (False, False, False, False)
+
+
+@dataclass
+class _BrakeRun:
+    """The brake ECU in one run: its state, its wheel-speed readings' errors [rad/s] (sample,
+    cycle x wheel) and its ABS flags as the controller gets them: on the bus, one sample late."""
+
+    loop: BrakeLoop
+    b: np.ndarray
+    noise: np.ndarray
+    flags: tuple[bool, bool, bool, bool] = NO_FLAGS
+
+    @classmethod
+    def started(cls, loop: BrakeLoop, n: int, seed: int) -> _BrakeRun:
+        """At rest for a run of ``n`` samples, its readings' errors a seeded stream of their
+        own (the information chain's draws stay as they are)."""
+        rng = np.random.default_rng([seed, 1])
+        return cls(
+            loop, loop.initial_state(), loop.noise_std * rng.standard_normal((n, 4 * loop.cycles))
+        )
+
+    def logged(self) -> np.ndarray:
+        """Its state as the time series logs it."""
+        return self.loop.logged(self.b)
+
+    def interval(self, s: np.ndarray, applied: np.ndarray, delta_rate: float, road: np.ndarray,
+                 pin: float, k: int, imu: np.ndarray) -> tuple[list, list]:  # fmt: skip
+        """Sample ``k``'s interval of the plant and the ECU's cycles: its arguments and results
+        (s_next, the ECU's state, the outputs, ...); the flags of the state it starts from go
+        on the bus."""
+        self.flags = abs_active(self.b)
+        args = [s, self.b, applied, delta_rate, road, pin, self.noise[k], imu]
+        results = list(self.loop.at(s[Sim.u_f])(*args))
+        self.b = results[1]
+        return args, results
+
+
+@dataclass
+class _Log:
+    """A run's time series as it is written, one row a sample (:data:`COLUMNS`), and the
+    controller's status and statistics of each command."""
+
+    rows: np.ndarray
+    statuses: list[str] = field(default_factory=list)
+    stats: list[dict[str, float]] = field(default_factory=list)
+
+    def sample(self, k: int, Ts: float, s: np.ndarray, out: np.ndarray, decel_cmd: float) -> None:
+        """Sample ``k``: its time [s], the state, the plant's outputs, the driver's demand."""
+        self.rows[k, COL["t"]] = k * Ts
+        self.rows[k, 1 : 1 + Sim.size()] = s
+        self.rows[k, 1 + Sim.size() : 1 + Sim.size() + len(OUTPUTS)] = out
+        self.rows[k, COL["decel_cmd"]] = decel_cmd
+
+    def brakes(self, k: int, logged: np.ndarray) -> None:
+        """Sample ``k``'s brake ECU columns (:data:`BRAKE_COLUMNS`)."""
+        self.rows[k, COL[BRAKE_COLUMNS[0]] :] = logged
+
+    def command(self, k: int, torques: np.ndarray, command: Command) -> None:
+        """Sample ``k``'s command: its torques [N m], solve time [µs], iterations, status and
+        statistics."""
+        self.rows[k, COL["M_fr1r_cmd"] : COL["M_rb_cmd"] + 1] = torques
+        self.rows[k, COL["solve_time_us"]] = command.wall_time_ns / 1e3
+        self.rows[k, COL["iterations"]] = command.iterations
+        self.statuses.append(command.status)
+        self.stats.append(command.stats)
+
+    def trace(self, last: int) -> pd.DataFrame:
+        """The time series up to sample ``last``: the logged columns, then the controller's
+        own statistics, one column each (``stat_<name>``)."""
+        trace = pd.DataFrame(self.rows[: last + 1], columns=COLUMNS)
+        if any(self.stats):
+            extra = pd.DataFrame(self.stats).add_prefix("stat_").reindex(range(len(trace)))
             trace = pd.concat([trace, extra], axis=1)
-        return RunResult(status, reason, trace, statuses, time.perf_counter() - start)
+        return trace
+
+
+def _commanded(
+    controller: Controller, t: float, known: Knowledge
+) -> tuple[Command | None, np.ndarray, str]:
+    """The controller's command at ``t`` and its torques [N m]; no command and the reason
+    where it raised or returned a torque that is not finite (a controller's bug ends its
+    run, not the study)."""
+    try:
+        command = controller.step(t, known.z, known.reference)
+        torques = np.asarray(command.torques, dtype=float).reshape(Input.size())
+    except Exception as exc:
+        return (
+            None,
+            np.zeros(Input.size()),
+            (f"controller raised {type(exc).__name__} at t = {t:.2f} s: {exc}"),
+        )
+    if not math.isfinite(torques.sum()):
+        return None, torques, f"controller returned non-finite torques {torques} at t = {t:.2f} s"
+    return command, torques, ""
+
+
+def _applied(torques: np.ndarray, motor_limit: float) -> np.ndarray:
+    """The torques the actuators are asked for [N m]: a negative command is none (brakes and
+    the motor only brake), the motor's at most its limit at this speed and state of charge."""
+    applied = np.maximum(torques, 0.0)
+    applied[Input.M_rb] = min(applied[Input.M_rb], motor_limit)
+    return applied
+
+
+def _steering_rate(
+    driver: Driver, follower: PathFollower | None, s: np.ndarray, t: float, Ts: float
+) -> float:
+    """The driver's steering rate [rad/s] over the sample from ``t``: the scenario's open-loop
+    steer, else the path follower's on the state ``s``."""
+    if follower is None:
+        return (driver.steer(t + Ts) - driver.steer(t)) / Ts
+    speed = math.hypot(s[Sim.u_f], s[Sim.v])
+    return follower.rate(s[Sim.x], s[Sim.y], s[Sim.psi], speed, s[Sim.delta])

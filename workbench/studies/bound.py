@@ -56,12 +56,7 @@ def energy_bound(
     """The bound for the run whose time series is ``trace`` (the simulator's, with its
     ``deviation``), braking from ``braking_start`` on road friction ``mu``. Its model takes one
     friction: a run whose wheels met other frictions (a road of patches) raises ValueError."""
-    wheels = trace[[f"mu_{w}" for w in WHEEL_LABELS]].to_numpy()
-    if not np.all(wheels == mu):
-        raise ValueError(
-            f"the clairvoyant bound takes one friction (mu = {mu}); this run's wheels met "
-            f"{sorted(set(np.unique(wheels).tolist()))}: a road of patches has no bound"
-        )
+    _check_one_friction(trace, mu)
     p = car.params.vehicle
     end = float(trace["t"].iloc[-1])
     N = int(np.floor((end - braking_start) / DT + 1e-9))
@@ -99,40 +94,72 @@ def energy_bound(
             J += 1e-6 * ca.sumsqr(u_k - w[base - per : base - per + nu])
         map_limit = car.powertrain.regen_limit(z_k[Reduced.u_f] / p.R)
         limit = motor_torque_limit(z_k[Reduced.u_f] / p.R, map_limit, at["P_charge_max"][k])
-        speed = ca.vertcat(z_k[Reduced.u_f], z_next[Reduced.u_f])
-        r, v = z_next[Reduced.r], z_next[Reduced.v]
-        heading = pos_k[2] + 0.5 * DT * (z_k[Reduced.r] + r)
-        mean_psi = 0.5 * (pos_k[2] + heading)
-        u_mean, v_mean = 0.5 * (speed[0] + speed[1]), 0.5 * (z_k[Reduced.v] + v)
-        x_next = pos_k[0] + DT * (u_mean * ca.cos(mean_psi) - v_mean * ca.sin(mean_psi))
-        y_next = pos_k[1] + DT * (u_mean * ca.sin(mean_psi) + v_mean * ca.cos(mean_psi))
-        lateral = -(pos_next[0] - at["x_ref"][k + 1]) * np.sin(course[k + 1]) + (
-            pos_next[1] - at["y_ref"][k + 1]
-        ) * np.cos(course[k + 1])
-        g += [
-            qs,
-            z_next - step(z_k, kappa_k, at["delta"][k], mu),
-            pos_next - ca.vertcat(x_next, y_next, heading),
-            z_next[Reduced.u_f] - at["u_f"][k + 1],
-            lateral,
-            u_k[Input.M_rb] * KN - limit,
-        ]
+        lateral = _lateral(pos_next, at["x_ref"][k + 1], at["y_ref"][k + 1], course[k + 1])
+        g += [qs, z_next - step(z_k, kappa_k, at["delta"][k], mu),
+              pos_next - _pose_next(z_k, pos_k, z_next), z_next[Reduced.u_f] - at["u_f"][k + 1],
+              lateral, u_k[Input.M_rb] * KN - limit]  # fmt: skip
         lbg += [0.0] * (nk + nz + 3) + [-SPEED_TOLERANCE, -deviation_budget, -ca.inf]
         ubg += [0.0] * (nk + nz + 3) + [SPEED_TOLERANCE, deviation_budget, 0.0]
         lbw += [0.0] * nu + [-peak] * nk + [-ca.inf] * (nz + 3)
         ubw += [p.max_friction_torque / KN] * 4 + [ca.inf] + [peak] * nk + [ca.inf] * (nz + 3)
-        row = np.searchsorted(trace["t"].to_numpy(), times[k] - 1e-9)
-        guess_u = np.clip(torques.iloc[min(row, len(torques) - 1)].to_numpy() / KN, 0.0, None)
-        guess_z = [at[name][k + 1] for name in Reduced.names()]
-        w0 += [*guess_u, *np.zeros(nk), *guess_z, at["x"][k + 1], at["y"][k + 1], at["psi"][k + 1]]
+        w0 += _guess(trace, torques, times[k], at, k + 1)
         z_k, pos_k = z_next, pos_next
     nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
+    status, recovered = _solved(nlp, energy, w0, (lbw, ubw), (lbg, ubg))
+    return Bound(recovered, status, N, deviation_budget)
+
+
+def _check_one_friction(trace: pd.DataFrame, mu: float) -> None:
+    """ValueError unless every wheel of the run met the road friction ``mu`` throughout."""
+    wheels = trace[[f"mu_{w}" for w in WHEEL_LABELS]].to_numpy()
+    if not np.all(wheels == mu):
+        raise ValueError(
+            f"the clairvoyant bound takes one friction (mu = {mu}); this run's wheels met "
+            f"{sorted(set(np.unique(wheels).tolist()))}: a road of patches has no bound"
+        )
+
+
+def _lateral(pos: Any, x_ref: float, y_ref: float, course: float) -> Any:
+    """The position's lateral offset [m] from the reference point, normal to its course
+    [rad] (left positive)."""
+    return -(pos[0] - x_ref) * np.sin(course) + (pos[1] - y_ref) * np.cos(course)
+
+
+def _guess(
+    trace: pd.DataFrame, torques: pd.DataFrame, t: float, at: dict[str, np.ndarray], k: int
+) -> list[float]:
+    """The initial guess of one stage's decisions from the run itself: its commanded torques
+    at ``t`` [kN m, not negative], zero slips, the state and pose of sample ``k``."""
+    row = int(np.searchsorted(trace["t"].to_numpy(), t - 1e-9))
+    guess_u = np.clip(torques.iloc[min(row, len(torques) - 1)].to_numpy() / KN, 0.0, None)
+    guess_z = [at[name][k] for name in Reduced.names()]
+    return [*guess_u, *np.zeros(4), *guess_z, at["x"][k], at["y"][k], at["psi"][k]]
+
+
+def _pose_next(z_k: Any, pos_k: Any, z_next: Any) -> Any:
+    """The car's position [m] and heading [rad] one interval DT on, (x, y, psi), from the
+    pose ``pos_k`` and the states at both ends (trapezoidal yaw, midpoint velocity)."""
+    speed = ca.vertcat(z_k[Reduced.u_f], z_next[Reduced.u_f])
+    r, v = z_next[Reduced.r], z_next[Reduced.v]
+    heading = pos_k[2] + 0.5 * DT * (z_k[Reduced.r] + r)
+    mean_psi = 0.5 * (pos_k[2] + heading)
+    u_mean, v_mean = 0.5 * (speed[0] + speed[1]), 0.5 * (z_k[Reduced.v] + v)
+    x_next = pos_k[0] + DT * (u_mean * ca.cos(mean_psi) - v_mean * ca.sin(mean_psi))
+    y_next = pos_k[1] + DT * (u_mean * ca.sin(mean_psi) + v_mean * ca.cos(mean_psi))
+    return ca.vertcat(x_next, y_next, heading)
+
+
+def _solved(
+    nlp: dict[str, Any], energy: Any, w0: list[float], w_bounds: tuple, g_bounds: tuple
+) -> tuple[str, float]:
+    """ipopt's return status on the bound's NLP from the guess ``w0`` (clipped into its
+    bounds) and the energy [J] its solution recovers."""
     options: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                                "expand": True, "ipopt.max_iter": 500,
                                "ipopt.tol": 1e-8}  # fmt: skip
     solver = ca.nlpsol("energy_bound", "ipopt", nlp, options)
-    w0 = np.clip(np.array(w0, dtype=float), np.array(lbw), np.array(ubw))
-    solution = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-    status = solver.stats()["return_status"]
-    recovered = float(ca.Function("energy", [w], [energy])(solution["x"]))
-    return Bound(recovered, status, N, deviation_budget)
+    (lbw, ubw), (lbg, ubg) = w_bounds, g_bounds
+    x0 = np.clip(np.array(w0, dtype=float), np.array(lbw), np.array(ubw))
+    solution = solver(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    energy_of = ca.Function("energy", [nlp["x"]], [energy])
+    return solver.stats()["return_status"], float(energy_of(solution["x"]))

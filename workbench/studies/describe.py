@@ -56,11 +56,19 @@ def _wheels(values: np.ndarray) -> dict[str, float]:
 
 def describe(car: CarModel, mu: float) -> Description:
     """Compute the figures for ``car`` on a road of friction ``mu``."""
-    vehicle, p = car.vehicle, car.params.vehicle
+    solver = SteadyStateSolver(car.vehicle, car.plant)
     out = Description(mu=mu)
-    bicycle = linear_bicycle(vehicle, mu)
-    solver = SteadyStateSolver(vehicle, car.plant)
+    out.sections["handling"] = _handling(car, mu, solver)
+    out.sections["powertrain"] = _powertrain(car)
+    out.sections["paper manoeuvre at 100 km/h"] = _manoeuvre(car, mu, solver)
+    return out
 
+
+def _handling(car: CarModel, mu: float, solver: SteadyStateSolver) -> list[Figure]:
+    """The car's handling: wheel loads, cornering stiffnesses, understeer and its speed, the
+    yaw-rate gain of the linear bicycle beside the 8-DOF model's."""
+    vehicle, p = car.vehicle, car.params.vehicle
+    bicycle = linear_bicycle(vehicle, mu)
     neutral = abs(bicycle.K_us) * KMH_100**2 / p.L < NEUTRAL_TOLERANCE
     if neutral:
         speed_fig = Figure(
@@ -80,7 +88,7 @@ def describe(car: CarModel, mu: float) -> Description:
     small_delta = 1e-3
     nonlinear_gain = solver.at_steer(KMH_100, small_delta, mu).x[2] / small_delta
     linear_gain = bicycle.yaw_rate_gain(KMH_100)
-    out.sections["handling"] = [
+    return [
         Figure("static wheel loads", _wheels(vehicle.Fz_static), "N"),
         Figure("front axle cornering stiffness", round(bicycle.C_front, 1), "N/rad"),
         Figure("rear axle cornering stiffness", round(bicycle.C_rear, 1), "N/rad"),
@@ -101,14 +109,18 @@ def describe(car: CarModel, mu: float) -> Description:
         ),
     ]
 
-    R = p.R
+
+def _powertrain(car: CarModel) -> list[Figure]:
+    """The powertrain at 100 km/h: the motor's speed, its regenerative torque and power, the
+    battery and its charge-power limit."""
+    R = car.params.vehicle.R
     omega_wheel = KMH_100 / R
     M_rb_max = float(car.powertrain.regen_limit(omega_wheel))
     P_elec = float(car.powertrain.motor_power(M_rb_max, omega_wheel))
     battery = car.params.battery
     P_charge = float(car.powertrain.battery(0.0, battery.soc_initial)[3])
     motor_rpm = car.params.motor.gear_ratio * omega_wheel * 30 / np.pi
-    out.sections["powertrain"] = [
+    return [
         Figure("motor speed at 100 km/h", round(motor_rpm, 1), "rpm"),
         Figure("max regen torque at the wheels, 100 km/h", round(M_rb_max, 1), "N m"),
         Figure("max regen force at the wheels, 100 km/h", round(M_rb_max / R, 1), "N"),
@@ -126,6 +138,11 @@ def describe(car: CarModel, mu: float) -> Description:
         ),
     ]
 
+
+def _manoeuvre(car: CarModel, mu: float, solver: SteadyStateSolver) -> list[Figure]:
+    """The paper's turn at 100 km/h: its steady state, wheel loads and each axle's braking
+    force available while it holds its side force."""
+    vehicle, p = car.vehicle, car.params.vehicle
     a_y = PAPER_LATERAL_FRACTION * mu * p.g
     steady = solver.at_lateral_acceleration(KMH_100, a_y, mu)
     sig = car.plant.signals(steady.x, np.r_[0, 0, 0, 0, -steady.drive_torque], steady.delta, mu)
@@ -150,5 +167,4 @@ def describe(car: CarModel, mu: float) -> Description:
                 f"friction ellipse would give {ellipse:.0f} N",
             )
         )
-    out.sections["paper manoeuvre at 100 km/h"] = manoeuvre
-    return out
+    return manoeuvre
