@@ -11,13 +11,14 @@ measured here and now, never asserted.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import subprocess
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from importlib.metadata import version
 from pathlib import Path
 
@@ -216,7 +217,22 @@ def _study_wall_s(runs: list, jobs: int) -> float:
 StudyWall = Callable[[Path, int], float]  # a study file's whole `workbench run` [s] on n workers
 
 
-def simulation_figures(car: CarModel, root: Path, whole_study: StudyWall) -> dict[str, float]:
+@dataclass(frozen=True)
+class StudyTimes:
+    """The simulator's real-time factor and the studies' wall times [s], with their run
+    counts (:func:`simulation_figures`); NaN where not timed (``--no-studies``)."""
+
+    sim_realtime_factor: float = math.nan
+    paper_study_runs: float = math.nan
+    paper_study_wall_s: float = math.nan  # its runs on 2 workers
+    compare_study_runs: float = math.nan
+    compare_study_wall_s: float = math.nan  # its runs on 2 workers
+    sweep_runs: float = math.nan
+    sweep_1_worker_s: float = math.nan  # :data:`SWEEP` run whole: runs, C column, report
+    sweep_2_workers_s: float = math.nan
+
+
+def simulation_figures(car: CarModel, root: Path, whole_study: StudyWall) -> StudyTimes:
     """The simulator's real-time factor (scenario 2, phased_regen, median of 3 runs), the wall
     times [s] of the paper and compare studies' runs on 2 workers, and of :data:`SWEEP` run
     whole (``whole_study``: its runs, its C column, its report) on 1 and on 2 workers, after
@@ -225,30 +241,24 @@ def simulation_figures(car: CarModel, root: Path, whole_study: StudyWall) -> dic
     simulator = Simulator(car, SimulationSettings())
     driver = resolve_driver(car, paper_scenario_2())
     walls = [simulator.run(driver, spec.build(car, spec.tuning())).wall_time_s for _ in range(3)]
-    factor = paper_scenario_2().duration / float(np.median(walls))
     paper = load_study(root / "studies" / "paper.yaml").runs
     compare = load_study(root / "studies" / "compare.yaml").runs
-    figures = {
-        "sim_realtime_factor": factor,
-        "paper_study_runs": len(paper),
-        "paper_study_wall_s": _study_wall_s(paper, 2),
-        "compare_study_runs": len(compare),
-        "compare_study_wall_s": _study_wall_s(compare, 2),
-    }
+    paper_s, compare_s = _study_wall_s(paper, 2), _study_wall_s(compare, 2)
     with tempfile.TemporaryDirectory() as tmp:
         sweep = Path(tmp) / "sweep.yaml"
         sweep.write_text(SWEEP)
         whole_study(sweep, 2)  # the C packages built, if the cache has not got them
-        return figures | {
-            "sweep_runs": len(load_study(sweep).runs),
-            "sweep_1_worker_s": whole_study(sweep, 1),
-            "sweep_2_workers_s": whole_study(sweep, 2),
-        }
-
-
-UNTIMED = ("sim_realtime_factor", "paper_study_runs", "paper_study_wall_s",
-           "compare_study_runs", "compare_study_wall_s", "sweep_runs", "sweep_1_worker_s",
-           "sweep_2_workers_s")  # fmt: skip
+        one, two = whole_study(sweep, 1), whole_study(sweep, 2)
+        return StudyTimes(
+            sim_realtime_factor=paper_scenario_2().duration / float(np.median(walls)),
+            paper_study_runs=len(paper),
+            paper_study_wall_s=paper_s,
+            compare_study_runs=len(compare),
+            compare_study_wall_s=compare_s,
+            sweep_runs=len(load_study(sweep).runs),
+            sweep_1_worker_s=one,
+            sweep_2_workers_s=two,
+        )
 
 
 def run_bench(
@@ -271,7 +281,6 @@ def run_bench(
         controllers[entry.name] = figures | {"family": entry.controller, "tuning": entry.tuning}
     if progress and whole_study:
         progress("simulation and studies")
-    timed = (simulation_figures(car, root, whole_study) if whole_study
-             else dict.fromkeys(UNTIMED, float("nan")))  # fmt: skip
+    timed = asdict(simulation_figures(car, root, whole_study) if whole_study else StudyTimes())
     figures = {"controllers": controllers, "repeats": repeats, **timed}
     return figures | {"machine": machine(), "notes": {e.name: e.note for e in entries()}}
