@@ -87,77 +87,51 @@ class Target:
                 f"(target {relation} {self.limit:g})")  # fmt: skip
 
 
+def _step_us(label: str, entry: str, median: float, worst: float) -> tuple[Target, Target]:
+    """Entry ``entry``'s C step within ``median`` and ``worst`` µs (its per-sample minima's
+    median and maximum)."""
+    return (Target(f"{label}, median [µs]", lambda f: _c(f, entry, "median"), median),
+            Target(f"{label}, max [µs]", lambda f: _c(f, entry, "max"), worst))  # fmt: skip
+
+
+def _mean_instructions(label: str, entry: str, limit: float) -> Target:
+    """Entry ``entry``'s C step within ``limit`` instructions per step on average."""
+    return Target(f"{label}, instructions per step (mean)", lambda f: _instructions(f, entry),
+                  limit)  # fmt: skip
+
+
+def _ipopt_speed_up(label: str, entry: str) -> Target:
+    """Entry ``entry``'s C step at least 100x faster than ipopt to convergence (medians)."""
+    return Target(f"{label} vs Python ipopt to convergence, speed-up [x]",
+                  lambda f: _ratio(f, "nmpc_ipopt", "python_us", entry, "c_us"), 100.0,
+                  at_most=False)  # fmt: skip
+
+
 # issue 15's targets on the C steps' per-sample minima over the replays, then those of the
 # issues named
 TARGETS: tuple[Target, ...] = (
-    Target("NMPC RTI in C (horizon 20, qrqp), median [µs]",
-           lambda f: _c(f, "nmpc_rti", "median"),
-           200.0, at_most=True),
-    Target("NMPC RTI in C (horizon 20, qrqp), max [µs]",
-           lambda f: _c(f, "nmpc_rti", "max"),
-           1000.0, at_most=True),
-    Target("NMPC RTI in C (horizon 20, condensed, DAQP), median [µs]",
-           lambda f: _c(f, "nmpc_rti_daqp", "median"),
-           200.0, at_most=True),
-    Target("NMPC RTI in C (horizon 20, condensed, DAQP), max [µs]",
-           lambda f: _c(f, "nmpc_rti_daqp", "max"),
-           1000.0, at_most=True),
-    Target("NMPC RTI in C (horizon 20, HPIPM), median [µs]",
-           lambda f: _c(f, "nmpc_rti_hpipm", "median"),
-           200.0, at_most=True),
-    Target("NMPC RTI in C (horizon 20, HPIPM), max [µs]",
-           lambda f: _c(f, "nmpc_rti_hpipm", "max"),
-           1000.0, at_most=True),
-    Target("NMPC RTI in C (qrqp) vs Python ipopt to convergence, speed-up [x]",
-           lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti", "c_us"),
-           100.0, at_most=False),
-    Target("NMPC RTI in C (HPIPM) vs Python ipopt to convergence, speed-up [x]",
-           lambda f: _ratio(f, "nmpc_ipopt", "python_us", "nmpc_rti_hpipm", "c_us"),
-           100.0, at_most=False),
-    Target("two-stage in C, median [µs]",
-           lambda f: _c(f, "two_stage", "median"),
-           10.0, at_most=True),
-    Target("two-stage in C, max [µs]",
-           lambda f: _c(f, "two_stage", "max"),
-           100.0, at_most=True),
-    Target("SDRE in C, median [µs]",
-           lambda f: _c(f, "sdre", "median"),
-           5.0, at_most=True),
-    Target("SDRE in C, max [µs]",
-           lambda f: _c(f, "sdre", "max"),
-           50.0, at_most=True),
-    Target("VSE (EKF step) in C, median [µs]",
-           lambda f: _c(f, "vse", "median"),
-           20.0, at_most=True),
-    Target("every C step, p99 / median (the largest) [x]",
-           _worst_p99_ratio,
-           2.0, at_most=True),
+    *_step_us("NMPC RTI in C (horizon 20, qrqp)", "nmpc_rti", 200.0, 1000.0),
+    *_step_us("NMPC RTI in C (horizon 20, condensed, DAQP)", "nmpc_rti_daqp", 200.0, 1000.0),
+    *_step_us("NMPC RTI in C (horizon 20, HPIPM)", "nmpc_rti_hpipm", 200.0, 1000.0),
+    _ipopt_speed_up("NMPC RTI in C (qrqp)", "nmpc_rti"),
+    _ipopt_speed_up("NMPC RTI in C (HPIPM)", "nmpc_rti_hpipm"),
+    *_step_us("two-stage in C", "two_stage", 10.0, 100.0),
+    *_step_us("SDRE in C", "sdre", 5.0, 50.0),
+    Target("VSE (EKF step) in C, median [µs]", lambda f: _c(f, "vse", "median"), 20.0),
+    Target("every C step, p99 / median (the largest) [x]", _worst_p99_ratio, 2.0),
     # issue 24's instruction targets: the µs targets at each package's throughput before it
-    Target("NMPC RTI in C (horizon 20, qrqp), instructions per step (mean)",
-           lambda f: _instructions(f, "nmpc_rti"),
-           2.8e6, at_most=True),
-    Target("NMPC RTI in C (horizon 20, condensed, DAQP), instructions per step (mean)",
-           lambda f: _instructions(f, "nmpc_rti_daqp"),
-           2.8e6, at_most=True),
-    Target("two-stage in C, instructions per step (mean)",
-           lambda f: _instructions(f, "two_stage"),
-           105e3, at_most=True),
-    Target("SDRE in C, instructions per step (mean)",
-           lambda f: _instructions(f, "sdre"),
-           38e3, at_most=True),
-    Target("VSE (EKF step) in C, instructions per step (mean)",
-           lambda f: _instructions(f, "vse"),
-           90e3, at_most=True),
+    _mean_instructions("NMPC RTI in C (horizon 20, qrqp)", "nmpc_rti", 2.8e6),
+    _mean_instructions("NMPC RTI in C (horizon 20, condensed, DAQP)", "nmpc_rti_daqp", 2.8e6),
+    _mean_instructions("two-stage in C", "two_stage", 105e3),
+    _mean_instructions("SDRE in C", "sdre", 38e3),
+    _mean_instructions("VSE (EKF step) in C", "vse", 90e3),
     # issue 36's: the brake ECU's local controllers within 20 k instructions per 10 ms sample
     Target("brake ECU in C, instructions per 10 ms (two cycles, the largest cycle's)",
-           lambda f: 2 * _max_instructions(f, BRAKE_ECU),
-           20e3, at_most=True),
+           lambda f: 2 * _max_instructions(f, BRAKE_ECU), 20e3),
     Target("the compare study's runs on 2 workers, wall [s]",
-           lambda f: f["compare_study_wall_s"],
-           30.0, at_most=True),
+           lambda f: f["compare_study_wall_s"], 30.0),
     Target("a 36-run sweep of 20-s runs with its C column, 2 workers vs 1, speed-up [x]",
-           lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"],
-           1.8, at_most=False),
+           lambda f: f["sweep_1_worker_s"] / f["sweep_2_workers_s"], 1.8, at_most=False),
 )  # fmt: skip
 
 

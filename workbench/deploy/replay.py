@@ -184,11 +184,12 @@ class CColumn:
                  progress: Callable[[str], None]) -> None:  # fmt: skip
         self.specs, self.folder, self.progress = specs, folder, progress
         self.started: dict[Path, Future[Replayed]] = {}
+        if pool is None:  # prepared at :meth:`finish`, in this process
+            return
         for spec in replayed_runs(specs):
-            if pool is not None:
-                future = pool.submit(_prepared, spec, self._trace(spec))
-                future.add_done_callback(lambda _: progress("recorded"))
-                self.started[self._trace(spec)] = future
+            trace = self._trace(spec)
+            self.started[trace] = pool.submit(_prepared, spec, trace)
+            self.started[trace].add_done_callback(lambda _: progress("recorded"))
 
     def _trace(self, spec: RunSpec) -> Path:
         """Where ``spec``'s run is recorded for its controller and tuning (two tuning names

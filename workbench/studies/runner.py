@@ -26,15 +26,18 @@ from workbench.studies.rows import BOUND_COLUMNS, SUMMARY_COLUMNS, labelled_row
 from workbench.studies.store import SET_ASIDE, BrokenRunError, read_row, set_aside
 
 
+def _relabelled(row: dict[str, object], spec: RunSpec) -> dict[str, object]:
+    """A run's row under ``spec``'s labels: the labels are the study's, not the run's (the
+    same run may be in another study, or under two tuning names of this one)."""
+    return row | labelled_row(spec, str(row["status"]), str(row["reason"]))
+
+
 def finished_row(spec: RunSpec, runs_dir: Path) -> dict[str, object] | None:
     """The stored summary row of a run that has ended, under ``spec``'s labels (None where it
     has none); :class:`~workbench.studies.store.BrokenRunError` where it does not read back
     whole."""
     row = read_row(runs_dir, spec.run_id)
-    if row is None:
-        return None
-    # the labels are the study's, not the run's: the same run may be in another study
-    return row | labelled_row(spec, str(row["status"]), str(row["reason"]))
+    return None if row is None else _relabelled(row, spec)
 
 
 def _stored_rows(
@@ -54,9 +57,7 @@ def _stored_rows(
                 on_set_aside(f"{exc}: set aside in {runs_dir / SET_ASIDE}, the run runs again")
                 read[spec.run_id] = None
         row = read[spec.run_id]
-        # the labels are the study's, not the run's: the same run may be in another study
-        rows.append(None if row is None else row | labelled_row(spec, str(row["status"]),
-                                                                str(row["reason"])))  # fmt: skip
+        rows.append(None if row is None else _relabelled(row, spec))
     return rows
 
 
@@ -106,7 +107,7 @@ def run_all(
         if rows[i] is None:  # a duplicate of a run above: its row, under this spec's labels
             source = rows[first[spec.run_id]]
             assert source is not None  # the first spec of each content address has its row
-            duplicate = source | labelled_row(spec, str(source["status"]), str(source["reason"]))
+            duplicate = _relabelled(source, spec)
             rows[i] = duplicate
             if on_done:
                 on_done(duplicate)
