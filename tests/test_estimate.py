@@ -5,6 +5,7 @@ estimate's inputs fixed here, not the clock."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import textwrap
@@ -15,10 +16,6 @@ import yaml
 
 from controllers.registry import CONTROLLERS
 from workbench.studies.estimate import (
-    CAR_SETUP_S,
-    CLIENT_START_S,
-    FIGURE_S,
-    WORKER_START_S,
     Measured,
     estimated_wall_s,
     measured_costs,
@@ -43,6 +40,29 @@ information:
   truth: {}
   estimated: {state: estimated}
 """
+
+
+# the estimate's model constants, set to round values wherever they are read, so that a test's
+# expected figure is worked by hand from these, not recomputed with the module's own values
+ROUND = {"SAMPLE_US": 200.0, "VSE_STEP_US": 300.0, "WORKER_START_S": 7.0, "CAR_SETUP_S": 0.5,
+         "CLIENT_START_S": 3.0, "FIGURE_S": 0.25, "NEW_CAR_S": 4.0}  # fmt: skip
+# each family's step [µs] and cold build [s] at every tuning
+ROUND_FAMILY = {"friction_only": (0.0, 0.5), "phased_regen": (0.0, 0.5), "sdre": (0.0, 5.0)}
+
+
+@pytest.fixture
+def round_costs(monkeypatch):
+    from workbench.deploy import replay
+    from workbench.search import fitting
+    from workbench.studies import estimate
+
+    for module in (estimate, fitting, replay):
+        for name, value in ROUND.items():
+            if hasattr(module, name):
+                monkeypatch.setattr(module, name, value)
+    for family, (step, build) in ROUND_FAMILY.items():
+        costs = {"step_us": lambda _t, us=step: us, "build_s": lambda _t, s=build: s}
+        monkeypatch.setitem(CONTROLLERS, family, dataclasses.replace(CONTROLLERS[family], **costs))
 
 
 def _stored(folder, name, controller, info_state, wall_s, duration, status="ok"):
@@ -74,30 +94,34 @@ def test_the_calibration_is_the_median_cost_per_sample_of_the_ok_runs_by_kind(me
 
 
 def test_the_estimate_adds_the_measured_runs_the_builds_the_starts_and_the_figures(
-    measured, tmp_path
+    measured, tmp_path, round_costs
 ):
+    """With the model's constants and the families' costs round (:data:`ROUND`), the estimate
+    is the sum worked by hand below."""
     path = tmp_path / "study.yaml"
     path.write_text(textwrap.dedent(STUDY))
     specs = load_study(path).runs
-    # truth runs once per scenario and tuning; estimated ones as well (one seed): 12 runs
+    # 2 scenarios x (friction_only, SDRE Q1, SDRE Q2) x (truth, estimated): 12 runs
     assert len(specs) == 12
-    samples = {"a": 400, "b": 200}
-    cost = {("friction_only", False): 100e-6, ("sdre", False): 1000e-6,
-            ("sdre", True): 3000e-6, ("friction_only", True): None}  # fmt: skip
-    for spec in specs:
-        kind = (spec.controller, spec.information.uses_estimator)  # no driver steers
-        if cost[kind] is not None:
-            assert run_s(spec, measured) == pytest.approx(samples[spec.scenario.name] * cost[kind])
-    runs = sum(run_s(spec, measured) for spec in specs)
-    sdre = CONTROLLERS["sdre"]
-    build = sum(sdre.build_s(sdre.tuning.model_validate(sdre.presets[t])) for t in ("Q1", "Q2"))
-    build += CONTROLLERS["friction_only"].build_s(CONTROLLERS["friction_only"].tuning())
-    # each configuration runs 4 times (2 scenarios x 2 conditions): each of 2 workers builds it
-    figures = 6 * 2 + 2  # per scenario, and one estimation figure per scenario and condition
-    # one car: each of the 2 workers builds its closed loop once
-    want = (runs + 2 * build + 2 * CAR_SETUP_S) / 2 + CLIENT_START_S + WORKER_START_S
-    want += FIGURE_S * figures
+    # the runs [s], scenario a (400 samples) + b (200): friction_only measured at 100 µs,
+    # estimated not measured: the model's 200 µs loop + 0 step + 300 µs VSE; SDRE measured at
+    # 1000 µs, estimated at 3000 µs, two tunings each
+    runs = 0.06 + 0.3 + 2 * 0.6 + 2 * 1.8
+    # each configuration's 4 runs meet both workers: 2 builds of 0.5 s, 5 s and 5 s; one car,
+    # built by both workers at 0.5 s
+    builds = 2 * (0.5 + 5.0 + 5.0) + 2 * 0.5
+    # 6 figures per scenario and one estimation figure per scenario: 14 at 0.25 s
+    want = (runs + builds) / 2 + 7.0 + 3.0 + 14 * 0.25
+    assert want == pytest.approx(27.08)
     assert estimated_wall_s(specs, 2, measured) == pytest.approx(want)
+    assert run_s(next(s for s in specs if s.controller == "friction_only"
+                      and s.information.uses_estimator and s.scenario.name == "a")) == (
+        pytest.approx(0.2))  # fmt: skip
+    # one run on one worker, which is the client's own: its run (400 x 100 µs), its build
+    # and its car's (0.5 s each), no worker start, the client's 3 s, 6 figures at 0.25 s
+    first = next(s for s in specs if s.controller == "friction_only" and s.scenario.name == "a"
+                 and not s.information.uses_estimator)  # fmt: skip
+    assert estimated_wall_s([first], 1, measured) == pytest.approx(0.04 + 1.0 + 3.0 + 1.5)
     # the calibration moves the estimate: without it the model's costs hold
     assert estimated_wall_s(specs, 2) != pytest.approx(want)
 
@@ -154,13 +178,13 @@ def test_a_run_timed_whole_costs_its_whole_time_without_its_builds(tmp_path):
                                                  "friction_drop"}  # fmt: skip
 
 
-def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp_path):
+def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp_path, round_costs):
     """The paper fit's free gear ratio makes every candidate a new car: each batch's
     candidates compile their car and controllers (the models' cold builds, or what this fit
     measured per run before), shared out over the workers; with the steering level alone free
     the car is the study's, built once per worker and batch."""
     from workbench.search.fit_load import load_fit
-    from workbench.search.fitting import NEW_CAR_S, _batches, estimated_fit_s
+    from workbench.search.fitting import _batches, estimated_fit_s
 
     open_loop = {"sdre": 500.0, "friction_only": 100.0, "phased_regen": 150.0}
     measured = Measured({(f, False, "open loop"): us for f, us in open_loop.items()}, {}, 0.2)
@@ -173,16 +197,15 @@ def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp
     # the whole study at both: each one batch
     assert len(batches) == 1 + 1 + generations + 1 + 1 + 2
     assert sum(k for k, _ in batches) == 1 + n + loaded.fit.optimiser.evaluations + 1 + n + 2
-    want = again = CLIENT_START_S
+    # the client's start 3 s; per batch a worker start of 7 s and per candidate its runs and,
+    # cold, a new car (4 s) and each configuration's build (5 s an SDRE, 0.5 s another)
+    want = again = 3.0
     for candidates, specs in batches:
-        configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)): s for s in specs}
-        cold = NEW_CAR_S + sum(
-            CONTROLLERS[s.controller].build_s(CONTROLLERS[s.controller].tuning(**s.tuning))
-            for s in configs.values()
-        )
+        configs = {(s.controller, json.dumps(s.tuning, sort_keys=True)) for s in specs}
+        cold = 4.0 + sum(5.0 if family == "sdre" else 0.5 for family, _ in configs)
         runs = sum(run_s(s, measured) for s in specs)
-        want += candidates * (runs + cold) / 2 + WORKER_START_S
-        again += candidates * (runs + 2.0 * len(specs)) / 2 + WORKER_START_S
+        want += candidates * (runs + cold) / 2 + 7.0
+        again += candidates * (runs + 2.0 * len(specs)) / 2 + 7.0
     assert estimated_fit_s(loaded, 2, measured) == pytest.approx(want)
     assert estimated_fit_s(loaded, 2, measured, own) == pytest.approx(again)
     data = yaml.safe_load((ROOT / "studies" / "fits" / "paper.yaml").read_text())
@@ -190,11 +213,11 @@ def test_a_fit_whose_parameters_change_the_car_builds_it_for_every_candidate(tmp
     data["parameters"] = {"steering": data["parameters"]["steering"]}  # the scenario's only
     (tmp_path / "steering.yaml").write_text(yaml.safe_dump(data))
     steering = load_fit(tmp_path / "steering.yaml")
-    new_cars = sum(k for k, _ in _batches(steering)) * NEW_CAR_S / 2
+    new_cars = sum(k for k, _ in _batches(steering)) * 4.0 / 2
     assert estimated_fit_s(steering, 2, measured) < want - new_cars
 
 
-def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypatch):
+def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypatch, round_costs):
     """A family's replays cost their measured build (where the cache has not got its
     package) and replay cost per sample, read from an earlier study's c_replay.json."""
     from workbench.deploy import replay
@@ -216,14 +239,10 @@ def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypa
         ("Q1", "a", "truth"),
         ("Q2", "a", "truth"),
     ]  # a and b brake alike: the first
-    sdre = CONTROLLERS["sdre"]
-    prepare = sum(
-        12.0
-        + run_s(s, measured)
-        + 2 * sdre.build_s(sdre.tuning.model_validate(s.tuning))
-        + CAR_SETUP_S
-        for s in chosen
-    )
+    # per replayed run: its package's measured build (12 s), its run at the measured 500 µs a
+    # sample (400 samples), the SDRE's build in both processes (5 s each) and a car (0.5 s)
+    prepare = sum(12.0 + run_s(s, measured) + 2 * 5.0 + 0.5 for s in chosen)
+    assert prepare == pytest.approx(2 * 22.7)
     # the builds and recordings share the workers with the runs (whose start they pay), the
     # two replays take a core each where there are two
     one = replay.REPEATS * 400 * 15.0e-6
@@ -232,7 +251,7 @@ def test_the_c_column_costs_what_this_machine_measured_for_it(tmp_path, monkeypa
     assert replay.estimated_replay_s(specs, 2, measured, [earlier]) == pytest.approx(want)
     # with no run to do, the workers start for the C column alone
     alone = replay.estimated_replay_s(specs, 2, measured, [earlier], runs_beside=False)
-    assert alone == pytest.approx(want + WORKER_START_S)
+    assert alone == pytest.approx(want + 7.0)
 
 
 def test_a_run_driven_in_a_way_not_yet_measured_costs_its_family_s_dearest_measured_kind():
