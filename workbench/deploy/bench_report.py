@@ -38,30 +38,47 @@ def ecu() -> Ecu:
     return Ecu.model_validate(yaml.safe_load((Path(__file__).parent / "ecu.yaml").read_text()))
 
 
+NAN = float("nan")
+
+
+def _entry(figures: dict, name: str) -> dict:
+    """Entry ``name``'s figures; none where the bench did not run it."""
+    return figures["controllers"].get(name, {})
+
+
 def _c(figures: dict, name: str, stat: str) -> float:
-    return figures["controllers"][name]["c_us"][stat]
+    """Statistic ``stat`` of entry ``name``'s C step [µs] (NaN: not run, or no C)."""
+    c_us = _entry(figures, name).get("c_us")
+    return c_us[stat] if c_us else NAN
 
 
 def _instructions(figures: dict, name: str) -> float:
     """The mean instructions per step of entry ``name``'s package (NaN: not counted)."""
-    counted = figures["controllers"][name].get("instructions")
-    return counted["mean"] if counted else float("nan")
+    counted = _entry(figures, name).get("instructions")
+    return counted["mean"] if counted else NAN
 
 
 def _max_instructions(figures: dict, name: str) -> float:
     """The most instructions of any step of entry ``name``'s package (NaN: not counted)."""
-    counted = figures["controllers"][name].get("instructions")
-    return counted["max"] if counted else float("nan")
+    counted = _entry(figures, name).get("instructions")
+    return counted["max"] if counted else NAN
 
 
 def _ratio(figures: dict, slow: str, slow_kind: str, fast: str, fast_kind: str) -> float:
-    c = figures["controllers"]
-    return c[slow][slow_kind]["median"] / c[fast][fast_kind]["median"]
+    """The median of ``slow``'s ``slow_kind`` over that of ``fast``'s ``fast_kind`` (NaN where
+    either was not measured)."""
+    numerator, denominator = (
+        _entry(figures, slow).get(slow_kind),
+        _entry(figures, fast).get(fast_kind),
+    )
+    return numerator["median"] / denominator["median"] if numerator and denominator else NAN
 
 
 def _worst_p99_ratio(figures: dict) -> float:
-    return max(f["c_us"]["p99"] / f["c_us"]["median"]
-               for f in figures["controllers"].values() if f["c_us"])  # fmt: skip
+    """The largest p99 / median of the C steps (NaN: none replayed)."""
+    ratios = [f["c_us"]["p99"] / f["c_us"]["median"] for f in figures["controllers"].values()
+              if f["c_us"]]  # fmt: skip
+    return max(ratios, default=NAN)
 
 
 @dataclass(frozen=True)
