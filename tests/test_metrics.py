@@ -83,3 +83,35 @@ def test_saturation_time_sideslip_yaw_error_and_solve_times():
 def test_deviation_at_20_s_is_empty_for_a_shorter_run():
     tr = with_deviation(synthetic(n=601), 0.01)
     assert np.isnan(run_metrics(tr, braking_start=3.0, sample_time=0.01)["deviation_20s_m"])
+
+
+def test_braking_split_on_a_trace_with_known_torques(params):
+    """The paper-evidence columns on a hand-made trace: coasting for 4 samples, then braking
+    from (u_f, v) = (20, 1) m/s to (10, 0.5): the kinetic energy dropped is m (401 - 100.25) / 2;
+    the motor brakes 600 of the 1600 N m a sample; the left friction brakes 200 N m more than the
+    right; the front-right slip angle's median magnitude (its sign alternates) is 2 degrees;
+    the envelope is the tyre's at that slip angle and the median friction."""
+    from models.tyre import MagicFormulaTyre
+    from workbench.sim.metrics import BRAKING_SPLIT_METRICS, braking_split_metrics
+
+    n, coasting = 10, 4
+    braking = np.arange(n) >= coasting
+    alpha = np.radians([9.0, 9.0, 9.0, 9.0, 1.0, -2.0, 3.0, -2.0, 2.5, -1.5])
+    trace = pd.DataFrame({
+        "decel_cmd": np.where(braking, 2.0, 0.0),
+        "u_f": np.r_[np.full(coasting, 25.0), np.linspace(20.0, 10.0, n - coasting)],
+        "v": np.r_[np.zeros(coasting), np.linspace(1.0, 0.5, n - coasting)],
+        "M_rb": np.where(braking, 600.0, 0.0),
+        "M_fr1l": 400.0, "M_fr2l": 200.0, "M_fr1r": 300.0, "M_fr2r": 100.0,
+        "alpha_1r": alpha, "mu_1r": np.r_[np.full(coasting, 0.9), [0.3] * 4, [0.35, 0.4]],
+    })  # fmt: skip
+    drop = 0.5 * params.vehicle.m * (20.0**2 + 1.0**2 - 10.0**2 - 0.5**2)
+    split = braking_split_metrics(trace, 0.5 * drop, params)
+    assert split["braking_share_of_ke"] == pytest.approx(0.5, rel=1e-12)
+    assert split["motor_share"] == pytest.approx(600.0 / 1600.0, rel=1e-12)
+    assert split["friction_left_minus_right_Nm"] == pytest.approx(200.0, rel=1e-12)
+    assert split["front_slip_angle_deg"] == pytest.approx(2.0, rel=1e-12)
+    envelope = MagicFormulaTyre(params.tyre).combined_envelope(np.radians(2.0), 0.3)
+    assert split["front_envelope"] == pytest.approx(envelope, rel=1e-12)
+    coast = braking_split_metrics(trace.assign(decel_cmd=0.0), 1e3, params)
+    assert list(coast) == list(BRAKING_SPLIT_METRICS) and all(np.isnan(list(coast.values())))

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from models.powertrain import Battery, powertrain_functions
 
 
-@pytest.fixture(scope="module")
+# per test, not per module (building the expressions takes milliseconds): the mutation
+# check maps a test to the model functions it calls, and a module fixture's calls would
+# count for the module's first test only (docs/testing.md)
+@pytest.fixture
 def pt(params):
     return powertrain_functions(params)
 
@@ -69,7 +72,9 @@ def test_electrical_power_is_the_tables_efficiency_times_the_mechanical(params, 
 
 
 @given(P=st.floats(-2e4, 1.2e5), soc=st.floats(0.05, 0.95))
-@settings(max_examples=100, deadline=None)
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 def test_battery_current_solves_the_rint_equation(params, pt, P, soc):
     battery = Battery(params.battery)
     I, dsoc, P_stored, _, V = (float(v) for v in pt.battery(P, soc))

@@ -5,19 +5,22 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from models.smooth import RATIO_BAND
 from models.tyre import MagicFormulaTyre, peak_argument
 
 
-@pytest.fixture(scope="module")
+# per test, not per module (building the expressions takes milliseconds): the mutation
+# check maps a test to the model functions it calls, and a module fixture's calls would
+# count for the module's first test only (docs/testing.md)
+@pytest.fixture
 def tyre(params):
     return MagicFormulaTyre(params.tyre)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def fns(tyre):
     return tyre.functions(n=1)
 
@@ -86,7 +89,9 @@ def test_combined_forces_stay_inside_friction_ellipse(fns, mu):
     alpha=st.floats(-0.5, 0.5),
     mu=st.floats(0.1, 0.9),
 )
-@settings(max_examples=200, deadline=None)
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 def test_combined_reduces_to_pure_slip_and_only_reduces(fns, kappa, alpha, mu):
     Fz = 4000.0
     Fx0, _ = forces(fns, kappa, 0.0, Fz, mu)
@@ -124,7 +129,9 @@ SLIPS = st.one_of(
 
 
 @given(kappa=SLIPS, alpha=SLIPS, mu=st.floats(0.1, 0.9), Fz=st.floats(500.0, 8000.0))
-@settings(max_examples=400, deadline=None)
+@settings(
+    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 def test_sdc_identity(fns, kappa, alpha, mu, Fz):
     C_x1, C_x2, C_y1, C_y2 = (float(v) for v in fns["tyre_sdc"](kappa, alpha, Fz, mu))
     Fx, Fy = forces(fns, kappa, alpha, Fz, mu)
@@ -152,3 +159,103 @@ def test_sdc_limits_at_zero_slip_and_continuity(params, fns):
         inside = np.array([float(v) for v in fns["tyre_sdc"](k_in, a_in, Fz, mu)])
         outside = np.array([float(v) for v in fns["tyre_sdc"](k_out, a_out, Fz, mu)])
         assert inside == pytest.approx(outside, rel=1e-8, abs=1e-12)
+
+
+def _minus_one_over(B, Cw, s):
+    """(cos(Cw atan(B s)) - 1) / s in numpy, as -2 sin^2(y / 2) / s (no cancellation)."""
+    return -2.0 * np.sin(0.5 * Cw * np.arctan(B * s)) ** 2 / s
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.3])
+def test_series_inside_the_band_equal_the_exact_ratios(params, tyre, fns, mu):
+    """Inside |s| < RATIO_BAND the SDC coefficients come from series about s = 0; they equal
+    the exact ratios (F_x0 / kappa, F_x0 (G_xa - 1) / alpha, F_y0 (G_yk - 1) / kappa,
+    F_y0 / alpha; eqs 27-30) evaluated in numpy to rounding: the series' first dropped term is
+    of order (B s)^4 < 1e-14, where a wrong x^2 coefficient shows as (B s)^2, about 1e-8 here.
+    The weights' slopes B_xa (of kappa only) and B_yk (of alpha only) are the model's."""
+    lon, lat, combined = params.tyre.longitudinal, params.tyre.lateral, params.tyre.combined
+    Fz = 4000.0
+    for s in (0.999 * RATIO_BAND, -0.4 * RATIO_BAND):
+        for kappa, alpha in ((s, 0.03), (-0.02, s)):
+            sdc = [float(v) for v in fns["tyre_sdc"](kappa, alpha, Fz, mu)]
+            B_xa, B_yk = (float(v) for v in tyre._weight_slopes(kappa, alpha, mu))
+            Fx0 = _closed_form(kappa, lon.K_per_Fz / (lon.C * mu), lon.C, mu * Fz, lon.E)
+            Fy0 = _closed_form(alpha, lat.K_per_Fz / (lat.C * mu), lat.C, mu * Fz, lat.E)
+            exact = [
+                Fx0 / kappa,
+                Fx0 * _minus_one_over(B_xa, combined.rCx1, alpha),
+                Fy0 * _minus_one_over(B_yk, combined.rCy1, kappa),
+                Fy0 / alpha,
+            ]
+            np.testing.assert_allclose(sdc, exact, rtol=1e-12)
+
+
+def _most_braking_holding(fns, Fy_required, Fz, mu, kappa_pk, alpha_pk):
+    """max -F_x subject to F_y = Fy_required over braking slips and positive slip angles, by
+    SLSQP from a start in the middle of the box: a second solver for ``braking_capacity``."""
+    from scipy.optimize import minimize
+
+    def fx(z):
+        return forces(fns, z[0], z[1], Fz, mu)[0]
+
+    def fy_gap(z):
+        return forces(fns, z[0], z[1], Fz, mu)[1] - Fy_required
+
+    best = minimize(
+        fx,
+        [-0.5 * kappa_pk, 0.5 * alpha_pk],
+        method="SLSQP",
+        bounds=[(-3.0 * kappa_pk, 0.0), (0.0, alpha_pk)],
+        constraints=[{"type": "eq", "fun": fy_gap}],
+        options={"ftol": 1e-12},
+    )
+    assert best.success and abs(fy_gap(best.x)) < 1e-6 * mu * Fz
+    return -best.fun
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.8])
+def test_braking_capacity_is_the_most_braking_that_holds_the_side_force(tyre, fns, mu):
+    """With no side force to hold it is the pure-slip peak mu Fz; with more than the lateral
+    peak, 0; between, the constrained maximum a second solver finds (the scan's kappa step is
+    1 % of the peak slip, where the force is flat to second order: 1e-3 of mu Fz)."""
+    Fz = 4000.0
+    kappa_pk, alpha_pk = (float(v) for v in tyre.peak_slips(mu))
+    assert tyre.braking_capacity(0.0, Fz, mu) == pytest.approx(mu * Fz, rel=1e-4)
+    assert tyre.braking_capacity(1.01 * mu * Fz, Fz, mu) == 0.0
+    previous = mu * Fz
+    for share in (0.3, 0.6, 0.9):
+        capacity = tyre.braking_capacity(share * mu * Fz, Fz, mu)
+        assert capacity == tyre.braking_capacity(-share * mu * Fz, Fz, mu)  # |F_y| counts
+        reference = _most_braking_holding(fns, share * mu * Fz, Fz, mu, kappa_pk, alpha_pk)
+        assert capacity == pytest.approx(reference, abs=1e-3 * mu * Fz)
+        assert capacity < previous  # each newton of side force held costs braking
+        previous = capacity
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.8])
+def test_combined_envelope_is_the_largest_utilisation_over_braking_slips(tyre, fns, mu):
+    """At zero slip angle the longitudinal peak, mu Fz, so 1; otherwise the maximum over kappa
+    in [-1, 0] of |F| / (mu Fz) that a bounded scalar search finds, at least the pure lateral
+    force's share, the same at either sign of alpha and any load (D = mu Fz and B independent
+    of Fz). The envelope is a grid's maximum (step h = 5e-4): below a peak of width kappa_pk by
+    at most about (h / (2 kappa_pk))^2, 4e-4 at mu 0.1 and 7e-6 at 0.8."""
+    from scipy.optimize import minimize_scalar
+
+    kappa_pk, alpha_pk = (float(v) for v in tyre.peak_slips(mu))
+    grid = (5e-4 / (2.0 * kappa_pk)) ** 2
+    assert tyre.combined_envelope(0.0, mu) == pytest.approx(1.0, abs=grid)
+    for alpha in (0.3 * alpha_pk, alpha_pk, 2.0 * alpha_pk):
+        envelope = tyre.combined_envelope(alpha, mu)
+
+        def minus_utilisation(kappa, alpha=alpha):
+            return -np.hypot(*forces(fns, kappa, alpha, 4000.0, mu)) / (mu * 4000.0)
+
+        kappas = np.linspace(-1.0, 0.0, 201)  # a coarse scan brackets the best, then refine
+        k0 = kappas[np.argmin([minus_utilisation(k) for k in kappas])]
+        bounds = (max(k0 - 0.005, -1.0), min(k0 + 0.005, 0.0))
+        best = minimize_scalar(minus_utilisation, bounds=bounds, method="bounded",
+                               options={"xatol": 1e-10})  # fmt: skip
+        assert -best.fun - grid <= envelope <= -best.fun + 1e-12
+        assert envelope >= -minus_utilisation(0.0) - 1e-12
+        assert tyre.combined_envelope(-alpha, mu) == pytest.approx(envelope, rel=1e-12)
+        assert tyre.combined_envelope(alpha, mu, Fz=1500.0) == pytest.approx(envelope, rel=1e-12)
