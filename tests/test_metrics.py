@@ -98,7 +98,7 @@ def test_braking_split_on_a_trace_with_known_torques(params):
     braking = np.arange(n) >= coasting
     alpha = np.radians([9.0, 9.0, 9.0, 9.0, 1.0, -2.0, 3.0, -2.0, 2.5, -1.5])
     trace = pd.DataFrame({
-        "decel_cmd": np.where(braking, 2.0, 0.0),
+        "decel_cmd": np.where(braking, 0.5, 0.0),  # any demand > 0 is braking
         "u_f": np.r_[np.full(coasting, 25.0), np.linspace(20.0, 10.0, n - coasting)],
         "v": np.r_[np.zeros(coasting), np.linspace(1.0, 0.5, n - coasting)],
         "M_rb": np.where(braking, 600.0, 0.0),
@@ -115,3 +115,127 @@ def test_braking_split_on_a_trace_with_known_torques(params):
     assert split["front_envelope"] == pytest.approx(envelope, rel=1e-12)
     coast = braking_split_metrics(trace.assign(decel_cmd=0.0), 1e3, params)
     assert list(coast) == list(BRAKING_SPLIT_METRICS) and all(np.isnan(list(coast.values())))
+    # a demand the car did not follow (no speed lost, no torque): no shares, not infinities
+    still = trace.assign(u_f=20.0, v=1.0, M_rb=0.0, M_fr1l=0.0, M_fr2l=0.0, M_fr1r=0.0, M_fr2r=0.0)
+    held = braking_split_metrics(still, 1e3, params)
+    assert np.isnan(held["braking_share_of_ke"]) and np.isnan(held["motor_share"])
+
+
+def test_deviation_from_each_reference():
+    """The entry line: |y|. The circle the car runs at t = 0: the one its speed and yaw rate
+    give (radius V / r, centre on the left normal of its course atan2(v, u_f) + psi), so a car
+    that keeps its speed and yaw rate stays on it (exact kinematics, either turn direction) and
+    a point 2 m from its start along that normal is 2 m off. The driver's path: the Circle's own
+    distance; without one, a one-line error naming the option."""
+    from workbench.sim.driver import Circle
+
+    n, dt = 401, 0.01
+    t = np.arange(n) * dt
+    for r in (0.1, -0.25):
+        u_f, v, psi0, x0, y0 = 20.0, 1.0, 0.3, 5.0, -3.0
+        speed, course0 = np.hypot(u_f, v), np.arctan2(v, u_f) + psi0
+        course = course0 + r * t
+        x = x0 + speed / r * (np.sin(course) - np.sin(course0))
+        y = y0 - speed / r * (np.cos(course) - np.cos(course0))
+        x[-1] = x0 - 2.0 * np.sin(course0) * np.sign(r)  # 2 m toward the centre from the start
+        y[-1] = y0 + 2.0 * np.cos(course0) * np.sign(r)
+        trace = synthetic(n=n, x=x, y=y, u_f=u_f, v=v, r=r, psi=psi0 + r * t)
+        deviation = with_deviation(trace, dt, "initial_circle")["deviation"].to_numpy()
+        np.testing.assert_allclose(deviation[:-1], 0.0, atol=1e-9)
+        assert deviation[-1] == pytest.approx(2.0, rel=1e-9)
+    lateral = synthetic(n=n, y=lambda t: np.sin(t) - 0.5)
+    np.testing.assert_allclose(with_deviation(lateral, dt, "entry_line")["deviation"],
+                               np.abs(np.sin(t) - 0.5), rtol=1e-12)  # fmt: skip
+    path = Circle(kind="circle", radius_m=50.0, entry_m=30.0)
+    points = synthetic(n=3, x=np.array([0.0, 30.0, 30.0]), y=np.array([3.0, 50.0, 99.0]))
+    np.testing.assert_allclose(with_deviation(points, dt, "driver_path", path)["deviation"],
+                               [3.0, 50.0, 1.0], rtol=1e-12)  # fmt: skip
+    with pytest.raises(ValueError, match="'driver_path' needs the driver's path"):
+        with_deviation(points, dt, "driver_path")
+
+
+def test_yaw_error_is_against_the_reference_from_the_first_braking_sample():
+    """r - r_des (not r + r_des) over the braking phase, its first sample included when the
+    start lies a rounding error above it; p99 of the step times is numpy's; an exactly 0.95
+    utilisation is not saturated."""
+    n, dt = 2001, 0.01
+    r = np.zeros(n)
+    r[1400] = 0.5  # only the phase's first sample errs, by 0.5 - 0.2
+    util = np.full(n, 0.95)
+    util[:10] = 0.96
+    tr = with_deviation(synthetic(r=r, r_des=np.full(n, 0.2), util_1r=util,
+                                  solve_time_us=np.arange(n, dtype=float)), dt)  # fmt: skip
+    start = float(tr["t"].iloc[1400]) + 1e-12
+    m = run_metrics(tr, braking_start=start, sample_time=dt)
+    expected = np.sqrt((0.3**2 + 600 * 0.2**2) / 601)  # 601 samples from t = 14 s to 20 s
+    assert m["yaw_rate_rms_error"] == pytest.approx(expected, rel=1e-12)
+    assert m["solve_time_p99_us"] == pytest.approx(np.percentile(np.arange(n), 99), rel=1e-12)
+    assert m["front_saturated_s"] == pytest.approx(10 * dt, rel=1e-12)
+
+
+def test_a_run_that_ends_before_braking_or_never_solves():
+    """Ended before its braking start: no braking energy and no efficiency, a yaw error of 0
+    over the empty phase; a family without an optimiser (no step times): NaN solve times."""
+    tr = with_deviation(synthetic(n=601, solve_time_us=np.full(601, np.nan)), 0.01)
+    m = run_metrics(tr, braking_start=14.0, sample_time=0.01)
+    assert m["braking_energy_J"] == 0.0 and m["recuperated_energy_J"] == 0.0
+    assert np.isnan(m["regen_efficiency"]) and m["yaw_rate_rms_error"] == 0.0
+    for name in ("solve_time_median_us", "solve_time_p99_us", "solve_time_max_us"):
+        assert np.isnan(m[name])
+
+
+def test_estimation_metrics_on_a_known_estimate():
+    """The estimate's side slip 1 degree off, its yaw rate 0.02 rad/s off, its friction's last
+    estimate, the NEES's mean and the rejected updates' count; NaN without an estimate."""
+    from workbench.sim.metrics import ESTIMATION_METRICS
+
+    n = 500
+    beta = np.radians(2.0)
+    mu_est = np.full(n, np.nan)
+    mu_est[::7] = np.linspace(0.5, 0.31, mu_est[::7].size)
+    estimate = dict(u_f_est=20.0, v_est=20.0 * np.tan(beta + np.radians(1.0)),
+                    r_est=lambda t: 0.1 + 0.02 * np.where(np.arange(t.size) % 2, 1.0, -1.0),
+                    mu_est=mu_est, nees=lambda t: np.arange(t.size) % 5, vse_rejected=lambda t:
+                    (np.arange(t.size) % 50 == 0).astype(float))  # fmt: skip
+    tr = with_deviation(synthetic(n=n, v=20.0 * np.tan(beta), r=0.1, **estimate), 0.01)
+    m = run_metrics(tr, braking_start=2.0, sample_time=0.01)
+    assert m["sideslip_est_rms_deg"] == pytest.approx(1.0, rel=1e-9)
+    assert m["yaw_rate_est_rms"] == pytest.approx(0.02, rel=1e-9)
+    assert m["mu_est_end"] == pytest.approx(0.31, rel=1e-12)
+    assert m["mean_nees"] == pytest.approx(2.0, rel=1e-12)
+    assert m["vse_rejected"] == 10.0
+    truth = run_metrics(with_deviation(synthetic(n=n), 0.01), braking_start=2.0, sample_time=0.01)
+    assert all(np.isnan(truth[name]) for name in ESTIMATION_METRICS)
+
+
+def _segment_distance(px, py, ax, ay, bx, by):
+    """Distance of a point to the segment a-b: the nearer end, or the foot of the normal."""
+    dx, dy = bx - ax, by - ay
+    if dx == dy == 0.0:
+        return float(np.hypot(px - ax, py - ay))
+    s = min(max(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0), 1.0)
+    return float(np.hypot(px - ax - s * dx, py - ay - s * dy))
+
+
+@pytest.mark.parametrize("window", [1, 3])
+def test_path_deviation_equals_a_loop_over_the_windowed_segments(window):
+    """Each point against the reference's segments j within ``window`` samples of its own
+    (max(0, i - w) <= j <= min(n - 2, i + w)), by a plain loop: a coarse random polyline with a
+    repeated point (a car at rest), the car ahead of it by a segment or two; one point alone
+    is its distance to the one reference point."""
+    rng = np.random.default_rng(7)
+    n = 40
+    x_ref, y_ref = np.cumsum(rng.uniform(0.0, 10.0, n)), np.cumsum(rng.normal(0.0, 4.0, n))
+    x_ref[12], y_ref[12] = x_ref[11], y_ref[11]
+    x, y = x_ref + rng.uniform(-5.0, 25.0, n), y_ref + rng.normal(0.0, 3.0, n)
+    loop = [min(_segment_distance(x[i], y[i], x_ref[j], y_ref[j], x_ref[j + 1], y_ref[j + 1])
+                for j in range(max(0, i - window), min(n - 2, i + window) + 1))
+            for i in range(n)]  # fmt: skip
+    np.testing.assert_allclose(path_deviation(x, y, x_ref, y_ref, window), loop, rtol=1e-12)
+    one = path_deviation(x[:1], y[:1], x_ref[:1], y_ref[:1], window)
+    np.testing.assert_allclose(one, np.hypot(x[0] - x_ref[0], y[0] - y_ref[0]), rtol=1e-12)
+    two = path_deviation(x[:2], y[:2], x_ref[:2], y_ref[:2], window)
+    np.testing.assert_allclose(two, loop_two := [
+        _segment_distance(x[i], y[i], x_ref[0], y_ref[0], x_ref[1], y_ref[1]) for i in (0, 1)
+    ], rtol=1e-12)  # fmt: skip
+    assert loop_two != list(np.hypot(x[:2] - x_ref[:2], y[:2] - y_ref[:2]))

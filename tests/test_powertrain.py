@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from models.powertrain import Battery, powertrain_functions
+from models.powertrain import Battery, Motor, powertrain_functions
 
 
 # per test, not per module (building the expressions takes milliseconds): the mutation
@@ -112,3 +112,20 @@ def test_battery_tables_are_interpolated_exactly(params):
     for s, voc, r in zip(params.battery.soc, params.battery.voc, params.battery.r_chg, strict=True):
         assert float(battery.voc(s)) == pytest.approx(voc, rel=1e-12)
         assert float(battery.r_chg(s)) == pytest.approx(r, rel=1e-10)
+
+
+def test_regen_limit_fades_in_as_its_parameter_file_says(params, pt):
+    """powertrain.yaml: the limit is the map's times tanh((omega_m / omega_fade)^2): it starts
+    quadratically (a quarter at half the speed, near standstill), is tanh(1) of the map's
+    curve at omega_fade (about 5 km/h at the wheels) and at least 99 % of it from 10 km/h."""
+    m = params.motor
+    unfaded = Motor(m.model_copy(update={"omega_fade": 1e-9}))  # the map's curve alone
+
+    def share(wheel_speed):
+        return float(pt.regen_limit(wheel_speed)) / float(unfaded.max_regen_torque(wheel_speed))
+
+    slow = 0.02 * m.omega_fade / m.gear_ratio
+    assert share(slow) / share(2.0 * slow) == pytest.approx(0.25, rel=1e-3)
+    assert share(m.omega_fade / m.gear_ratio) == pytest.approx(np.tanh(1.0), rel=1e-9)
+    radius = params.vehicle.R
+    assert share(10.0 / 3.6 / radius) >= 0.99
