@@ -129,3 +129,21 @@ def test_regen_limit_fades_in_as_its_parameter_file_says(params, pt):
     assert share(m.omega_fade / m.gear_ratio) == pytest.approx(np.tanh(1.0), rel=1e-9)
     radius = params.vehicle.R
     assert share(10.0 / 3.6 / radius) >= 0.99
+
+
+def test_internal_resistance_blends_over_its_stated_width(params):
+    """powertrain.yaml: R = R_dis + (R_chg - R_dis) (1 + tanh(P / P_eps)) / 2, P_eps = 200 W:
+    the mean of the two at rest, 88 % of the way to the charge resistance at +P_eps, 12 % at
+    -P_eps, and within 1e-8 of either beyond 10 P_eps."""
+    battery, P_eps, soc = Battery(params.battery), params.battery.P_eps, 0.6
+    r_chg, r_dis = float(battery.r_chg(soc)), float(battery.r_dis(soc))
+    assert r_chg != r_dis
+
+    def towards_charge(P):
+        return (float(battery.resistance(P, soc)) - r_dis) / (r_chg - r_dis)
+
+    assert towards_charge(0.0) == pytest.approx(0.5, rel=1e-12)
+    assert towards_charge(P_eps) == pytest.approx((1 + np.tanh(1.0)) / 2, rel=1e-12)
+    assert towards_charge(-P_eps) == pytest.approx((1 - np.tanh(1.0)) / 2, rel=1e-12)
+    assert towards_charge(10 * P_eps) == pytest.approx(1.0, abs=1e-8)
+    assert towards_charge(-10 * P_eps) == pytest.approx(0.0, abs=1e-8)
