@@ -7,7 +7,7 @@ import pytest
 
 from controllers.base import Command
 from controllers.registry import CONTROLLERS
-from models.layout import Input
+from models.layout import Input, State
 from workbench.sim.closed_loop import Sim
 from workbench.sim.metrics import run_metrics, with_deviation
 from workbench.sim.scenarios import BrakingProfile, Scenario, SteeringProfile, resolve_driver
@@ -230,3 +230,70 @@ def test_a_stop_ends_the_run_below_the_stop_speed(car, simulator):
     u_f = result.trace.u_f.to_numpy()
     assert result.status == "ok" and result.reason.startswith("stopped at t = ")
     assert u_f[-1] < 1.0 <= u_f[-2]
+
+
+class _Counting:
+    """Sample k's command: no torque, k + 1 µs of wall time, k iterations, a fallback every
+    third sample and one statistic k / 2."""
+
+    def reset(self, context):
+        self.k = 0
+
+    def step(self, t, z, reference):
+        k, self.k = self.k, self.k + 1
+        status = "fallback" if k % 3 == 0 else "ok"
+        return Command(np.zeros(5), 1000 * (k + 1), k, status, {"half": k / 2})
+
+
+def test_the_log_keeps_each_samples_command_statistics_and_the_drivers_steer(car, simulator):
+    """The trace holds what the controller reported for each sample (its wall time in µs, its
+    iterations, its statistics as stat_ columns; the statuses beside), and in open loop the
+    steering angle at each sample is the scenario's steer at that time (the rate over a sample
+    is its steer's change over that sample)."""
+    driver = resolve_driver(car, short_scenario(decel=0.0, duration=2.0))
+    result = simulator.run(driver, _Counting())
+    tr = result.trace
+    k = np.arange(len(tr) - 1)  # the last row is the state after the last command
+    np.testing.assert_array_equal(tr.solve_time_us.to_numpy()[k], (k + 1) / 1.0)
+    np.testing.assert_array_equal(tr.iterations.to_numpy()[k], k)
+    np.testing.assert_array_equal(tr.stat_half.to_numpy()[k], k / 2)
+    assert result.controller_status[:4] == ["fallback", "ok", "ok", "fallback"]
+    assert len(result.controller_status) == len(k)
+    steer = np.array([driver.steer(t) for t in tr.t])
+    assert np.ptp(steer) > 0.005  # the steer ramps in from 0.5 s (to 0.0062 rad)
+    np.testing.assert_allclose(tr.delta.to_numpy(), steer, rtol=1e-9, atol=1e-12)
+
+
+def test_a_path_followers_rate_is_what_the_simulator_steers_with(car, simulator):
+    """With a preview driver the steer moves each sample by the rate a fresh follower returns
+    on the logged state (position, heading, speed, steer), replayed sample by sample."""
+    from workbench.sim.driver import PathFollower
+
+    scenario = Scenario.model_validate({
+        "name": "lane", "speed_kmh": 80.0, "mu": 0.3, "duration": 3.0,
+        "driver": {"kind": "preview", "path": {"kind": "lane", "y_m": 1.0}},
+        "braking": {"decel": 0.0, "t_start": 100.0},
+    })  # fmt: skip
+    _, result = run(car, simulator, "friction_only", scenario)
+    tr = result.trace
+    follower, Ts = PathFollower(scenario.driver, car.params.vehicle.L, 0.01), 0.01
+    rates = [follower.rate(row.x, row.y, row.psi, np.hypot(row.u_f, row.v), row.delta)
+             for row in tr.iloc[:-1].itertuples()]  # fmt: skip
+    assert np.abs(rates).max() > 0.01  # it steers toward the lane 1 m to its left
+    np.testing.assert_allclose(np.diff(tr.delta.to_numpy()), np.asarray(rates) * Ts,
+                               rtol=1e-9, atol=1e-12)  # fmt: skip
+
+
+def test_a_steady_start_begins_in_the_solved_turn(car, simulator):
+    """A steady start (ISO 7975's, 5 m/s^2 on a 100 m circle): the run's first state is the
+    steady-state solver's turn, not a straight free roll, and with the steer held the car
+    stays in it (its yaw rate within 0.5 % over the first half second)."""
+    scenario = Scenario.model_validate({"name": "steady", "manoeuvre": {
+        "kind": "iso7975", "radius_m": 100.0, "lateral_accel": 5.0, "decel": 0.0}})  # fmt: skip
+    driver, result = run(car, simulator, "friction_only", scenario)
+    tr = result.trace
+    names = ["u_f", "v", "r"]
+    first = tr[names].iloc[0].to_numpy()
+    np.testing.assert_allclose(first, [driver.x0[State[n]] for n in names], rtol=1e-12)
+    assert first[2] == pytest.approx(np.sqrt(5.0 * 100.0) / 100.0, rel=0.02)  # V / R
+    np.testing.assert_allclose(tr.r[tr.t <= 0.5], first[2], rtol=5e-3)

@@ -239,3 +239,87 @@ def test_path_deviation_equals_a_loop_over_the_windowed_segments(window):
         _segment_distance(x[i], y[i], x_ref[0], y_ref[0], x_ref[1], y_ref[1]) for i in (0, 1)
     ], rtol=1e-12)  # fmt: skip
     assert loop_two != list(np.hypot(x[:2] - x_ref[:2], y[:2] - y_ref[:2]))
+
+
+def test_stretches_and_the_longest():
+    from workbench.sim.metrics import longest_stretch, stretches
+
+    flags = np.array([1, 1, 0, 1, 0, 0, 1, 1, 1], dtype=bool)
+    assert stretches(flags) == [(0, 2), (3, 4), (6, 9)]
+    assert longest_stretch(flags) == 3 and longest_stretch(flags[3:6]) == 1
+    assert stretches(np.zeros(4, dtype=bool)) == [] and longest_stretch(np.zeros(4, bool)) == 0
+
+
+def test_stopping_distance_on_a_known_deceleration(params):
+    """20 m/s until the braking start at 1 s, 5 m/s^2 to 1.25 m/s at 4.75 s, then 1.5 m/s^2 to
+    the stop speed 0.5 m/s at 5.25 s (samples of 1/8 s: every time exact): the distance is the
+    travelled one (closed form) plus 0.5^2 / (2 * 3.25), the last second's mean deceleration
+    being (3.75 - 0.5) / 1; the ideal is 20^2 / (2 mu g) at the friction at the braking start.
+    Not stopped, or stopped no later than the braking start, or without deceleration in the last
+    second: NaN."""
+    from workbench.sim.metrics import STOPPING_METRICS, stopping_metrics
+
+    g = params.vehicle.g
+    t = np.arange(43) / 8.0
+
+    def speed_and_path(t):
+        if t <= 1.0:
+            return 20.0, 20.0 * t
+        if t <= 4.75:
+            return 20.0 - 5.0 * (t - 1.0), 20.0 + 20.0 * (t - 1.0) - 2.5 * (t - 1.0) ** 2
+        tau = t - 4.75
+        return 1.25 - 1.5 * tau, 20.0 + 75.0 - 2.5 * 3.75**2 + 1.25 * tau - 0.75 * tau**2
+
+    speed, s_path = np.array([speed_and_path(ti) for ti in t]).T
+    trace = pd.DataFrame({"t": t, "u_f": speed * np.cos(0.1), "v": speed * np.sin(0.1),
+                          "s_path": s_path, "mu_mean": np.where(t <= 1.0, 0.3, 0.25)})  # fmt: skip
+    out = stopping_metrics(trace, 1.0, True, g)
+    expected = (s_path[-1] - s_path[8]) + 0.5**2 / (2.0 * 3.25)
+    assert s_path[-1] - s_path[8] == pytest.approx(40.28125, rel=1e-12)
+    assert out["stopping_distance_m"] == pytest.approx(expected, rel=1e-12)
+    assert out["stopping_ideal_m"] == pytest.approx(400.0 / (2.0 * 0.3 * g), rel=1e-12)
+    assert out["stopping_ratio"] == pytest.approx(expected / (400.0 / (0.6 * g)), rel=1e-12)
+    coasting = trace.assign(
+        u_f=np.where(t > 4.0, 2.0, trace.u_f), v=np.where(t > 4.0, 0.0, trace.v)
+    )
+    for args in ((trace, 1.0, False), (trace, float(t[-1]), True), (coasting, 1.0, True)):
+        assert all(np.isnan(stopping_metrics(*args, g)[name]) for name in STOPPING_METRICS[:1])
+    assert np.isnan(stopping_metrics(trace, 1.0, False, g)["stopping_ideal_m"])
+
+
+def test_wheel_metrics_on_known_locks_abs_and_blend_out():
+    """The front right locked (|kappa| 0.6) for 10 samples at 10 m/s, then for 30 more from
+    sample 60, of which 15 at 15 km/h or faster (15 km/h exactly counts as moving); the front
+    left at exactly 0.5 for half the run (not locked); the ECU's logged ABS time and cycles and
+    the blend-out energy read at their last logged sample; a wheel without its log, or a run
+    without the brake system's layer: NaN."""
+    from workbench.sim.metrics import LOCK_SPEED, WHEELS, wheel_metrics
+
+    n, dt = 100, 0.01
+    k = np.arange(n)
+    u_f = np.where(k < 70, 10.0, np.where(k < 75, LOCK_SPEED, 3.0))
+    kappa = {w: np.full(n, -0.1) for w in WHEELS}
+    kappa["1r"][(k >= 20) & (k < 30)] = -0.6
+    kappa["1r"][(k >= 60) & (k < 90)] = 0.6
+    kappa["1l"][k < 50] = -0.5
+    trace = pd.DataFrame({"u_f": u_f, "v": 0.0, **{f"kappa_{w}": kappa[w] for w in WHEELS}})
+    logged = {}
+    for i, w in enumerate(WHEELS):
+        time, cycles = np.full(n, np.nan), np.full(n, np.nan)
+        time[10:-3], cycles[10:-3] = 0.01 * k[10:-3] * (i + 1), np.floor(k[10:-3] / 20) + i
+        logged |= {f"ecu_abs_time_{w}": time, f"ecu_abs_cycles_{w}": cycles}
+    blend = np.full(n, np.nan)
+    blend[5:-1] = np.linspace(0.0, 750.0, n - 6)
+    out = wheel_metrics(trace.assign(**logged, E_blend_out=blend), dt)
+    assert out["locked_s_1r"] == pytest.approx(15 * dt) and out["locked_s_1l"] == 0.0
+    assert out["locked_s"] == pytest.approx(15 * dt)
+    assert out["locked_any_s"] == pytest.approx(30 * dt)
+    assert out["abs_s_2l"] == pytest.approx(0.01 * 96 * 4) and out["abs_s"] == out["abs_s_2l"]
+    assert out["abs_cycles_1r"] == 4.0 and out["abs_cycles"] == 7.0
+    assert out["blend_out_energy_J"] == pytest.approx(750.0)
+    one_missing = wheel_metrics(trace.assign(**logged).drop(columns="ecu_abs_time_1l"), dt)
+    assert np.isnan(one_missing["abs_s_1l"]) and np.isnan(one_missing["abs_s"])
+    assert one_missing["abs_s_1r"] == pytest.approx(0.96) and one_missing["abs_cycles"] == 7.0
+    bare = wheel_metrics(trace, dt)
+    assert np.isnan(bare["abs_s"]) and np.isnan(bare["abs_cycles"])
+    assert np.isnan(bare["blend_out_energy_J"]) and bare["locked_s"] == pytest.approx(15 * dt)
