@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -140,7 +142,9 @@ def test_a_spin_out_ends_the_run_as_its_outcome_keeping_the_log(car, simulator):
     result = simulator.run(driver, _OneSidedBrake())
     assert result.status == "spin-out" and "spin-out" in result.reason
     assert 100 < len(result.trace) < 1001
-    assert np.isfinite(result.trace.iloc[-1]["psi"])
+    # the state it ended in is logged whole: its outputs and the demand beside it
+    last = result.trace.iloc[-1]
+    assert np.isfinite(last[["psi", "a_y", "P_batt", "decel_cmd"]].to_numpy(float)).all()
 
 
 @pytest.mark.parametrize(
@@ -237,7 +241,7 @@ class _Counting:
     third sample and one statistic k / 2."""
 
     def reset(self, context):
-        self.k = 0
+        self.k, self.sample_time = 0, context.sample_time
 
     def step(self, t, z, reference):
         k, self.k = self.k, self.k + 1
@@ -251,7 +255,10 @@ def test_the_log_keeps_each_samples_command_statistics_and_the_drivers_steer(car
     steering angle at each sample is the scenario's steer at that time (the rate over a sample
     is its steer's change over that sample)."""
     driver = resolve_driver(car, short_scenario(decel=0.0, duration=2.0))
-    result = simulator.run(driver, _Counting())
+    controller, start = _Counting(), time.perf_counter()
+    result = simulator.run(driver, controller)
+    assert controller.sample_time == 0.01  # the run's sample, handed over at reset
+    assert 0.0 < result.wall_time_s <= time.perf_counter() - start
     tr = result.trace
     k = np.arange(len(tr) - 1)  # the last row is the state after the last command
     np.testing.assert_array_equal(tr.solve_time_us.to_numpy()[k], (k + 1) / 1.0)
@@ -297,3 +304,19 @@ def test_a_steady_start_begins_in_the_solved_turn(car, simulator):
     np.testing.assert_allclose(first, [driver.x0[State[n]] for n in names], rtol=1e-12)
     assert first[2] == pytest.approx(np.sqrt(5.0 * 100.0) / 100.0, rel=0.02)  # V / R
     np.testing.assert_allclose(tr.r[tr.t <= 0.5], first[2], rtol=5e-3)
+
+
+def test_the_nominal_path_rides_on_the_car_until_the_braking_starts(scenario_1_runs):
+    """Before the braking command (2.5 s) the nominal path is put on the car at every sample
+    (x_ref, y_ref = x, y; its course the car's less beta_ref); from the braking start it runs
+    on by itself, so the car's deviation from it is the braking's doing; the trace logs the
+    driver's deceleration demand at each sample."""
+    driver, result = scenario_1_runs["phased_regen"]
+    tr = result.trace
+    t = tr.t.to_numpy()
+    before = (t > 0.0) & (t < driver.braking_start - 1e-9)
+    np.testing.assert_array_equal(tr.x_ref[before], tr.x[before])
+    np.testing.assert_array_equal(tr.y_ref[before], tr.y[before])
+    gap = np.hypot(tr.x - tr.x_ref, tr.y - tr.y_ref).to_numpy()
+    assert (gap[t >= driver.braking_start - 1e-9] > 0.0).all()  # 2e-6 m at 2.5 s
+    np.testing.assert_array_equal(tr.decel_cmd, [driver.decel(ti) for ti in t])
