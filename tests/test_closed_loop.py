@@ -145,6 +145,7 @@ def test_a_spin_out_ends_the_run_as_its_outcome_keeping_the_log(car, simulator):
     # the state it ended in is logged whole: its outputs and the demand beside it
     last = result.trace.iloc[-1]
     assert np.isfinite(last[["psi", "a_y", "P_batt", "decel_cmd"]].to_numpy(float)).all()
+    assert f"at t = {last.t:.2f} s" in result.reason  # the time of the state it ended in
 
 
 @pytest.mark.parametrize(
@@ -196,14 +197,18 @@ def test_the_actuators_lag_and_clip_what_they_are_asked(car):
     assert (tr.M_fr1r == 0.0).all() and tr.M_rb.max() > 400.0
 
 
-def _state(car, u_f=20.0, v=0.0, r=0.0, heading_deg=0.0, wheel_speed=None):
+def _state(car, u_f=20.0, v=0.0, r=0.0, heading_deg=0.0, wheel_speed=None, psi_ref_deg=0.0,
+           rear_left=None):  # fmt: skip
     """A closed-loop state at speed u_f [m/s], lateral velocity v, yaw rate r and heading error
-    [deg] (psi - psi_ref), its wheels rolling freely."""
+    [deg] (psi - psi_ref, the path's heading psi_ref), its wheels rolling freely (or at
+    ``wheel_speed``; the rear left one at ``rear_left``) [rad/s]."""
     s = np.zeros(Sim.size())
     s[Sim.u_f], s[Sim.v], s[Sim.r] = u_f, v, r
-    s[Sim.psi] = np.radians(heading_deg)
+    s[Sim.psi], s[Sim.psi_ref] = np.radians(heading_deg + psi_ref_deg), np.radians(psi_ref_deg)
     rolling = u_f / car.params.vehicle.R if wheel_speed is None else wheel_speed
     s[Sim.omega_1r : Sim.omega_2l + 1] = rolling
+    if rear_left is not None:
+        s[Sim.omega_2l] = rear_left
     return s
 
 
@@ -215,8 +220,10 @@ def _state(car, u_f=20.0, v=0.0, r=0.0, heading_deg=0.0, wheel_speed=None):
         ({"r": 6.0}, "failed", "exploding state"),  # |r| beyond 5 rad/s
         ({"u_f": -1.0, "wheel_speed": 0.0}, "failed", "exploding state"),
         ({"wheel_speed": -2.0}, "failed", "exploding state"),  # a wheel turning backwards
+        ({"rear_left": -2.0}, "failed", "exploding state"),  # the last of the four alone
         ({"v": 20.0 * np.tan(np.radians(25.0))}, "spin-out", "side slip 25.0 deg beyond 20"),
         ({"heading_deg": 70.0}, "spin-out", "heading error 70.0 deg beyond 60"),
+        ({"heading_deg": 70.0, "psi_ref_deg": 30.0}, "spin-out", "error 70.0 deg beyond 60"),
         ({"r": np.nan}, "failed", "non-finite state"),
     ],
 )

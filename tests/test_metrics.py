@@ -139,13 +139,19 @@ def test_deviation_from_each_reference():
         y = y0 - speed / r * (np.cos(course) - np.cos(course0))
         x[-1] = x0 - 2.0 * np.sin(course0) * np.sign(r)  # 2 m toward the centre from the start
         y[-1] = y0 + 2.0 * np.cos(course0) * np.sign(r)
-        trace = synthetic(n=n, x=x, y=y, u_f=u_f, v=v, r=r, psi=psi0 + r * t)
+        later = np.where(np.arange(n) == 0, 1.0, 1.5)  # only the first sample's state counts
+        trace = synthetic(n=n, x=x, y=y, u_f=u_f * later, v=v, r=r * later, psi=psi0 + r * t)
         deviation = with_deviation(trace, dt, "initial_circle")["deviation"].to_numpy()
         np.testing.assert_allclose(deviation[:-1], 0.0, atol=1e-9)
         assert deviation[-1] == pytest.approx(2.0, rel=1e-9)
-    lateral = synthetic(n=n, y=lambda t: np.sin(t) - 0.5)
+    lateral = synthetic(n=n, y=lambda t: np.sin(t) - 0.5, y_ref=3.0)  # a nominal path elsewhere
     np.testing.assert_allclose(with_deviation(lateral, dt, "entry_line")["deviation"],
                                np.abs(np.sin(t) - 0.5), rtol=1e-12)  # fmt: skip
+    # the nominal path, the default: a car half a second behind its reference point on the
+    # same straight is on the path, within the window of samples it is compared with
+    behind = synthetic(n=n, x=lambda t: 20.0 * (t - 0.5))
+    on_path = with_deviation(behind, dt)["deviation"][t >= 0.5]  # before: behind its start
+    assert on_path.max() == pytest.approx(0.0, abs=1e-9)
     path = Circle(kind="circle", radius_m=50.0, entry_m=30.0)
     points = synthetic(n=3, x=np.array([0.0, 30.0, 30.0]), y=np.array([3.0, 50.0, 99.0]))
     np.testing.assert_allclose(with_deviation(points, dt, "driver_path", path)["deviation"],
@@ -178,6 +184,8 @@ def test_a_run_that_ends_before_braking_or_never_solves():
     over the empty phase; a family without an optimiser (no step times): NaN solve times."""
     tr = with_deviation(synthetic(n=601, solve_time_us=np.full(601, np.nan)), 0.01)
     m = run_metrics(tr, braking_start=14.0, sample_time=0.01)
+    lost = run_metrics(tr.assign(deviation=np.nan), braking_start=14.0, sample_time=0.01)
+    assert np.isnan(lost["max_deviation_m"])  # no finite deviation: none, not an error
     assert m["braking_energy_J"] == 0.0 and m["recuperated_energy_J"] == 0.0
     assert np.isnan(m["regen_efficiency"]) and m["yaw_rate_rms_error"] == 0.0
     for name in ("solve_time_median_us", "solve_time_p99_us", "solve_time_max_us"):
@@ -204,6 +212,9 @@ def test_estimation_metrics_on_a_known_estimate():
     assert m["mu_est_end"] == pytest.approx(0.31, rel=1e-12)
     assert m["mean_nees"] == pytest.approx(2.0, rel=1e-12)
     assert m["vse_rejected"] == 10.0
+    known_mu = run_metrics(tr.assign(mu_est=np.nan), braking_start=2.0, sample_time=0.01)
+    assert np.isnan(known_mu["mu_est_end"])  # the state estimated, the friction known
+    assert known_mu["yaw_rate_est_rms"] == pytest.approx(0.02, rel=1e-9)
     truth = run_metrics(with_deviation(synthetic(n=n), 0.01), braking_start=2.0, sample_time=0.01)
     assert all(np.isnan(truth[name]) for name in ESTIMATION_METRICS)
 
@@ -262,13 +273,15 @@ def test_stopping_distance_on_a_known_deceleration(params):
     g = params.vehicle.g
     t = np.arange(43) / 8.0
 
-    def speed_and_path(t):
-        if t <= 1.0:
+    def speed_and_path(t, start=1.0, kink=4.75):
+        """Speed [m/s] and distance [m] at t: 20 m/s to ``start``, -5 m/s^2 to ``kink``, then
+        -1.5 m/s^2."""
+        if t <= start:
             return 20.0, 20.0 * t
-        if t <= 4.75:
-            return 20.0 - 5.0 * (t - 1.0), 20.0 + 20.0 * (t - 1.0) - 2.5 * (t - 1.0) ** 2
-        tau = t - 4.75
-        return 1.25 - 1.5 * tau, 20.0 + 75.0 - 2.5 * 3.75**2 + 1.25 * tau - 0.75 * tau**2
+        d = min(t, kink) - start
+        speed, path = 20.0 - 5.0 * d, 20.0 * start + 20.0 * d - 2.5 * d**2
+        tau = max(t - kink, 0.0)
+        return speed - 1.5 * tau, path + speed * tau - 0.75 * tau**2
 
     speed, s_path = np.array([speed_and_path(ti) for ti in t]).T
     trace = pd.DataFrame({"t": t, "u_f": speed * np.cos(0.1), "v": speed * np.sin(0.1),
@@ -285,6 +298,15 @@ def test_stopping_distance_on_a_known_deceleration(params):
     for args in ((trace, 1.0, False), (trace, float(t[-1]), True), (coasting, 1.0, True)):
         assert all(np.isnan(stopping_metrics(*args, g)[name]) for name in STOPPING_METRICS[:1])
     assert np.isnan(stopping_metrics(trace, 1.0, False, g)["stopping_ideal_m"])
+    # samples of 3/8 s: the last second's first sample is 0.75 s before the end (4.5 s), on the
+    # gentler slope alone: 1.25 -> 0.125 m/s, 1.5 m/s^2; the rest 0.125^2 / 3
+    t = np.arange(15) * 0.375
+    speed, s_path = np.array([speed_and_path(ti, start=0.75, kink=4.5) for ti in t]).T
+    coarse = pd.DataFrame({"t": t, "u_f": speed, "v": 0.0, "s_path": s_path, "mu_mean": 0.3})
+    assert speed[-1] == pytest.approx(0.125, rel=1e-12)
+    expected = (s_path[-1] - s_path[2]) + 0.125**2 / 3.0
+    out = stopping_metrics(coarse, 0.75, True, g)
+    assert out["stopping_distance_m"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_wheel_metrics_on_known_locks_abs_and_blend_out():

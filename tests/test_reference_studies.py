@@ -3,9 +3,10 @@
 refactor of issue 14; timing columns and run ids left out). Refactoring must not move a metric
 beyond rounding.
 
-The quick studies run with ``-m slow`` (in CI); the long ones (minutes each: the standard
-manoeuvres, the friction sweep, the tuning sweep with its bound, the NMPC with ipopt, the
-robustness study) with ``-m reference``."""
+The quick studies and the long ones CI has room for (a minute or two each: the standard
+manoeuvres, the friction sweep, the NMPC with ipopt) run with ``-m slow``, in CI; the longest
+(three to six minutes each on 2 cores: the tuning sweep with its bound, the robustness study,
+the ABS study) with ``-m reference`` (docs/testing.md: what each adds to CI)."""
 
 from __future__ import annotations
 
@@ -25,8 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 KEYS = ["scenario", "controller", "tuning", "information", "seed", "mu", "decel_cmd"]
 LABELS = {"run_id", "study", "status", "reason", "standard", "verdict", "manoeuvre",
           "info_state", "info_mu", "controller_params"}  # fmt: skip
-QUICK = ["smoke", "paper", "compare", "paper_sensitivity"]
-LONG = ["standard", "sweep_mu", "tuning", "nmpc", "robustness", "abs"]
+QUICK = ["smoke", "paper", "compare", "paper_sensitivity", "standard", "sweep_mu", "nmpc"]
+LONG = ["tuning", "robustness", "abs"]
 
 
 def _compare(name: str, tmp_path: Path) -> None:

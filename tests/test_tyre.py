@@ -259,3 +259,47 @@ def test_combined_envelope_is_the_largest_utilisation_over_braking_slips(tyre, f
         assert envelope >= -minus_utilisation(0.0) - 1e-12
         assert tyre.combined_envelope(-alpha, mu) == pytest.approx(envelope, rel=1e-12)
         assert tyre.combined_envelope(alpha, mu, Fz=1500.0) == pytest.approx(envelope, rel=1e-12)
+
+
+def _peak_slip(B, C, E):
+    """The slip at which the closed form peaks, by a bounded scalar search."""
+    from scipy.optimize import minimize_scalar
+
+    best = minimize_scalar(lambda s: -_closed_form(s, B, C, 1.0, E), bounds=(1e-6, 10.0 / B),
+                           method="bounded", options={"xatol": 1e-13})  # fmt: skip
+    return best.x
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.8])
+def test_combined_slip_equals_pacejkas_weighting_functions(params, fns, mu):
+    """Combined slip, transcribed here from the module's equations (Pacejka 2006, 4.3.2, no
+    shifts): F_x = cos(rCx1 atan(B_xa alpha_n)) F_x0, B_xa = rBx1 cos(atan(rBx2 kappa_n)); F_y =
+    cos(rCy1 atan(B_yk kappa_n)) F_y0, B_yk = rBy1 cos(atan(rBy2 alpha_n)); the slips
+    normalised by the reference tyre's peak slips over this tyre's at mu, each peak found by
+    a scalar search on its curve (not the module's peak formula)."""
+    lon, lat, c = params.tyre.longitudinal, params.tyre.lateral, params.tyre.combined
+    ref = params.tyre.similarity_reference
+    Bx, By = lon.K_per_Fz / (lon.C * mu), lat.K_per_Fz / (lat.C * mu)
+    kappa_scale = _peak_slip(ref.longitudinal.B, ref.longitudinal.C, ref.longitudinal.E) / (
+        _peak_slip(Bx, lon.C, lon.E)
+    )
+    alpha_scale = _peak_slip(ref.lateral.B, ref.lateral.C, ref.lateral.E) / (
+        _peak_slip(By, lat.C, lat.E)
+    )
+    Fz = 3500.0
+    for kappa in (-0.5, -0.08, -0.01, 0.03):
+        for alpha in (-0.2, 0.004, 0.05, 0.15):
+            kn, an = kappa * kappa_scale, alpha * alpha_scale
+            B_xa = c.rBx1 * np.cos(np.arctan(c.rBx2 * kn))
+            B_yk = c.rBy1 * np.cos(np.arctan(c.rBy2 * an))
+            Fx = np.cos(c.rCx1 * np.arctan(B_xa * an)) * _closed_form(
+                kappa, Bx, lon.C, mu * Fz, lon.E
+            )
+            Fy = np.cos(c.rCy1 * np.arctan(B_yk * kn)) * _closed_form(
+                alpha, By, lat.C, mu * Fz, lat.E
+            )
+            # a searched peak is found to about sqrt(eps) of its slip (the curve is flat there):
+            # 1e-6 of the force, or of mu Fz where a weight is near its zero, covers what that
+            # does to the normalised slips
+            expected = pytest.approx((Fx, Fy), rel=1e-6, abs=1e-6 * mu * Fz)
+            assert forces(fns, kappa, alpha, Fz, mu) == expected
