@@ -69,7 +69,8 @@ def test_peak_equals_mu_Fz_and_slope_is_the_stiffness(params, tyre, fns, mu, Fz)
 
 
 def test_peak_argument_solves_the_peak_condition():
-    for C, E in [(1.3, -3.0), (1.685, 0.344), (1.193, -1.0862)]:
+    # (1.3, -10): the lowest E the parameter file allows puts the peak below x = 1
+    for C, E in [(1.3, -3.0), (1.685, 0.344), (1.193, -1.0862), (1.3, -10.0), (2.0, 1.0)]:
         x = peak_argument(C, E)
         assert C * np.arctan(x - E * (x - np.arctan(x))) == pytest.approx(np.pi / 2, abs=1e-12)
 
