@@ -406,6 +406,7 @@ def test_beyond_the_roads_friction_each_wheel_is_commanded_what_its_planned_slip
     assert np.any(wheel_torques_and_envelope(linearised)[0] > 1.5 * carried)
 
 
+@pytest.mark.slow  # ~70 s: two condensed NMPCs compiled (with and without the limit)
 def test_a_slip_step_limit_bounds_every_planned_slips_step(car):
     """``slip_step_limit`` is the condensed QP's trust region: from a wheel rolling freely, with a
     demand beyond the road (9 m/s^2 on mu 0.3), every block's slip moves by at most the limit in
