@@ -3,10 +3,10 @@
 refactor of issue 14; timing columns and run ids left out). Refactoring must not move a metric
 beyond rounding.
 
-The quick studies and the long ones CI has room for (a minute or two each: the standard
-manoeuvres, the friction sweep, the NMPC with ipopt) run with ``-m slow``, in CI; the longest
-(three to six minutes each on 2 cores: the tuning sweep with its bound, the robustness study,
-the ABS study) with ``-m reference`` (docs/testing.md: what each adds to CI)."""
+The quick studies and the long ones CI has room for (one to six minutes each on 2 cores: the
+standard manoeuvres, the friction sweep, the NMPC with ipopt, the ABS study) run with
+``-m slow``, in CI; the two left (three and five minutes: the tuning sweep with its bound, the
+robustness study) with ``-m reference`` (docs/testing.md: what they add, and why not in CI)."""
 
 from __future__ import annotations
 
@@ -26,8 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 KEYS = ["scenario", "controller", "tuning", "information", "seed", "mu", "decel_cmd"]
 LABELS = {"run_id", "study", "status", "reason", "standard", "verdict", "manoeuvre",
           "info_state", "info_mu", "controller_params"}  # fmt: skip
-QUICK = ["smoke", "paper", "compare", "paper_sensitivity", "standard", "sweep_mu", "nmpc"]
-LONG = ["tuning", "robustness", "abs"]
+QUICK = ["smoke", "paper", "compare", "paper_sensitivity", "standard", "sweep_mu", "nmpc", "abs"]
+LONG = ["tuning", "robustness"]
 
 
 def _compare(name: str, tmp_path: Path) -> None:
