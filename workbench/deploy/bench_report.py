@@ -41,37 +41,17 @@ def ecu() -> Ecu:
 NAN = float("nan")
 
 
-def _entry(figures: dict, name: str) -> dict:
-    """Entry ``name``'s figures; none where the bench did not run it."""
-    return figures["controllers"].get(name, {})
-
-
-def _c(figures: dict, name: str, stat: str) -> float:
-    """Statistic ``stat`` of entry ``name``'s C step [µs] (NaN: not run, or no C)."""
-    c_us = _entry(figures, name).get("c_us")
-    return c_us[stat] if c_us else NAN
-
-
-def _instructions(figures: dict, name: str) -> float:
-    """The mean instructions per step of entry ``name``'s package (NaN: not counted)."""
-    counted = _entry(figures, name).get("instructions")
-    return counted["mean"] if counted else NAN
-
-
-def _max_instructions(figures: dict, name: str) -> float:
-    """The most instructions of any step of entry ``name``'s package (NaN: not counted)."""
-    counted = _entry(figures, name).get("instructions")
-    return counted["max"] if counted else NAN
+def _stat(figures: dict, name: str, kind: str, stat: str) -> float:
+    """Statistic ``stat`` of entry ``name``'s figure ``kind`` (``c_us``, ``python_us`` or
+    ``instructions``); NaN where the bench did not run the entry or measure that figure."""
+    measured = figures["controllers"].get(name, {}).get(kind)
+    return measured[stat] if measured else NAN
 
 
 def _ratio(figures: dict, slow: str, slow_kind: str, fast: str, fast_kind: str) -> float:
     """The median of ``slow``'s ``slow_kind`` over that of ``fast``'s ``fast_kind`` (NaN where
     either was not measured)."""
-    numerator, denominator = (
-        _entry(figures, slow).get(slow_kind),
-        _entry(figures, fast).get(fast_kind),
-    )
-    return numerator["median"] / denominator["median"] if numerator and denominator else NAN
+    return _stat(figures, slow, slow_kind, "median") / _stat(figures, fast, fast_kind, "median")
 
 
 def _worst_p99_ratio(figures: dict) -> float:
@@ -107,14 +87,16 @@ class Target:
 def _step_us(label: str, entry: str, median: float, worst: float) -> tuple[Target, Target]:
     """Entry ``entry``'s C step within ``median`` and ``worst`` µs (its per-sample minima's
     median and maximum)."""
-    return (Target(f"{label}, median [µs]", lambda f: _c(f, entry, "median"), median),
-            Target(f"{label}, max [µs]", lambda f: _c(f, entry, "max"), worst))  # fmt: skip
+    return (Target(f"{label}, median [µs]", lambda f: _stat(f, entry, "c_us", "median"),
+                   median),
+            Target(f"{label}, max [µs]", lambda f: _stat(f, entry, "c_us", "max"),
+                   worst))  # fmt: skip
 
 
 def _mean_instructions(label: str, entry: str, limit: float) -> Target:
     """Entry ``entry``'s C step within ``limit`` instructions per step on average."""
-    return Target(f"{label}, instructions per step (mean)", lambda f: _instructions(f, entry),
-                  limit)  # fmt: skip
+    return Target(f"{label}, instructions per step (mean)",
+                  lambda f: _stat(f, entry, "instructions", "mean"), limit)  # fmt: skip
 
 
 def _ipopt_speed_up(label: str, entry: str) -> Target:
@@ -134,7 +116,7 @@ TARGETS: tuple[Target, ...] = (
     _ipopt_speed_up("NMPC RTI in C (HPIPM)", "nmpc_rti_hpipm"),
     *_step_us("two-stage in C", "two_stage", 10.0, 100.0),
     *_step_us("SDRE in C", "sdre", 5.0, 50.0),
-    Target("VSE (EKF step) in C, median [µs]", lambda f: _c(f, "vse", "median"), 20.0),
+    Target("VSE (EKF step) in C, median [µs]", lambda f: _stat(f, "vse", "c_us", "median"), 20.0),
     Target("every C step, p99 / median (the largest) [x]", _worst_p99_ratio, 2.0),
     # issue 24's instruction targets: the µs targets at each package's throughput before it
     _mean_instructions("NMPC RTI in C (horizon 20, qrqp)", "nmpc_rti", 2.8e6),
@@ -144,7 +126,7 @@ TARGETS: tuple[Target, ...] = (
     _mean_instructions("VSE (EKF step) in C", "vse", 90e3),
     # issue 36's: the brake ECU's local controllers within 20 k instructions per 10 ms sample
     Target("brake ECU in C, instructions per 10 ms (two cycles, the largest cycle's)",
-           lambda f: 2 * _max_instructions(f, BRAKE_ECU), 20e3),
+           lambda f: 2 * _stat(f, BRAKE_ECU, "instructions", "max"), 20e3),
     Target("the compare study's runs on 2 workers, wall [s]",
            lambda f: f["compare_study_wall_s"], 30.0),
     Target("a 36-run sweep of 20-s runs with its C column, 2 workers vs 1, speed-up [x]",
