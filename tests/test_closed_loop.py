@@ -268,7 +268,7 @@ def test_the_log_keeps_each_samples_command_statistics_and_the_drivers_steer(car
     assert 0.0 < result.wall_time_s <= time.perf_counter() - start
     tr = result.trace
     k = np.arange(len(tr) - 1)  # the last row is the state after the last command
-    np.testing.assert_array_equal(tr.solve_time_us.to_numpy()[k], (k + 1) / 1.0)
+    np.testing.assert_array_equal(tr.solve_time_us.to_numpy()[k], k + 1.0)  # ns / 1e3
     np.testing.assert_array_equal(tr.iterations.to_numpy()[k], k)
     np.testing.assert_array_equal(tr.stat_half.to_numpy()[k], k / 2)
     assert result.controller_status[:4] == ["fallback", "ok", "ok", "fallback"]
@@ -290,7 +290,8 @@ def test_a_path_followers_rate_is_what_the_simulator_steers_with(car, simulator)
     })  # fmt: skip
     _, result = run(car, simulator, "friction_only", scenario)
     tr = result.trace
-    follower, Ts = PathFollower(scenario.driver, car.params.vehicle.L, 0.01), 0.01
+    Ts = 0.01
+    follower = PathFollower(scenario.driver, car.params.vehicle.L, Ts)
     rates = [follower.rate(row.x, row.y, row.psi, np.hypot(row.u_f, row.v), row.delta)
              for row in tr.iloc[:-1].itertuples()]  # fmt: skip
     assert np.abs(rates).max() > 0.01  # it steers toward the lane 1 m to its left

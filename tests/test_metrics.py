@@ -296,8 +296,9 @@ def test_stopping_distance_on_a_known_deceleration(params):
         u_f=np.where(t > 4.0, 2.0, trace.u_f), v=np.where(t > 4.0, 0.0, trace.v)
     )
     for args in ((trace, 1.0, False), (trace, float(t[-1]), True), (coasting, 1.0, True)):
-        assert all(np.isnan(stopping_metrics(*args, g)[name]) for name in STOPPING_METRICS[:1])
-    assert np.isnan(stopping_metrics(trace, 1.0, False, g)["stopping_ideal_m"])
+        assert np.isnan(stopping_metrics(*args, g)["stopping_distance_m"])
+    not_stopped = stopping_metrics(trace, 1.0, False, g)
+    assert all(np.isnan(not_stopped[name]) for name in STOPPING_METRICS)
     # samples of 3/8 s: the last second's first sample is 0.75 s before the end (4.5 s), on the
     # gentler slope alone: 1.25 -> 0.125 m/s, 1.5 m/s^2; the rest 0.125^2 / 3
     t = np.arange(15) * 0.375

@@ -30,6 +30,11 @@ def _closed_form(s, B, C, D, E):
     return D * np.sin(C * np.arctan(x - E * (x - np.arctan(x))))
 
 
+def _pure(s, curve, Fz, mu):
+    """The pure-slip force [N] of ``curve`` (D = mu Fz, B = K / (C D)) at slip ``s``."""
+    return _closed_form(s, curve.K_per_Fz / (curve.C * mu), curve.C, mu * Fz, curve.E)
+
+
 def forces(fns, kappa, alpha, Fz, mu):
     Fx, Fy = fns["tyre_forces"](kappa, alpha, Fz, mu)
     return float(Fx), float(Fy)
@@ -42,10 +47,8 @@ def test_pure_slip_equals_closed_form(params, fns, mu):
     for s in np.linspace(-0.3, 0.3, 61):
         Fx, _ = forces(fns, s, 0.0, Fz, mu)
         _, Fy = forces(fns, 0.0, s, Fz, mu)
-        Bx = lon.K_per_Fz / (lon.C * mu)
-        By = lat.K_per_Fz / (lat.C * mu)
-        assert Fx == pytest.approx(_closed_form(s, Bx, lon.C, mu * Fz, lon.E), rel=1e-12, abs=1e-9)
-        assert Fy == pytest.approx(_closed_form(s, By, lat.C, mu * Fz, lat.E), rel=1e-12, abs=1e-9)
+        assert Fx == pytest.approx(_pure(s, lon, Fz, mu), rel=1e-12, abs=1e-9)
+        assert Fy == pytest.approx(_pure(s, lat, Fz, mu), rel=1e-12, abs=1e-9)
 
 
 @pytest.mark.parametrize("mu", [0.1, 0.3, 0.8])
@@ -180,8 +183,7 @@ def test_series_inside_the_band_equal_the_exact_ratios(params, tyre, fns, mu):
         for kappa, alpha in ((s, 0.03), (-0.02, s)):
             sdc = [float(v) for v in fns["tyre_sdc"](kappa, alpha, Fz, mu)]
             B_xa, B_yk = (float(v) for v in tyre._weight_slopes(kappa, alpha, mu))
-            Fx0 = _closed_form(kappa, lon.K_per_Fz / (lon.C * mu), lon.C, mu * Fz, lon.E)
-            Fy0 = _closed_form(alpha, lat.K_per_Fz / (lat.C * mu), lat.C, mu * Fz, lat.E)
+            Fx0, Fy0 = _pure(kappa, lon, Fz, mu), _pure(alpha, lat, Fz, mu)
             exact = [
                 Fx0 / kappa,
                 Fx0 * _minus_one_over(B_xa, combined.rCx1, alpha),
@@ -293,12 +295,8 @@ def test_combined_slip_equals_pacejkas_weighting_functions(params, fns, mu):
             kn, an = kappa * kappa_scale, alpha * alpha_scale
             B_xa = c.rBx1 * np.cos(np.arctan(c.rBx2 * kn))
             B_yk = c.rBy1 * np.cos(np.arctan(c.rBy2 * an))
-            Fx = np.cos(c.rCx1 * np.arctan(B_xa * an)) * _closed_form(
-                kappa, Bx, lon.C, mu * Fz, lon.E
-            )
-            Fy = np.cos(c.rCy1 * np.arctan(B_yk * kn)) * _closed_form(
-                alpha, By, lat.C, mu * Fz, lat.E
-            )
+            Fx = np.cos(c.rCx1 * np.arctan(B_xa * an)) * _pure(kappa, lon, Fz, mu)
+            Fy = np.cos(c.rCy1 * np.arctan(B_yk * kn)) * _pure(alpha, lat, Fz, mu)
             # a searched peak is found to about sqrt(eps) of its slip (the curve is flat there):
             # 1e-6 of the force, or of mu Fz where a weight is near its zero, covers what that
             # does to the normalised slips
