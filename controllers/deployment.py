@@ -75,6 +75,9 @@ class Deployment:
     # the agreement required of the single-precision build (casadi_real float) with the double
     # results the trace recorded, every result on its vector's largest magnitude over the trace
     float_tolerance: float = 1e-4
+    # results the float build is not judged on, each with why (its errors are still printed):
+    # e.g. a QP's multipliers, which are not unique where its active constraints are dependent
+    float_unchecked: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         f = self.function
@@ -82,6 +85,8 @@ class Deployment:
         names_out = [f.name_out(i) for i in range(f.n_out())]
         if [p.name for p in self.inputs] != names_in or [p.name for p in self.outputs] != names_out:
             raise ValueError(f"ports of {self.name} do not match {f.name()}'s arguments")
+        if not set(self.float_unchecked) <= set(names_out):
+            raise ValueError(f"float_unchecked of {self.name} names no result of {f.name()}")
 
 
 def torque_port(name: str, doc: str) -> Port:

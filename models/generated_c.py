@@ -18,6 +18,14 @@ Python controller loads, :func:`models.compiled.compiled`), so that the two run 
   working set that is not dual feasible is left by DAQP's own iterations).
 - **DAQP's iteration limit.** The generated code takes DAQP's default settings whatever the
   solver's options say; a limit is set where the step asks for one.
+- **DAQP's primal tolerance in single precision.** DAQP tests a constraint's violation as the
+  difference of two numbers of the size of its unconstrained minimum's transform v = R^-T f (up
+  to 1e3 in the condensed NMPC: a slack's price over the square root of its curvature), which
+  float rounds to 6e-5, above DAQP's default primal tolerance of 1e-6: a constraint was added
+  and dropped again until DAQP's cycle guard gave up (measured on the condensed NMPC's trace:
+  167 of its 500 warm solves; with :data:`FLOAT_PRIMAL_TOLERANCE` none, two iterations a solve
+  on average). A build with ``DAQP_SINGLE_PRECISION`` takes that tolerance; double keeps
+  DAQP's default.
 - **DAQP without the heap.** The generated DAQP call sets its workspace up with ``setup_daqp``
   and frees it with ``free_daqp_workspace`` / ``free_daqp_ldp`` on every solve: 16 ``malloc``
   and as many ``free`` a QP, which no ECU code standard allows inside a step. The patch points
@@ -41,6 +49,13 @@ from models.compiled import compiled
 # the casadi wheel's libraries a step's C links, by the CasADi conic inside it (none: libm)
 LIBRARIES = {"hpipm": ("hpipm", "blasfeo"), "daqp": ("daqpstat",)}
 
+# DAQP's primal tolerance where it computes in float (the module docstring)
+FLOAT_PRIMAL_TOLERANCE = 1e-4
+DAQP_SETTINGS = "daqp_default_settings(&p.settings);\n"
+DAQP_FLOAT_SETTINGS = f"""{DAQP_SETTINGS}#ifdef DAQP_SINGLE_PRECISION
+  p.settings.primal_tol = {FLOAT_PRIMAL_TOLERANCE:g}; /* regen-workbench: float's resolution */
+#endif
+"""
 HPIPM_OPTIONS = re.compile(
     r"^( *)(p\.hpipm_options\.mu0 = (?:.*\n)*? *p\.hpipm_options\.mode = (\d+);)", re.MULTILINE
 )
@@ -137,9 +152,9 @@ def patched(source: str, judged: tuple[str, ...], limits: dict[str, int] | None 
         source = _daqp_static(source)
     for name, limit in (limits or {}).items():
         _, start = _function_of(source, name)
-        settings = source.index("daqp_default_settings(&p.settings);\n", start)
-        end = settings + len("daqp_default_settings(&p.settings);\n")
+        end = source.index(DAQP_SETTINGS, start) + len(DAQP_SETTINGS)
         source = f"{source[:end]}  p.settings.iter_limit = {limit};\n{source[end:]}"
+    source = source.replace(DAQP_SETTINGS, DAQP_FLOAT_SETTINGS)
     for name in judged:
         f, _ = _function_of(source, name)
         call = re.compile(rf"if \({f}\(([^()]*)\)\) return 1;")

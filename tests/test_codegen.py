@@ -254,7 +254,7 @@ def test_the_condensed_daqp_route_replays_and_links_the_casadi_wheels_daqp(car, 
     assert report["max_rel_error"] <= 1e-6 and report["steps"] > 400
     assert "-ldaqpstat" in (out / "Makefile").read_text()
     source = (out / "nmpc_rti_step.c").read_text()
-    assert "(void)flag; /* nmpc_qp: its flag is judged by the step */" in source
+    assert "(void)flag; /* nmpc_qp_ldp: its flag is judged by the step */" in source
     assert "DAQP's first working set, the initial multipliers'" in source
     solver, rest = _external_symbols(out, DAQP)
     assert solver and rest <= ALLOWED

@@ -9,6 +9,8 @@ import subprocess
 
 import pytest
 
+from controllers.nmpc.controller import FLOAT_TOLERANCE
+from controllers.registry import CONTROLLERS
 from models.compiled import casadi_dir
 from workbench.deploy import codegen
 from workbench.deploy.targets import generate
@@ -21,19 +23,21 @@ pytestmark = [
     ),
 ]
 
-# the steps whose float build meets the default float tolerance (1e-4 of each result vector's
-# largest magnitude; measured 2.9e-5 VSE, 9.4e-6 plant, 7.7e-8 brake ECU); the SDRE's,
-# two-stage's and NMPC's do not (docs/c_packages.md, "Single precision")
-FLOAT_SAFE = ("vse", "plant", "brake_ecu")
+# the steps whose float build meets its float tolerance (each result vector's largest
+# magnitude: 1e-4 by default, measured 2.9e-5 VSE, 9.4e-6 plant, 7.7e-8 brake ECU; the condensed
+# NMPC's 2e-3, measured 1.6e-3, its multipliers and KKT residual not judged); the SDRE's and the
+# two-stage's do not (docs/c_packages.md, "Single precision")
+FLOAT_SAFE = {"vse": "default", "plant": "default", "brake_ecu": "default",
+              "nmpc": "energy_rti_condensed"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def floats(car, tmp_path_factory):
     root = tmp_path_factory.mktemp("float_packages")
     built = {}
-    for target in FLOAT_SAFE:
+    for target, tuning in FLOAT_SAFE.items():
         out = root / target
-        generate(car, target, "default", out, SimulationSettings())
+        generate(car, target, tuning, out, SimulationSettings())
         codegen.build(out)
         codegen.build(out, codegen.FLOAT)
         built[target] = out
@@ -45,7 +49,8 @@ def test_the_float_build_replays_the_double_trace_within_its_tolerance(floats, t
     double = codegen.check(floats[target])
     single = codegen.check(floats[target], real=codegen.FLOAT)
     assert double["real"] == "double" and single["real"] == "float"
-    assert single["ok"] and single["max_rel_error"] <= 1e-4, single
+    tolerance = FLOAT_TOLERANCE if target == "nmpc" else 1e-4
+    assert single["ok"] and single["max_rel_error"] <= tolerance, single
     # it computes in float: its error is far above double's and near float's resolution
     # (2^-24 = 6e-8 relative)
     assert single["max_rel_error"] > 1e3 * max(double["max_rel_error"], 1e-12)
@@ -55,6 +60,19 @@ def test_the_float_build_replays_the_double_trace_within_its_tolerance(floats, t
     assert 2 * single["bytes"]["in"] == double["bytes"]["in"]
     assert 2 * single["bytes"]["out"] == double["bytes"]["out"]
     assert single["bytes"]["work"] < double["bytes"]["work"]
+
+
+def test_the_float_nmpc_falls_back_where_double_does_and_meets_its_kkt_test(floats):
+    """The condensed NMPC in float takes double's decision on every sample of its trace (the
+    fallback flag is a judged result: its error is 0), and its KKT residual, not judged against
+    double's, stays below the step's tolerance wherever it accepts."""
+    single = codegen.check(floats["nmpc"], real=codegen.FLOAT)
+    errors = single["max_abs_error"]
+    n_out = len(errors)
+    fallback, residual = errors[n_out - 2], errors[n_out - 1]
+    assert fallback == 0.0
+    tolerance = CONTROLLERS["nmpc"].tuning().kkt_tolerance
+    assert 1e-8 < residual < tolerance
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind counts the instructions")
@@ -69,8 +87,6 @@ def test_daqp_from_the_packages_source_is_the_casadi_wheels_daqp(car, tmp_path):
     """A package whose step solves with DAQP carries DAQP 0.5.1's source for its float build;
     built in double from that source, the step replays bit for bit as with the casadi wheel's
     libdaqpstat.a (the two-stage step on daqp), and the float build links no casadi library."""
-    from controllers.registry import CONTROLLERS
-
     spec = CONTROLLERS["two_stage"]
     tuning = spec.tuning(**spec.preset("stability").model_dump() | {"solver": "daqp"})
     out = tmp_path / "two_stage_daqp"

@@ -15,8 +15,15 @@ from scipy import sparse
 from controllers.base import ControlContext, Reference
 from controllers.nmpc import KAPPA_SCALE, NMPC, Z_SCALE, NMPCTuning
 from controllers.nmpc.ocp import build_ocp
-from controllers.nmpc.qp_condensed import SX_CONDENSING_LIMIT, build, condensed_data
-from controllers.nmpc.step import cold_retry
+from controllers.nmpc.qp_condensed import (
+    NV,
+    SLACK_CURVATURE,
+    SX_CONDENSING_LIMIT,
+    build,
+    condensed_data,
+)
+from controllers.nmpc.qp_ldp import ldp_transform
+from controllers.nmpc.step import cold_retry, kkt_residual
 from controllers.registry import CONTROLLERS
 from models.generated_c import compiled_step, patched
 from models.layout import WHEEL_TORQUES
@@ -92,14 +99,16 @@ def _first_sample(nmpc: NMPC) -> tuple[np.ndarray, ...]:
 
 def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None):
     """The multiple-shooting QP's step by Clarabel (an interior point, independent of the RTI's
-    solvers), its regularisation on the motor torque, slips and slacks only (the condensed QP
-    has no friction-torque or state variables to regularise). ``blocks`` and ``slack_blocks``:
+    solvers), its regularisation on the motor torque and slips only and the condensed QP's
+    curvature on its slacks (the condensed QP has no friction-torque or state variables to
+    regularise). ``blocks`` and ``slack_blocks``:
     the move blocks, as equality rows holding each interval's motor torque and slips (slacks)
     after the step at its block's first interval's (only whose are regularised: the condensed
     QP's variables are the first intervals' steps)."""
     qp = nmpc.form.at(x, par, lbx, ubx)
     nx, nu, nk, ns, per, N = _sizes(nmpc)
     eliminated = np.ones(x.size, dtype=bool)
+    slacks = np.zeros(x.size, dtype=bool)  # the slacks of the condensed QP's variables
     held = []  # (index in the plan, the index it is held at)
 
     def firsts(b):
@@ -111,8 +120,10 @@ def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blo
         for start, size, first in ((nx + k * per + nu - 1, 1 + nk, first_u[k]),
                                    (nx + k * per + nu + nk, ns, first_s[k])):  # fmt: skip
             eliminated[start : start + size] = first != k
+            slacks[start : start + size] = first == k and size == ns
             held += [(i, i - (k - first) * per) for i in range(start, start + size)]
-    H = qp.H.full() - nmpc.tuning.rti_regularization * np.diag(eliminated.astype(float))
+    rho = nmpc.tuning.rti_regularization
+    H = qp.H.full() + np.diag((SLACK_CURVATURE - rho) * slacks - rho * eliminated)
     equal_rows = np.zeros((0, x.size))
     equal_to = np.zeros(0)
     for i, j in held:
@@ -142,6 +153,48 @@ def test_the_condensed_qp_has_the_motor_torque_slips_and_slacks_as_variables(con
     assert qp.sparsity_out("H").shape == (7 * HORIZON + 1, 7 * HORIZON + 1)
     # per interval: 4 envelope rows, 4 friction-torque bounds (each side a row), the minimum speed
     assert qp.sparsity_out("A").shape == (13 * HORIZON, 7 * HORIZON + 1)
+
+
+def test_the_least_distance_problem_is_the_condensed_qp_with_its_rows_sparsity_kept(condensed):
+    """DAQP solves the condensed QP as its least-distance problem in u = R P y (H = R'R in the
+    variables from the last interval's to the first's): each row's nonzeros stay a trailing run
+    (R^-1 adds only its own triangle), every row takes the value it has in y, the cost is the
+    QP's, and the solver's result is Clarabel's on the QP as given."""
+    nmpc = condensed[0]
+    x, lbx, ubx, par = _first_sample(nmpc)
+    qp = nmpc.form.at(x, par, lbx, ubx)
+    order = np.asarray(nmpc.form.ldp_order)
+    n, n_v = order.size, HORIZON * NV
+    # the last interval's motor torque and slips first, the slacks last
+    assert sorted(order) == list(range(n)) and list(order[:NV]) == list(range(n_v - NV, n_v))
+    assert list(order[n_v:]) == list(range(n_v, n))
+    transform = ldp_transform(qp.H.sparsity(), qp.A.sparsity(), order)
+    M, v, lower, upper, R_inv = transform(qp.H, qp.g, qp.A, qp.lba, qp.uba, qp.lbd, qp.ubd)
+    # each row of A R^-1 the trailing run from its row of A's first nonzero (reordered), and the
+    # bounds' rows R^-1's upper triangle: no fill before a row's first nonzero
+    pattern = np.asarray(ca.DM(M.sparsity(), 1).full()) != 0
+    rows_of_a = np.asarray(ca.DM(qp.A.sparsity(), 1).full())[:, order] != 0
+    firsts = np.r_[np.arange(n), [np.argmax(row) for row in rows_of_a]]
+    assert all(rows_of_a.any(axis=1))
+    expected = np.arange(n)[None, :] >= firsts[:, None]
+    np.testing.assert_array_equal(pattern, expected)
+    assert M.nnz() < 0.8 * M.numel()  # fewer multiply-adds than a dense product
+    H, g, A = qp.H.full(), np.asarray(qp.g).ravel(), qp.A.full()
+    y = np.random.default_rng(0).normal(size=n)
+    u = np.linalg.solve(R_inv.full(), y[order])
+    np.testing.assert_allclose(M.full() @ u, np.r_[y[order], A @ y], rtol=1e-9, atol=1e-9)
+    cost = 0.5 * u @ u + np.asarray(v).ravel() @ u
+    assert cost == pytest.approx(0.5 * y @ H @ y + g @ y, rel=1e-9)
+    np.testing.assert_array_equal(np.asarray(lower).ravel(), np.r_[qp.lbd[order], qp.lba])
+    np.testing.assert_array_equal(np.asarray(upper).ravel(), np.r_[qp.ubd[order], qp.uba])
+    result = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+    below, above = np.isfinite(qp.uba), np.isfinite(qp.lba)
+    reference = qpsolvers.solve_qp(
+        sparse.csc_matrix(H), g, sparse.csc_matrix(np.vstack([A[below], -A[above]])),
+        np.r_[qp.uba[below], -qp.lba[above]], lb=qp.lbd, ub=qp.ubd, solver="clarabel",
+        tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12,
+    )  # fmt: skip
+    np.testing.assert_allclose(np.asarray(result["x"]).ravel(), reference, atol=1e-6)
 
 
 @pytest.mark.slow  # ~1.5 min: a closed loop, two NMPCs compiled, Clarabel on 5 QPs
@@ -434,7 +487,8 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     """A warm-started QP whose result fails the KKT test is solved again in the same sample from
     no initial multipliers (DAQP from an empty working set), in the C the package compiles:
     given a failure and misleading multipliers (every constraint marked active), the compiled
-    retry returns the cold solve; not failed, it returns the first result untouched."""
+    retry returns the cold solve and its KKT residual; not failed, it returns the first result
+    and residual untouched."""
     nmpc = condensed[0]
     x, lbx, ubx, par = _first_sample(nmpc)
     qp = nmpc.form.at(x, par, lbx, ubx)
@@ -443,9 +497,15 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     n, m = qp.lbd.size, qp.lba.size
     misleading = [ca.DM.ones(n), -ca.DM.ones(m)]  # lam_x0, lam_a0
     judged, limits, libraries = nmpc._c_fixes()
-    retry = compiled_step(cold_retry(nmpc.qp), judged, limits, libraries, optimisation="-O1")
-    first = [np.full(n, 7.0), np.full(m, 7.0), np.full(n, 7.0)]  # x, lam_a, lam_x
+    retry = compiled_step(
+        cold_retry(nmpc.qp, nmpc.kkt), judged, limits, libraries, optimisation="-O1"
+    )
+    first = [np.full(n, 7.0), np.full(m, 7.0), np.full(n, 7.0), 3.0]  # x, lam_a, lam_x, residual
     again = retry(1, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
     np.testing.assert_allclose(*(np.asarray(v).ravel() for v in (again[0], cold[0])), atol=1e-9)
+    names = nmpc.qp.name_out()
+    residual = kkt_residual(*data[:3], cold[names.index("x")], cold[names.index("lam_x")],
+                            cold[names.index("lam_a")], *data[3:])  # fmt: skip
+    assert float(again[3]) == pytest.approx(float(residual), abs=1e-12) and float(again[3]) < 1e-6
     kept = retry(0, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
     assert all(np.all(np.asarray(k).ravel() == f) for k, f in zip(kept, first, strict=True))

@@ -55,6 +55,22 @@ from models.limits import KN
 QP_FORMS: dict[str, Callable[[OCP, NMPCTuning], QPForm]] = {
     "qrqp": qp_whole.build, "hpipm": qp_lifted.build, "daqp": qp_condensed.build,
 }  # fmt: skip
+# the single-precision build's agreement with double on its trace, each result on its vector's
+# scale: its QP is solved to float's resolution (DAQP's primal tolerance 1e-4 there,
+# models.generated_c); measured on energy_rti_condensed's trace: torques 5.3e-4, the plan 1.6e-3
+FLOAT_TOLERANCE = 2e-3
+# the steady cruise whose QP's working set a cold sample of the condensed QP starts from: speed
+# [m/s] (100 km/h, the paper's) and friction [-]; no demand, no steer (only which bounds are
+# active matters: those of zero torques)
+CRUISE = (100.0 / 3.6, 0.5)
+CRUISE_CHARGE_LIMIT = 1e6  # [W] above the motor's map: the map limits
+FLOAT_UNCHECKED = {
+    "lam_x": "the QP's multipliers are not unique where its active constraints are dependent; "
+    "they are the next sample's warm start, whose effect is judged in that sample's results",
+    "lam_g": "as lam_x",
+    "kkt_residual": "computed in float's own rounding (up to 0.06 of the 0.1 it is tested "
+    "against, where double's is 1e-6); the decision on it, fallback, is judged",
+}
 
 
 def ipopt_solver(ocp: OCP, tu: NMPCTuning) -> ca.Function:
@@ -106,9 +122,24 @@ class NMPC(Deployable):
     def rti_step(self) -> ca.Function:
         """The real-time iteration as one Function (:mod:`controllers.nmpc.step`): what the
         generated C runs, and with ``qp_max_iter`` what :meth:`step` runs."""
+        cruise = self._cruise_multipliers() if self.condensed else None
         return rti_step_function(self.prepare, self.form, self.qp, self.qp_cold, self.plan,
                                  self.car.params.vehicle.max_friction_torque,
-                                 self.tuning.kkt_tolerance)  # fmt: skip
+                                 self.tuning.kkt_tolerance, cruise)  # fmt: skip
+
+    def _cruise_multipliers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The multipliers of the QP at a steady straight cruise (:data:`CRUISE`: no demand,
+        no steer), solved from none: the working set a cold sample of the condensed QP starts
+        from. Measured on energy_rti_condensed's trace, the first sample (a cruise at 100 km/h,
+        mu 0.3) took DAQP 30 iterations from none, 3.2 M instructions against 2.0 M warm."""
+        speed, mu = CRUISE
+        nu = self.plan.nu
+        args = [np.r_[speed, np.zeros(4)], 0.0, 0.0, 0.0, 0.0, CRUISE_CHARGE_LIMIT, mu,
+                np.zeros(nu), np.zeros(self.plan.size), 0.0]  # fmt: skip
+        _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in self.prepare(*args))
+        qp = self.form.at(x, par, lbx, ubx)
+        out = self.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+        return np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_a"]).ravel()
 
     @functools.cached_property
     def compiled_step(self) -> ca.Function:
@@ -121,8 +152,9 @@ class NMPC(Deployable):
         """What the step's C needs beside CasADi's generation: the QP solvers whose flag the
         step judges, a DAQP solver's iteration limit, the casadi wheel's libraries it links."""
         tu = self.tuning
-        judged = tuple(f.name() for f in (self.qp, self.qp_cold) if f is not None)
-        limits = {self.qp.name(): tu.qp_max_iter} if self.condensed and tu.qp_max_iter else {}
+        qps = [self.form.solver_names(f.name()) for f in (self.qp, self.qp_cold) if f is not None]
+        judged = tuple(name for names in qps for name in names)
+        limits = {qps[0][-1]: tu.qp_max_iter} if self.condensed and tu.qp_max_iter else {}
         return judged, limits, LIBRARIES.get(tu.qp_solver, ())
 
     def reset(self, context: ControlContext) -> None:
@@ -310,7 +342,8 @@ class NMPC(Deployable):
         )
         judged, limits, libraries = self._c_fixes()
         return Deployment("nmpc", step, inputs, outputs, summary, 1e-6, memory, libraries,
-                          judged, limits)  # fmt: skip
+                          judged, limits, float_tolerance=FLOAT_TOLERANCE,
+                          float_unchecked=FLOAT_UNCHECKED)  # fmt: skip
 
     def step(self, t: float, z: np.ndarray, reference: Reference) -> Command:
         """Solve the horizon's OCP (ipopt, or one RTI step) warm started from the shifted plan;

@@ -32,11 +32,12 @@ so sigma is zero where the bounds can be met): at the peak slip a torque's linea
 in its slip, and in the last second of a stop the shifted plan predicts the car at rest within
 the horizon, where the slips' trust region (``slip_step_limit``) cannot release the brakes fast
 enough to keep the speed's bound (measured: Clarabel finds that QP infeasible); a QP whose rows
-could not be met would have no solution. Its Hessian is 2 J_c' J_c + rho I, J_c the residuals'
-Jacobian composed with the elimination; the multiple-shooting QP's regularisation rho on the
-eliminated friction torques and states has no counterpart (they are not variables), so the two
-QPs agree exactly when that QP regularises only the motor torque, slips and slacks
-(``tests/test_nmpc_condensed.py``).
+could not be met would have no solution. Its Hessian is 2 J_c' J_c + diag(rho, c), J_c the
+residuals' Jacobian composed with the elimination, rho the regularisation of the motor torque and
+slips and c the slacks' curvature (:data:`SLACK_CURVATURE`, sized for single precision); the
+multiple-shooting QP's regularisation on the eliminated friction torques and states has no
+counterpart (they are not variables), so the two QPs agree exactly when that QP regularises
+only the motor torque and slips by rho and its slacks by c (``tests/test_nmpc_condensed.py``).
 
 All variables are the plan's scaled ones (:data:`controllers.nmpc.layout.Z_SCALE`,
 :data:`controllers.nmpc.layout.KAPPA_SCALE`); the QP's step maps back to the whole plan's step,
@@ -73,6 +74,15 @@ SOFT_ROW_PENALTY = 1e3
 # 75 s; ten free intervals 196 k, -O2 in 6 min at 2.5 GB of memory; every interval of 20 free
 # (103 variables) 36 MB of C, on which gcc -O1 had taken 12 GB after 8 minutes (stopped)
 SX_CONDENSING_LIMIT = 160_000
+# the slacks' curvature in the QP's Hessian [per scaled slack unit^2], beside their exact
+# penalty (SOFT_ROW_PENALTY, the envelopes' w_slack): with the regularisation alone (1e-4) a
+# slack's unconstrained minimum, -price / curvature, lies at -1e7, and DAQP's dual active set
+# computes each slack as a difference of numbers that large, which single precision (6e-8
+# relative) resolves to 0.6: the float step failed its KKT test on 268 of 500 samples of its
+# trace (measured). At 1.0 it lies at -1e3; the quadratic term costs 0.5 per unit squared
+# against the price's 1e3 per unit, so it moves a slack only where the price already has
+# (the penalty stays exact: sigma = 0 wherever the rows can be met)
+SLACK_CURVATURE = 1.0
 STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
                  "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
@@ -256,7 +266,8 @@ def condensed_qp(
         for i in (b * NV + j for b in range(len(move_blocks)) for j in range(NV)[SLIPS]):
             lby[i], uby[i] = ca.fmax(lby[i], -radius), ca.fmin(uby[i], radius)
     J, r_all = ca.vertcat(*J_rows), ca.vertcat(*r_rows)
-    H = 2 * (J.T @ J) + regularization * ca.DM.eye(n_y)
+    curvature = np.r_[np.full(n_v, regularization), np.full(n_y - n_v, SLACK_CURVATURE)]
+    H = 2 * (J.T @ J) + ca.DM(np.diag(curvature))
     g = 2 * (J.T @ r_all) + grad
     c_all, lo, hi = ca.vertcat(*c_parts), ca.vertcat(*lo_rows), ca.vertcat(*hi_rows)
     # NaN anywhere in the data (a plan outside the model's domain) fails the step before DAQP
@@ -314,11 +325,17 @@ def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
         return {"daqp": {"iter_limit": limit}} if limit else {}
 
     sparsity = {"h": data.sparsity_out(0), "a": data.sparsity_out(2)}
+    # the least-distance problem's variables from the last move block to the first, the slacks
+    # and the soft rows' slack last: each row's nonzeros a trailing run (controllers.nmpc.qp_ldp)
+    n_moves = len(tu.blocks("move_blocks"))
+    order = [b * NV + i for b in reversed(range(n_moves)) for i in range(NV)]
+    order += list(range(n_moves * NV, data.sparsity_out(0).size1()))
     # measured: DAQP warm started from the previous multipliers' active set returned results
     # missing the KKT conditions by 3e3 to 1e34 in the last seconds of straight-line stops
     # (slip_step_limit 0.02, mu 0.3), where the same QP from an empty working set solves
     return QPForm("condensed", "daqp", data, sparsity, of, at, options, restart=True,
-                  project=exact_friction_torques(ocp), cold_retry=True)  # fmt: skip
+                  project=exact_friction_torques(ocp), cold_retry=True,
+                  ldp_order=tuple(order))  # fmt: skip
 
 
 def exact_friction_torques(ocp: OCP) -> ca.Function:

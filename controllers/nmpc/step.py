@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import casadi as ca
+import numpy as np
 
 from controllers.nmpc.layout import PlanLayout
 from models.limits import KN
@@ -82,16 +83,26 @@ def kkt_residual(
 
 
 def kkt_function(H_sparsity: ca.Sparsity, A_sparsity: ca.Sparsity) -> ca.Function:
-    """:func:`kkt_residual` as a Function of (H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
-    with the QP's sparsity (what the Python RTI reports beside the C step's)."""
-    H, A = ca.MX.sym("H", H_sparsity), ca.MX.sym("A", A_sparsity)
+    """``nmpc_kkt``: :func:`kkt_residual` as a Function of (H, A, grad, d, lam_x, lam_a, lba,
+    uba, lbd, ubd) with the QP's sparsity: what the step calls (in SX, scalar by scalar over
+    the nonzeros: as MX, CasADi's generic sparse products cost ~10 instructions per
+    multiply-add) and what the Python RTI reports beside the C step's."""
+    H, A = ca.SX.sym("H", H_sparsity), ca.SX.sym("A", A_sparsity)
     n, n_g = A_sparsity.size2(), A_sparsity.size1()
-    vectors = [ca.MX.sym(name, size) for name, size in (
+    vectors = [ca.SX.sym(name, size) for name, size in (
         ("grad", n), ("d", n), ("lam_x", n), ("lam_a", n_g), ("lba", n_g), ("uba", n_g),
         ("lbd", n), ("ubd", n))]  # fmt: skip
     grad, d, lam_x, lam_a, lba, uba, lbd, ubd = vectors
     residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
     return ca.Function("nmpc_kkt", [H, A, *vectors], [residual])
+
+
+def plan_step_function(S_sparsity: ca.Sparsity) -> ca.Function:
+    """``nmpc_plan_step``: (S, d, c) -> S d + c, the plan's step from the QP's, in SX over S's
+    nonzeros (as :func:`kkt_function`)."""
+    S = ca.SX.sym("S", S_sparsity)
+    d, c = ca.SX.sym("d", S_sparsity.size2()), ca.SX.sym("c", S_sparsity.size1())
+    return ca.Function("nmpc_plan_step", [S, d, c], [ca.mtimes(S, d) + c])
 
 
 class StepResult(NamedTuple):
@@ -125,20 +136,27 @@ def fallback_rule(initialised: Any, finite: Any, restart: bool) -> tuple[Any, An
 RESULT = ("x", "lam_a", "lam_x")  # what the step reads of a QP solver's result
 
 
-def cold_retry(qp: ca.Function) -> ca.Function:
-    """``nmpc_qp_cold_retry``: (failed, ``qp``'s inputs, its first result x, lam_a, lam_x) ->
-    that result or, where ``failed``, ``qp`` solved again with no initial multipliers (DAQP then
-    starts from an empty working set). One branch is evaluated: the second solve costs only in
-    the samples whose first failed."""
+def cold_retry(qp: ca.Function, kkt: ca.Function) -> ca.Function:
+    """``nmpc_qp_cold_retry``: (failed, ``qp``'s inputs, its first result x, lam_a, lam_x and
+    that result's KKT residual) -> that result and residual or, where ``failed``, ``qp`` solved
+    again with no initial multipliers (DAQP then starts from an empty working set) and the
+    residual of that result (``kkt``: :func:`kkt_function` of ``qp``'s sparsity, the step's
+    own, so that its C is generated once). One branch is evaluated: the second solve and its
+    KKT test cost only in the samples whose first failed."""
     inputs = [ca.MX.sym(qp.name_in(i), qp.sparsity_in(i)) for i in range(qp.n_in())]
     first = [ca.MX.sym(name, qp.sparsity_out(name)) for name in RESULT]
+    first_residual = ca.MX.sym("residual")
     # none given (not MX(sparsity), which is ones): the C passes no initial multipliers
     cold = [ca.MX() if name in ("lam_x0", "lam_a0") else v
             for name, v in zip(qp.name_in(), inputs, strict=True)]  # fmt: skip
     again = qp(*cold)
     names = qp.name_out()
-    retry = ca.Function("nmpc_qp_retry", [*inputs, *first], [again[names.index(k)] for k in RESULT])
-    keep = ca.Function("nmpc_qp_keep", [*inputs, *first], first)
+    d, lam_a, lam_x = (again[names.index(k)] for k in RESULT)
+    H, grad, A, lba, uba, lbd, ubd = inputs[:7]
+    residual = kkt(H, A, grad, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    arguments = [*inputs, *first, first_residual]
+    retry = ca.Function("nmpc_qp_retry", arguments, [d, lam_a, lam_x, residual])
+    keep = ca.Function("nmpc_qp_keep", arguments, [*first, first_residual])
     return ca.Function.if_else("nmpc_qp_cold_retry", retry, keep)
 
 
@@ -150,6 +168,7 @@ def rti_step_function(
     plan: PlanLayout,
     max_friction_torque: float,
     tolerance: float,
+    cruise: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> ca.Function:
     """``nmpc_rti_step``: prepare's arguments and the previous multipliers -> the fields of
     :class:`StepResult`. ``form``: the step's QP (:class:`controllers.nmpc.qp_form.QPForm`);
@@ -164,15 +183,23 @@ def rti_step_function(
     for seconds (the standard study's sine with dwell at 6.5A, move blocks 1-1-1-1-1-1-6-8, the
     slip bounds soft: 21 fallbacks in 493 samples, 276 with the slacks blocked as the moves;
     restarted, 2 in the first case); kept for today's form, whose slips are the decisions, not
-    measured again."""
+    measured again.
+
+    ``cruise``: the bound and row multipliers a cold sample starts its QP from (the working
+    set of the QP at a steady cruise, which DAQP leaves where it is not the sample's), with the
+    cold retry then open to that sample too; None: a cold sample starts from none."""
     args = [ca.MX.sym(prepare.name_in(i), prepare.sparsity_in(i)) for i in range(prepare.n_in())]
     named = dict(zip(prepare.name_in(), args, strict=True))
     lam_x0 = ca.MX.sym("lam_x_prev", qp.sparsity_in("lam_x0"))
     lam_g0 = ca.MX.sym("lam_g_prev", qp.sparsity_in("lam_a0"))
     x0, x0_rti, lbx, ubx, par, limit = prepare(*args)
     H, grad, A, lba, uba, lbd, ubd, S, c, nans = form.of(x0_rti, par, lbx, ubx)
-    qp_args = [H, grad, A, lba, uba, lbd, ubd, ca.MX(), lam_x0, lam_g0, ca.MX(), ca.MX()]
     initialised = named["initialised"] > 0.5
+    start_x, start_g = lam_x0, lam_g0
+    if cruise is not None:
+        start_x = ca.if_else(initialised, lam_x0, ca.DM(cruise[0]))
+        start_g = ca.if_else(initialised, lam_g0, ca.DM(cruise[1]))
+    qp_args = [H, grad, A, lba, uba, lbd, ubd, ca.MX(), start_x, start_g, ca.MX(), ca.MX()]
     if qp_cold is None:
         out = qp(*qp_args)
     else:  # one branch evaluated: the budgeted QP when warm, the full one when cold
@@ -180,13 +207,16 @@ def rti_step_function(
         out = switch(initialised, *qp_args)
     names = qp.name_out()
     d, lam_a, lam_x = (out[names.index(k)] for k in RESULT)
-    residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+    kkt = kkt_function(qp.sparsity_in("h"), qp.sparsity_in("a"))
+    residual = kkt(H, A, grad, d, lam_x, lam_a, lba, uba, lbd, ubd)
     if form.cold_retry:
-        failed = ca.logic_and(residual > tolerance, initialised)
-        d, lam_a, lam_x = cold_retry(qp)(failed, *qp_args, d, lam_a, lam_x)
-        residual = kkt_residual(H, grad, A, d, lam_x, lam_a, lba, uba, lbd, ubd)
+        # a cold sample that started from no multipliers has nothing to retry without
+        failed = residual > tolerance
+        if cruise is None:
+            failed = ca.logic_and(failed, initialised)
+        d, lam_a, lam_x, residual = cold_retry(qp, kkt)(failed, *qp_args, d, lam_a, lam_x, residual)
     ok = residual <= tolerance
-    x = x0_rti + (d if S is None else ca.mtimes(S, d) + c)
+    x = x0_rti + (d if S is None else plan_step_function(S.sparsity())(S, d, c))
     if form.project is not None:
         x = form.project(x, par)
     upper = ca.vertcat(ca.DM.ones(4) * max_friction_torque, limit)

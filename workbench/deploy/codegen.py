@@ -234,8 +234,20 @@ compares every result to relative tolerance {d.tolerance:g}):
 make && make check          # or: cmake -B build && cmake --build build && ctest --test-dir build
 ```
 
-The step, its arguments, results, units and memory are documented in `{p}.h`.
+{_float_readme(d)}The step, its arguments, results, units and memory are documented in `{p}.h`.
 """
+
+
+def _float_readme(d: Deployment) -> str:
+    """The README's paragraph on the single-precision build's check."""
+    unchecked = "".join(f"\n- `{name}`: {why}" for name, why in d.float_unchecked.items())
+    if unchecked:
+        unchecked = f" It is not judged on these results (their errors are printed):\n{unchecked}\n"
+    return (
+        f"`make check-float` replays the same samples through the single-precision build "
+        f"and compares each result on its vector's largest magnitude over the trace, to "
+        f"{d.float_tolerance:g}.{unchecked}\n"
+    )
 
 
 def up_to_date(out: Path, config: dict) -> bool:
@@ -279,6 +291,9 @@ def write_package(
             tolerance=f"{d.tolerance:.3g}",
             tolerance_float=f"{d.float_tolerance:.3g}",
             n_ports=f.n_out(),
+            float_checked=", ".join(
+                str(int(f.name_out(i) not in d.float_unchecked)) for i in range(f.n_out())
+            ),
             ports=", ".join(str(i) for i, n in enumerate(_sizes(f, "out")) for _ in range(n)),
         ),
         "Makefile": template("Makefile", prefix=prefix, function=fn, **make_links(d, prefix, why)),

@@ -9,7 +9,9 @@
    work arrays ("bytes"), and the precision it was built in ("real": "double" or "float").
    Exits 1 if a relative error exceeds the tolerance of that precision. The trace holds
    doubles; built with casadi_real float (make float) the harness rounds each argument to
-   float and compares the float results with the double ones the trace recorded. */
+   float and compares the float results with the double ones the trace recorded, but for the
+   result vectors FLOAT_CHECKED marks 0 (the package's README says why): their errors are
+   printed, not judged ("max_rel_error" is over the judged ones). */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
 #include <stdio.h>
@@ -32,6 +34,8 @@
 
 /* which result vector each result element belongs to */
 static const int PORT[N_OUT] = {${ports}};
+/* the result vectors a float build is judged on (1) */
+static const int FLOAT_CHECKED[N_PORTS] = {${float_checked}};
 
 static double now_us(void) {
     struct timespec t;
@@ -102,6 +106,7 @@ int main(int argc, char** argv) {
                 if (floor < 1e-300) floor = 1e-300;
                 double rel = err / (fabs(expected) > floor ? fabs(expected) : floor);
                 if (!(err <= worst_abs[j])) worst_abs[j] = err; /* NaN counts as worst */
+                if (SINGLE && !FLOAT_CHECKED[PORT[j]]) continue;
                 if (!(rel <= worst_rel[j])) worst_rel[j] = rel;
             }
         }
