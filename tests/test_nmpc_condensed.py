@@ -80,12 +80,9 @@ def recorded(car):
 
 @pytest.fixture(scope="module")
 def condensed(car):
-    """The NMPC on DAQP (its QP the condensed one), and qrqp on that same condensed QP."""
+    """The NMPC on DAQP (its QP the condensed one) and its QP solver."""
     daqp = NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp"))
-    sparsity = {"h": daqp.form.data.sparsity_out("H"), "a": daqp.form.data.sparsity_out("A")}
-    quiet = {"print_iter": False, "print_header": False, "print_info": False}
-    qrqp = ca.conic("condensed_qrqp", "qrqp", sparsity, {"error_on_fail": False} | quiet)
-    return daqp, {"daqp": daqp.qp, "qrqp": qrqp}
+    return daqp, {"daqp": daqp.qp}
 
 
 def _first_sample(nmpc: NMPC) -> tuple[np.ndarray, ...]:
@@ -202,13 +199,14 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
     recorded, condensed
 ):
     """DAQP's condensed step maps back to the torques, slips and states of the multiple-shooting
-    step, on every recorded QP; qrqp agrees with it wherever qrqp's result passes the KKT test
-    (on this dense QP it often does not: measured, 3 of 5 fail; docs/qp_routes.md)."""
+    step (Clarabel's), on every recorded QP. (qrqp on the condensed QP was checked here too,
+    where its result passed the KKT test: 2 of these 5 before the slacks' curvature, none
+    since; it is no route of the NMPC.)"""
     ms, qps = recorded
     nmpc, solvers = condensed
     nx, nu, nk, _, per, N = _sizes(ms)
     assert len(qps) >= 4
-    braking = qrqp_accepted = 0
+    braking = 0
     for x, par, lbx, ubx in qps:
         want = _multiple_shooting_step(ms, x, par, lbx, ubx)[nx:].reshape(N, per)
         qp = nmpc.form.at(x, par, lbx, ubx)
@@ -217,10 +215,6 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
             y = np.asarray(sol["x"]).ravel()
             residual = float(nmpc.kkt(qp.H, qp.A, qp.g, y, sol["lam_x"], sol["lam_a"], qp.lba,
                                       qp.uba, qp.lbd, qp.ubd))  # fmt: skip
-            if solver == "qrqp":
-                if residual > 1e-6:
-                    continue
-                qrqp_accepted += 1
             assert residual < 1e-8, solver  # against gradients up to the slip slack's 1e3
             got = (qp.S @ y + qp.c)[nx:].reshape(N, per)
             for part, scale, atol in (
@@ -232,7 +226,6 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
                                            atol=atol, err_msg=solver)  # fmt: skip
         braking += bool(np.abs(x[nx : nx + nu] + want[0, :nu]).max() > 0.05)
     assert braking >= 2  # the QPs compared are braking ones
-    assert qrqp_accepted >= 2
 
 
 @pytest.mark.slow  # ~1 min: a closed loop (shared), a blocked NMPC compiled, Clarabel on 5 QPs
