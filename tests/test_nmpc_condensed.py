@@ -491,7 +491,7 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     misleading = [ca.DM.ones(n), -ca.DM.ones(m)]  # lam_x0, lam_a0
     judged, limits, libraries = nmpc._c_fixes()
     retry = compiled_step(
-        cold_retry(nmpc.qp, nmpc.kkt), judged, limits, libraries, optimisation="-O1"
+        cold_retry(nmpc.qp, nmpc.kkt), judged, limits, libraries, optimisation="-O0"
     )
     first = [np.full(n, 7.0), np.full(m, 7.0), np.full(n, 7.0), 3.0]  # x, lam_a, lam_x, residual
     again = retry(1, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)

@@ -59,6 +59,11 @@ QP_FORMS: dict[str, Callable[[OCP, NMPCTuning], QPForm]] = {
 # scale: its QP is solved to float's resolution (DAQP's primal tolerance 1e-4 there,
 # models.generated_c); measured on energy_rti_condensed's trace: torques 5.3e-4, the plan 1.6e-3
 FLOAT_TOLERANCE = 2e-3
+# gcc's optimisation of the condensed step's C where Python runs it: 9 MB of straight-line
+# code, which gcc -O2 compiles in about 4 minutes and -O0 in 20 s (measured); without
+# -ffast-math gcc reorders no floating-point operation at any level, so it computes what the
+# package (-O2) computes, and its speed matters only to closed loops run from Python
+CONDENSED_OPTIMISATION = "-O0"
 # the steady cruise whose QP's working set a cold sample of the condensed QP starts from: speed
 # [m/s] (100 km/h, the paper's) and friction [-]; no demand, no steer (only which bounds are
 # active matters: those of zero torques)
@@ -146,7 +151,7 @@ class NMPC(Deployable):
         """:attr:`rti_step` as the C package compiles it (the fixes of :mod:`models.generated_c`:
         DAQP warm started from the previous multipliers, its iteration limit, a judged flag), so
         that the Python controller runs the package's code; compiled once, cached by source."""
-        return compiled_step(self.rti_step, *self._c_fixes(), optimisation="-O1")
+        return compiled_step(self.rti_step, *self._c_fixes(), optimisation=CONDENSED_OPTIMISATION)
 
     def _c_fixes(self) -> tuple[tuple[str, ...], dict[str, int], tuple[str, ...]]:
         """What the step's C needs beside CasADi's generation: the QP solvers whose flag the

@@ -310,7 +310,7 @@ def build(ocp: OCP, tu: NMPCTuning) -> QPForm:
     # iteration runs the compiled step, which has these data inside
     @functools.cache
     def fast() -> ca.Function:
-        return compiled(data, "-O1")
+        return compiled(data, "-O0")  # as the condensed step (controllers.nmpc.controller)
 
     def at(x: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> RtiQP:
         H, g, A, *vectors, S, c, nans = fast()(x, p, lo, hi)
