@@ -23,7 +23,7 @@ from controllers.nmpc.qp_condensed import (
     condensed_data,
 )
 from controllers.nmpc.qp_ldp import ldp_transform
-from controllers.nmpc.step import cold_retry, kkt_residual
+from controllers.nmpc.step import cold_retry, kkt_function, kkt_residual
 from controllers.registry import CONTROLLERS
 from models.generated_c import compiled_step, patched
 from models.layout import WHEEL_TORQUES
@@ -502,3 +502,37 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     assert float(again[3]) == pytest.approx(float(residual), abs=1e-12) and float(again[3]) < 1e-6
     kept = retry(0, *data, ca.DM(), *misleading, ca.DM(), ca.DM(), *first)
     assert all(np.all(np.asarray(k).ravel() == f) for k, f in zip(kept, first, strict=True))
+
+
+def test_a_plan_outside_the_models_domain_falls_back_in_the_packages_c(condensed):
+    """A shifted plan with a NaN in it (the plan left the model's domain) gives NaN QP data:
+    the step the package compiles counts them and falls back, holding the previous command,
+    and the next sample starts cold and solves again. A count by ``v != v`` never failed a
+    step (CasADi simplifies the comparison to 0): straight-line braking at 9 m/s^2 on mu 0.3,
+    the condensed NMPC accepted zero torques from 2 m/s on, to the end of the run."""
+    nmpc = condensed[0]
+    nmpc.reset(ControlContext(0.05))
+    first = nmpc.step(0.0, Z, REF)
+    assert first.status == "ok" and np.all(first.torques > 0)
+    assert nmpc.x_prev is not None
+    # a predicted lateral speed (the shift's clip to its bounds, -inf and inf, passes it on as
+    # an infinity, which the model's data turn into NaN)
+    nmpc.x_prev[nmpc.plan.z_next(3).start + 1] = np.nan
+    held = nmpc.step(0.05, Z, REF)
+    assert held.status == "fallback" and held.stats["fallback"] == 1.0
+    np.testing.assert_array_equal(held.torques, first.torques)
+    assert nmpc.x_prev is None  # restarted: the next sample is cold
+    again = nmpc.step(0.1, Z, REF)
+    assert again.status == "ok" and np.all(np.isfinite(again.torques))
+
+
+def test_the_kkt_test_the_step_runs_is_infinite_where_the_result_has_a_nan():
+    """The KKT test as the step runs it (an SX Function) fails a result with a NaN in it (fmax
+    passes NaN over, so without the count the residual would be the finite rest's), and
+    measures a finite one."""
+    H, A = ca.DM([[2.0]]), ca.DM([[1.0]])
+    kkt = kkt_function(H.sparsity(), A.sparsity())
+    bounds = [-10.0, 10.0, -10.0, 10.0]  # min d^2 - 2 d subject to -10 <= d <= 10, twice
+    assert float(kkt(H, A, -2.0, 1.0, 0.0, 0.0, *bounds)) == 0.0
+    for d, lam in ((np.nan, 0.0), (1.0, np.nan)):
+        assert float(kkt(H, A, -2.0, d, lam, 0.0, *bounds)) == np.inf

@@ -142,7 +142,9 @@ class NMPC(Deployable):
         args = [np.r_[speed, np.zeros(4)], 0.0, 0.0, 0.0, 0.0, CRUISE_CHARGE_LIMIT, mu,
                 np.zeros(nu), np.zeros(self.plan.size), 0.0]  # fmt: skip
         _, x, lbx, ubx, par, _ = (np.asarray(v).ravel() for v in self.prepare(*args))
-        qp = self.form.at(x, par, lbx, ubx)
+        # evaluated once by CasADi's virtual machine (the same numbers, measured bit for bit):
+        # ``form.at`` would compile the condensed data for this one call
+        qp = self.form.of(x, par, lbx, ubx)
         out = self.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
         return np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_a"]).ravel()
 

@@ -55,7 +55,7 @@ import numpy as np
 from controllers.nmpc.layout import KAPPA_SCALE, Z_SCALE, PlanLayout
 from controllers.nmpc.ocp import N_PAR, OCP, envelope_bounds, stage_terms
 from controllers.nmpc.qp_form import QPForm
-from controllers.nmpc.step import RtiQP
+from controllers.nmpc.step import RtiQP, nan_count
 from controllers.nmpc.tuning import NMPCTuning
 from models.compiled import compiled
 from models.layout import WHEEL_TORQUES
@@ -271,7 +271,7 @@ def condensed_qp(
     g = 2 * (J.T @ r_all) + grad
     c_all, lo, hi = ca.vertcat(*c_parts), ca.vertcat(*lo_rows), ca.vertcat(*hi_rows)
     # NaN anywhere in the data (a plan outside the model's domain) fails the step before DAQP
-    nans = sum(ca.sum1(v != v) for v in (g, c_all, lo, hi))
+    nans = sum(nan_count(v) for v in (g, c_all, lo, hi))
     return RtiQP(H, g, ca.vertcat(*A_rows), lo, hi, ca.vertcat(*lby), ca.vertcat(*uby),
                  ca.vertcat(*S_parts), c_all, nans)  # fmt: skip
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from controllers.nmpc.ocp import OCP
 from controllers.nmpc.qp_form import QPForm
-from controllers.nmpc.step import RtiQP
+from controllers.nmpc.step import RtiQP, nan_count
 from controllers.nmpc.tuning import NMPCTuning
 from models.compiled import compiled
 
@@ -41,7 +41,7 @@ def multiple_shooting_form(
 
     def of(x: Any, p: Any, lbx: Any, ubx: Any) -> RtiQP:
         H, grad, g, A = data(x, p)
-        return RtiQP(H, grad, A, lbg - g, ubg - g, lbx - x, ubx - x, None, None, ca.sum1(g != g))
+        return RtiQP(H, grad, A, lbg - g, ubg - g, lbx - x, ubx - x, None, None, nan_count(g))
 
     def at(x: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> RtiQP:
         H, grad, g, A = fast(x, p)

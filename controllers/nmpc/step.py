@@ -78,8 +78,16 @@ def kkt_residual(
     for part in parts[1:]:
         worst = ca.fmax(worst, part)
     # fmax and mmax pass NaN over: count NaNs in the data and fail on any
-    nans = sum(ca.sum1(v != v) for v in (d, lam_x, lam_a, stationarity, Ad))
+    nans = sum(nan_count(v) for v in (d, lam_x, lam_a, stationarity, Ad))
     return ca.if_else(nans > 0, ca.inf, worst)
+
+
+def nan_count(v: Any) -> Any:
+    """How many entries of the SX or MX expression ``v`` are NaN (infinities are not).
+    ``v != v`` is not that test: CasADi simplifies a comparison of an expression with itself
+    to a constant, in SX and MX alike, so its count was always 0; a NaN alone fails
+    ``v <= inf``."""
+    return ca.sum1(ca.logic_not(v <= ca.inf))
 
 
 def kkt_function(H_sparsity: ca.Sparsity, A_sparsity: ca.Sparsity) -> ca.Function:
@@ -215,7 +223,9 @@ def rti_step_function(
         if cruise is None:
             failed = ca.logic_and(failed, initialised)
         d, lam_a, lam_x, residual = cold_retry(qp, kkt)(failed, *qp_args, d, lam_a, lam_x, residual)
-    ok = residual <= tolerance
+    # a NaN in the QP's data (the plan left the model's domain) fails the step whatever its
+    # solver returned: the residual's bound terms pass over NaN bounds
+    ok = ca.logic_and(residual <= tolerance, nans == 0)
     x = x0_rti + (d if S is None else plan_step_function(S.sparsity())(S, d, c))
     if form.project is not None:
         x = form.project(x, par)
