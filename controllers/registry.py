@@ -163,16 +163,17 @@ Q2 = {"Q": [1.0, 0.01, 0.01, 0.001, 0.0], "R": [1.0, 1.0, 1.0, 1.0, 0.05]}
 STABILITY = {"Q_beta": 10.0, "Q_r": 100.0, "w_M": 10.0, "solver": "osqp"}
 ENERGY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 1.0, "w_yaw": 10.0}
 STABILITY_RTI = {"solver": "rti", "horizon": 20, "w_energy": 0.1, "w_yaw": 1000.0}
-# the RTI's QP condensed onto the motor torque and slips, held over five blocks of 4 intervals,
+# the RTI's QP condensed onto the motor torque and slips, their steps held over five blocks of
+# 4 intervals (each interval keeps its own plan plus its block's step: block_hold relative),
 # with two slacks for the horizon and a trust region of 0.01 on each slip's step per sample, by
 # DAQP (docs/qp_routes.md; docs/nmpc.md, "The condensed QP on the slips"). Measured against
-# the whole QP on the compare study's NMPC runs: energy -1.8 to +6.8 %, deviation within 0.05 m
-# or better but for energy_rti in scenario 2 (+0.35 m); the blocks 1-1-1-1-1-1-6-8 chosen on the
-# earlier form (the slips eliminated) deviated 0.4 m more on mu 0.3. The trust region, against
-# none: shorter stops at 9 m/s^2 on every friction, the stability tuning on its lane on ice (1.0
-# m against 23.3 m). Not the named tunings' route: it falls back in the last seconds of a stop
+# the whole QP (docs/nmpc.md, "Holding the step"): within 2 % of its energy or more and 0.1 m of
+# its path or closer in 5 of the compare study's 6 NMPC runs (energy_rti in scenario 2: 0.48 m
+# more), all 15 of the friction sweep's and 5 of the standard study's 10 (the sine with dwell,
+# split mu), no fallback; holding the plan instead (absolute) missed 1, 1 and 7 of them.
+# Not yet the named tunings' route for those misses (the sine with dwell 0.5-1.2 m further off)
 CONDENSED = {"qp_solver": "daqp", "move_blocks": [4, 4, 4, 4, 4], "slack_blocks": [20],
-             "slip_step_limit": 0.01}  # fmt: skip
+             "block_hold": "relative", "slip_step_limit": 0.01}  # fmt: skip
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec

@@ -25,7 +25,7 @@ pytestmark = [
 
 # the steps whose float build meets its float tolerance (each result vector's largest
 # magnitude: 1e-4 by default, measured 2.9e-5 VSE, 9.4e-6 plant, 7.7e-8 brake ECU; the condensed
-# NMPC's 2e-3, measured 1.6e-3, its multipliers and KKT residual not judged); the SDRE's and the
+# NMPC's 2e-3, measured 6.3e-4, its multipliers and KKT residual not judged); the SDRE's and the
 # two-stage's do not (docs/c_packages.md, "Single precision")
 FLOAT_SAFE = {"vse": "default", "plant": "default", "brake_ecu": "default",
               "nmpc": "energy_rti_condensed"}  # fmt: skip

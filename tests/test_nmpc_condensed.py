@@ -94,14 +94,17 @@ def _first_sample(nmpc: NMPC) -> tuple[np.ndarray, ...]:
     return x, lbx, ubx, par
 
 
-def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None):
+def _multiple_shooting_step(
+    nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blocks=None, hold="absolute"
+):
     """The multiple-shooting QP's step by Clarabel (an interior point, independent of the RTI's
     solvers), its regularisation on the motor torque and slips only and the condensed QP's
     curvature on its slacks (the condensed QP has no friction-torque or state variables to
     regularise). ``blocks`` and ``slack_blocks``:
     the move blocks, as equality rows holding each interval's motor torque and slips (slacks)
-    after the step at its block's first interval's (only whose are regularised: the condensed
-    QP's variables are the first intervals' steps)."""
+    after the step at its block's first interval's, or with ``hold`` relative each interval's
+    step at its block's first interval's step (only whose are regularised: the condensed QP's
+    variables are the first intervals' steps)."""
     qp = nmpc.form.at(x, par, lbx, ubx)
     nx, nu, nk, ns, per, N = _sizes(nmpc)
     eliminated = np.ones(x.size, dtype=bool)
@@ -124,11 +127,11 @@ def _multiple_shooting_step(nmpc: NMPC, x, par, lbx, ubx, blocks=None, slack_blo
     equal_rows = np.zeros((0, x.size))
     equal_to = np.zeros(0)
     for i, j in held:
-        if i != j:  # x_i + d_i = x_j + d_j
+        if i != j:  # x_i + d_i = x_j + d_j, or relative: d_i = d_j
             row = np.zeros(x.size)
             row[i], row[j] = 1.0, -1.0
             equal_rows = np.vstack([equal_rows, row])
-            equal_to = np.r_[equal_to, x[j] - x[i]]
+            equal_to = np.r_[equal_to, x[j] - x[i] if hold == "absolute" else 0.0]
     rows = np.vstack([qp.A.full(), np.eye(x.size), equal_rows])
     lower, upper = np.r_[qp.lba, qp.lbd, equal_to], np.r_[qp.uba, qp.ubd, equal_to]
     equal = lower == upper
@@ -228,22 +231,25 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
     assert braking >= 2  # the QPs compared are braking ones
 
 
-@pytest.mark.slow  # ~1 min: a closed loop (shared), a blocked NMPC compiled, Clarabel on 5 QPs
-def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held(recorded, car):
+@pytest.mark.slow  # ~1 min each: a closed loop (shared), a blocked NMPC compiled, Clarabel on 5 QPs
+@pytest.mark.parametrize("hold", ["absolute", "relative"])
+def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held(
+    recorded, car, hold
+):
     """With move (and slack) blocks, DAQP's condensed step maps back to the multiple-shooting
     step whose torques and slacks are held (equality rows) over each block, on every recorded
     QP; the plan's values inside a block differ before the step (the shift moves the blocks),
-    so the blocking holds the step's result, not the step."""
+    so the blocking holds the step's result (absolute) or the step itself (relative)."""
     ms, qps = recorded
     blocks, slack_blocks = (1, 2, 2, 3), (3, 5)
     nmpc = NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp", move_blocks=blocks,
-                                slack_blocks=slack_blocks))  # fmt: skip
+                                slack_blocks=slack_blocks, block_hold=hold))  # fmt: skip
     n_y = 5 * len(blocks) + 2 * len(slack_blocks) + 1
     assert nmpc.form.data.sparsity_out("H").shape == (n_y, n_y)
     nx, nu, nk, ns, per, N = _sizes(ms)
     moved = 0
     for x, par, lbx, ubx in qps:
-        want = _multiple_shooting_step(ms, x, par, lbx, ubx, blocks, slack_blocks)
+        want = _multiple_shooting_step(ms, x, par, lbx, ubx, blocks, slack_blocks, hold)
         qp = nmpc.form.at(x, par, lbx, ubx)
         sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
         y = np.asarray(sol["x"]).ravel()
@@ -255,8 +261,9 @@ def test_the_move_blocked_step_is_the_multiple_shooting_step_with_its_moves_held
         # and with it one block's motor torque 4e-6 kN m and the speed 1.4e-6 m/s from
         # Clarabel's (measured)
         np.testing.assert_allclose(got * scale, want * scale, atol=1e-5)
-        after = (x + got)[nx:].reshape(N, per)
-        # held in block 2: the motor torque and the slips (the friction torques follow the state)
+        # held in block 2: the motor torque and the slips (the friction torques follow the
+        # state); the slacks over intervals 3 to 7
+        after = (x + got if hold == "absolute" else got)[nx:].reshape(N, per)
         held = slice(nu - 1, nu + nk)
         np.testing.assert_allclose(after[2, held], after[1, held], atol=1e-12)
         slacks = slice(nu + nk, nu + nk + ns)
@@ -301,7 +308,7 @@ def test_the_condensing_in_sx_is_the_condensing_in_mx_and_mx_beyond_its_limit(ca
 def test_move_blocks_end_at_the_horizon_and_need_the_condensed_qp():
     """The last block is lengthened or cut to end at the horizon (a horizon tuned with the
     blocks kept); the slacks follow the moves unless given; ipopt, which would ignore the
-    blocks, and the RTI on the whole QP refuse them."""
+    blocks, and the RTI on the whole QP refuse them (and what a block holds)."""
     blocked = {"solver": "rti", "qp_solver": "daqp", "move_blocks": (1, 1, 1, 1, 1, 1, 6, 8)}
     assert NMPCTuning(**blocked, horizon=30).blocks("move_blocks") == (1,) * 6 + (6, 18)
     assert NMPCTuning(**blocked, horizon=10).blocks("move_blocks") == (1,) * 6 + (4,)
@@ -312,6 +319,8 @@ def test_move_blocks_end_at_the_horizon_and_need_the_condensed_qp():
         NMPCTuning(**blocked | {"solver": "ipopt"})
     with pytest.raises(ValueError, match="qp_solver 'qrqp' solves the whole QP"):
         NMPCTuning(**blocked | {"qp_solver": "qrqp"})
+    with pytest.raises(ValueError, match="block_hold 'relative' would be ignored"):
+        NMPCTuning(solver="rti", block_hold="relative")
 
 
 def test_the_condensed_rti_iterated_to_convergence_is_the_multiple_shooting_fixed_point(car):

@@ -57,7 +57,8 @@ QP_FORMS: dict[str, Callable[[OCP, NMPCTuning], QPForm]] = {
 }  # fmt: skip
 # the single-precision build's agreement with double on its trace, each result on its vector's
 # scale: its QP is solved to float's resolution (DAQP's primal tolerance 1e-4 there,
-# models.generated_c); measured on energy_rti_condensed's trace: torques 5.3e-4, the plan 1.6e-3
+# models.generated_c); measured on energy_rti_condensed's trace: 6.3e-4 at most (1.6e-3 at the
+# slacks' curvature of 1)
 FLOAT_TOLERANCE = 2e-3
 # gcc's optimisation of the condensed step's C where Python runs it: 9 MB of straight-line
 # code, which gcc -O2 compiles in about 4 minutes and -O0 in 20 s (measured); without

@@ -75,14 +75,18 @@ SOFT_ROW_PENALTY = 1e3
 # (103 variables) 36 MB of C, on which gcc -O1 had taken 12 GB after 8 minutes (stopped)
 SX_CONDENSING_LIMIT = 160_000
 # the slacks' curvature in the QP's Hessian [per scaled slack unit^2], beside their exact
-# penalty (SOFT_ROW_PENALTY, the envelopes' w_slack): with the regularisation alone (1e-4) a
+# penalty (SOFT_ROW_PENALTY, the envelopes' w_slack: 1e3 each), sized for single precision
+# (measured on energy_rti_condensed's package trace). With the regularisation alone (1e-4) a
 # slack's unconstrained minimum, -price / curvature, lies at -1e7, and DAQP's dual active set
-# computes each slack as a difference of numbers that large, which single precision (6e-8
-# relative) resolves to 0.6: the float step failed its KKT test on 268 of 500 samples of its
-# trace (measured). At 1.0 it lies at -1e3; the quadratic term costs 0.5 per unit squared
-# against the price's 1e3 per unit, so it moves a slack only where the price already has
-# (the penalty stays exact: sigma = 0 wherever the rows can be met)
-SLACK_CURVATURE = 1.0
+# computes each slack as a difference of numbers that large, which float (6e-8 relative)
+# resolves to 0.6: the float step failed its KKT test on 268 of 500 samples. DAQP's
+# least-distance problem carries price^2 / curvature per slack in its objective: at 1.0 that is
+# 3e6 for the three slacks, whose float resolution (0.25) hides the objective's progress, and
+# one warm solve cycled between two rows until DAQP's guard stopped it (51 iterations). At 100
+# the objective is 3e4 and no solve cycles; the quadratic term costs 50 per unit squared
+# against the price's 1e3 per unit, so it moves a slack only where the price already has (the
+# penalty stays exact: a slack is 0 wherever its rows can be met)
+SLACK_CURVATURE = 100.0
 STAGE_OUTPUTS = ("U_c", "U_z", "U_v", "a", "A", "B", "r", "R_z", "R_v", "R_last", "grad_z",
                  "grad_v", "grad_s", "e", "E_z", "E_s")  # fmt: skip
 
@@ -163,6 +167,7 @@ def condensed_qp(
     envelope_bounds: tuple[list[float], list[float]],
     regularization: float,
     slip_step_limit: float | None = None,
+    hold: str = "absolute",
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
@@ -196,7 +201,7 @@ def condensed_qp(
     def held(k: int, first: int, offset: int, size: int) -> Any:
         """Interval k's step's constant part in its ``size`` entries at ``offset``, held at
         interval ``first``'s."""
-        if first == k:
+        if first == k or hold == "relative":
             return symbolic(size, 1)
         here, there = plan.start(k) + offset, plan.start(first) + offset
         return w[there : there + size] - w[here : here + size]
@@ -289,7 +294,7 @@ def condensed_data(ocp: OCP, tu: NMPCTuning, symbolic: Any) -> ca.Function:
     lbx, ubx = symbolic.sym("lbx", w.numel()), symbolic.sym("ubx", w.numel())
     qp = condensed_qp(blocks, w, par, lbx, ubx, tu.blocks("move_blocks"),
                       tu.blocks("slack_blocks"), envelope_bounds(tu), tu.rti_regularization,
-                      tu.slip_step_limit)  # fmt: skip
+                      tu.slip_step_limit, tu.block_hold)  # fmt: skip
     return ca.Function("nmpc_condensed_qp", [w, par, lbx, ubx], list(qp),
                        ["w", "p", "lbx", "ubx"], list(RtiQP._fields))  # fmt: skip
 

@@ -11,7 +11,8 @@ from pydantic import Field, PositiveInt, model_validator
 from controllers.base import Tuning
 
 # the options only the real-time iteration reads, and those only ipopt reads
-RTI_OPTIONS = ("qp_solver", "move_blocks", "slack_blocks", "slip_step_limit", "rti_iterations",
+RTI_OPTIONS = ("qp_solver", "move_blocks", "slack_blocks", "block_hold", "slip_step_limit",
+               "rti_iterations",
                "rti_regularization", "step_tolerance", "qp_max_iter", "kkt_tolerance")  # fmt: skip
 IPOPT_OPTIONS = ("max_iter", "tolerance")
 
@@ -65,6 +66,14 @@ class NMPCTuning(Tuning):
         default=None,
         description="the condensed QP's soft-envelope slacks held likewise, e.g. [20]: one "
         "yaw-rate and one side-slip slack for the whole horizon; none: as move_blocks [-]",
+    )
+    block_hold: Literal["absolute", "relative"] = Field(
+        default="absolute",
+        description="what a block holds over its intervals (qp_solver daqp, with blocks): "
+        "absolute (every interval takes its block's first interval's plan plus the block's "
+        "step: the plan is held piecewise constant) or relative (every interval takes its own "
+        "plan plus the block's step: the step is held, the plan keeps its shape, so a plan "
+        "shifted from sample to sample is refined at every interval over time) [-]",
     )
     slip_step_limit: float | None = Field(
         default=None,
@@ -164,7 +173,8 @@ class NMPCTuning(Tuning):
             ignored |= dict.fromkeys(IPOPT_OPTIONS, "solver 'rti' reads none of ipopt's "
                                      "options (set solver to 'ipopt')")  # fmt: skip
             if self.qp_solver != "daqp":
-                ignored |= dict.fromkeys(("move_blocks", "slack_blocks", "slip_step_limit"),
+                ignored |= dict.fromkeys(("move_blocks", "slack_blocks", "block_hold",
+                                          "slip_step_limit"),
                                          "it shapes the condensed QP, which qp_solver 'daqp' "
                                          f"solves; qp_solver '{self.qp_solver}' solves the whole "
                                          "QP (set qp_solver to 'daqp')")  # fmt: skip
