@@ -124,6 +124,11 @@ TARGETS: tuple[Target, ...] = (
     _mean_instructions("two-stage in C", "two_stage", 105e3),
     _mean_instructions("SDRE in C", "sdre", 38e3),
     _mean_instructions("VSE (EKF step) in C", "vse", 90e3),
+    # issue 37's: the condensed NMPC's step within the TC3xx model's 10 ms sample at every
+    # sample (3 M), and 2 M on average
+    _mean_instructions("NMPC RTI in C (condensed, DAQP), issue 37", "nmpc_rti_daqp", 2e6),
+    Target("NMPC RTI in C (condensed, DAQP), instructions per step (max)",
+           lambda f: _stat(f, "nmpc_rti_daqp", "instructions", "max"), 3e6),
     # issue 36's: the brake ECU's local controllers within 20 k instructions per 10 ms sample
     Target("brake ECU in C, instructions per 10 ms (two cycles, the largest cycle's)",
            lambda f: 2 * _stat(f, BRAKE_ECU, "instructions", "max"), 20e3),
