@@ -31,6 +31,13 @@ FLOAT_SAFE = {"vse": "default", "plant": "default", "brake_ecu": "default",
               "nmpc": "energy_rti_condensed"}  # fmt: skip
 
 
+# the packages whose instructions these tests do not count, built at gcc -O0: the condensed
+# NMPC's 8 MB of C take about 3 minutes per precision at the package's -O2 and 40 s at -O0, and
+# without -ffast-math gcc reorders no floating-point operation at any level, so every result is
+# the same (measured on energy_rti_condensed's package: the same float error, 6.3e-4)
+UNCOUNTED = {"nmpc": "-std=c99 -Wall -Wextra -Werror -O0 -I$(CASADI_DIR)/include"}
+
+
 @pytest.fixture(scope="module")
 def floats(car, tmp_path_factory):
     root = tmp_path_factory.mktemp("float_packages")
@@ -38,8 +45,11 @@ def floats(car, tmp_path_factory):
     for target, tuning in FLOAT_SAFE.items():
         out = root / target
         generate(car, target, tuning, out, SimulationSettings())
-        codegen.build(out)
-        codegen.build(out, codegen.FLOAT)
+        with pytest.MonkeyPatch.context() as patch:
+            if target in UNCOUNTED:  # make takes CFLAGS from the environment
+                patch.setenv("CFLAGS", UNCOUNTED[target])
+            codegen.build(out)
+            codegen.build(out, codegen.FLOAT)
         built[target] = out
     return built
 
