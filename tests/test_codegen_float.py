@@ -13,6 +13,7 @@ from controllers.nmpc.controller import FLOAT_TOLERANCE
 from controllers.registry import CONTROLLERS
 from models.compiled import casadi_dir
 from workbench.deploy import codegen
+from workbench.deploy.build_files import CFLAGS
 from workbench.deploy.targets import generate
 from workbench.sim.simulator import SimulationSettings
 
@@ -35,7 +36,7 @@ FLOAT_SAFE = {"vse": "default", "plant": "default", "brake_ecu": "default",
 # NMPC's 8 MB of C take about 3 minutes per precision at the package's -O2 and 40 s at -O0, and
 # without -ffast-math gcc reorders no floating-point operation at any level, so every result is
 # the same (measured on energy_rti_condensed's package: the same float error, 6.3e-4)
-UNCOUNTED = {"nmpc": "-std=c99 -Wall -Wextra -Werror -O0 -I$(CASADI_DIR)/include"}
+UNCOUNTED = {"nmpc": CFLAGS.replace("-O2", "-O0") + " -I$(CASADI_DIR)/include"}
 
 
 @pytest.fixture(scope="module")

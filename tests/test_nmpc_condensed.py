@@ -80,9 +80,8 @@ def recorded(car):
 
 @pytest.fixture(scope="module")
 def condensed(car):
-    """The NMPC on DAQP (its QP the condensed one) and its QP solver."""
-    daqp = NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp"))
-    return daqp, {"daqp": daqp.qp}
+    """The NMPC on DAQP (its QP the condensed one)."""
+    return NMPC(car, NMPCTuning(**TUNING, qp_solver="daqp"))
 
 
 def _first_sample(nmpc: NMPC) -> tuple[np.ndarray, ...]:
@@ -148,7 +147,7 @@ def _multiple_shooting_step(
 
 
 def test_the_condensed_qp_has_the_motor_torque_slips_and_slacks_as_variables(condensed):
-    qp = condensed[0].form.data
+    qp = condensed.form.data
     # per interval the motor torque, 4 slips, 2 slacks; + the friction-torque bounds' slack
     assert qp.sparsity_out("H").shape == (7 * HORIZON + 1, 7 * HORIZON + 1)
     # per interval: 4 envelope rows, 4 friction-torque bounds (each side a row), the minimum speed
@@ -160,7 +159,7 @@ def test_the_least_distance_problem_is_the_condensed_qp_with_its_rows_sparsity_k
     variables from the last interval's to the first's): each row's nonzeros stay a trailing run
     (R^-1 adds only its own triangle), every row takes the value it has in y, the cost is the
     QP's, and the solver's result is Clarabel's on the QP as given."""
-    nmpc = condensed[0]
+    nmpc = condensed
     x, lbx, ubx, par = _first_sample(nmpc)
     qp = nmpc.form.at(x, par, lbx, ubx)
     order = np.asarray(nmpc.form.ldp_order)
@@ -206,27 +205,25 @@ def test_on_recorded_closed_loop_qps_the_condensed_step_is_the_multiple_shooting
     where its result passed the KKT test: 2 of these 5 before the slacks' curvature, none
     since; it is no route of the NMPC.)"""
     ms, qps = recorded
-    nmpc, solvers = condensed
+    nmpc = condensed
     nx, nu, nk, _, per, N = _sizes(ms)
     assert len(qps) >= 4
     braking = 0
     for x, par, lbx, ubx in qps:
         want = _multiple_shooting_step(ms, x, par, lbx, ubx)[nx:].reshape(N, per)
         qp = nmpc.form.at(x, par, lbx, ubx)
-        for solver, solve in solvers.items():
-            sol = solve(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
-            y = np.asarray(sol["x"]).ravel()
-            residual = float(nmpc.kkt(qp.H, qp.A, qp.g, y, sol["lam_x"], sol["lam_a"], qp.lba,
-                                      qp.uba, qp.lbd, qp.ubd))  # fmt: skip
-            assert residual < 1e-8, solver  # against gradients up to the slip slack's 1e3
-            got = (qp.S @ y + qp.c)[nx:].reshape(N, per)
-            for part, scale, atol in (
-                (slice(0, nu), 1.0, 1e-6),  # torques [kN m]
-                (slice(nu, nu + nk), KAPPA_SCALE, 1e-8),  # slips
-                (slice(per - nx, per), Z_SCALE, 1e-7),
-            ):  # states [SI]
-                np.testing.assert_allclose(got[:, part] * scale, want[:, part] * scale,
-                                           atol=atol, err_msg=solver)  # fmt: skip
+        sol = nmpc.qp(h=qp.H, g=qp.g, a=qp.A, lba=qp.lba, uba=qp.uba, lbx=qp.lbd, ubx=qp.ubd)
+        y = np.asarray(sol["x"]).ravel()
+        residual = float(nmpc.kkt(qp.H, qp.A, qp.g, y, sol["lam_x"], sol["lam_a"], qp.lba,
+                                  qp.uba, qp.lbd, qp.ubd))  # fmt: skip
+        assert residual < 1e-8  # against gradients up to the slip slack's 1e3
+        got = (qp.S @ y + qp.c)[nx:].reshape(N, per)
+        for part, scale, atol in (
+            (slice(0, nu), 1.0, 1e-6),  # torques [kN m]
+            (slice(nu, nu + nk), KAPPA_SCALE, 1e-8),  # slips
+            (slice(per - nx, per), Z_SCALE, 1e-7),
+        ):  # states [SI]
+            np.testing.assert_allclose(got[:, part] * scale, want[:, part] * scale, atol=atol)
         braking += bool(np.abs(x[nx : nx + nu] + want[0, :nu]).max() > 0.05)
     assert braking >= 2  # the QPs compared are braking ones
 
@@ -376,7 +373,7 @@ def test_friction_torque_bounds_that_cannot_be_met_are_met_to_the_least_violatio
     friction torque is required to be at least 0.5 kN m), the hard-bounded QP is infeasible
     (Clarabel says so) and the soft one's slack is the least violation: the torque it plans is
     the bound less the slack, and the slip stays where it is held."""
-    nmpc = condensed[0]
+    nmpc = condensed
     nx, nu, *_ = _sizes(nmpc)
     nmpc.reset(ControlContext(0.05))
     x, lbx, ubx, par = _first_sample(nmpc)
@@ -491,7 +488,7 @@ def test_the_cold_retry_solves_again_from_no_multipliers_in_the_packages_c(conde
     given a failure and misleading multipliers (every constraint marked active), the compiled
     retry returns the cold solve and its KKT residual; not failed, it returns the first result
     and residual untouched."""
-    nmpc = condensed[0]
+    nmpc = condensed
     x, lbx, ubx, par = _first_sample(nmpc)
     qp = nmpc.form.at(x, par, lbx, ubx)
     data = [qp.H, qp.g, qp.A, qp.lba, qp.uba, qp.lbd, qp.ubd]
@@ -519,7 +516,7 @@ def test_a_plan_outside_the_models_domain_falls_back_in_the_packages_c(condensed
     and the next sample starts cold and solves again. A count by ``v != v`` never failed a
     step (CasADi simplifies the comparison to 0): straight-line braking at 9 m/s^2 on mu 0.3,
     the condensed NMPC accepted zero torques from 2 m/s on, to the end of the run."""
-    nmpc = condensed[0]
+    nmpc = condensed
     nmpc.reset(ControlContext(0.05))
     first = nmpc.step(0.0, Z, REF)
     assert first.status == "ok" and np.all(first.torques > 0)

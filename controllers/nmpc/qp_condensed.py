@@ -47,7 +47,7 @@ d = S y + c, so the plan, its shift and the warm start stay the multiple-shootin
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -167,7 +167,7 @@ def condensed_qp(
     envelope_bounds: tuple[list[float], list[float]],
     regularization: float,
     slip_step_limit: float | None = None,
-    hold: str = "absolute",
+    hold: Literal["absolute", "relative"] = "absolute",
 ) -> RtiQP:
     """The condensed QP at the plan ``w`` (the multiple-shooting layout: z_0, then per interval
     u, kappa, s, z_next; scaled) with parameters ``par`` (delta, decel, r_des, v_des, mu,
@@ -176,11 +176,12 @@ def condensed_qp(
 
     ``move_blocks`` and ``slack_blocks``: the intervals of each block of the horizon (each
     summing to N) over which the motor torque and slips, and the slacks, are held after the
-    step; the variables are one dv per move block, then one ds per slack block. Held
-    absolutely: every interval of a block takes its first interval's plan plus the step (the
+    step; the variables are one dv per move block, then one ds per slack block. ``hold``
+    absolute: every interval of a block takes its first interval's plan plus the step (the
     shifted plan's values inside a block need not be equal), so an interval's step is E y + c
-    with c the difference to its block's first interval. ``slip_step_limit``: the trust region
-    of every slip's step [-] (none: the slip bounds only)."""
+    with c the difference to its block's first interval; relative: every interval takes its own
+    plan plus the step (c = 0). ``slip_step_limit``: the trust region of every slip's step [-]
+    (none: the slip bounds only)."""
     plan = PlanLayout(sum(move_blocks))
     symbolic = type(w)  # SX or MX: zeros of either
     n_v = len(move_blocks) * NV
@@ -199,8 +200,8 @@ def condensed_qp(
         return ca.DM(ca.sparsify(ca.DM(rows)))
 
     def held(k: int, first: int, offset: int, size: int) -> Any:
-        """Interval k's step's constant part in its ``size`` entries at ``offset``, held at
-        interval ``first``'s."""
+        """Interval k's step's constant part in its ``size`` entries at ``offset``: held at
+        interval ``first``'s plan (absolute), or none (relative)."""
         if first == k or hold == "relative":
             return symbolic(size, 1)
         here, there = plan.start(k) + offset, plan.start(first) + offset

@@ -12,8 +12,8 @@ from controllers.base import Tuning
 
 # the options only the real-time iteration reads, and those only ipopt reads
 RTI_OPTIONS = ("qp_solver", "move_blocks", "slack_blocks", "block_hold", "slip_step_limit",
-               "rti_iterations",
-               "rti_regularization", "step_tolerance", "qp_max_iter", "kkt_tolerance")  # fmt: skip
+               "rti_iterations", "rti_regularization", "step_tolerance", "qp_max_iter",
+               "kkt_tolerance")  # fmt: skip
 IPOPT_OPTIONS = ("max_iter", "tolerance")
 
 
